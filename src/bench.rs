@@ -1,0 +1,123 @@
+//! `foam bench`: throughput of the right-hand side and of whole sheared runs.
+//! Figures go to stdout as Markdown tables, for `BENCHMARKS.md`.
+
+use crate::config::{Config, DissipationForm};
+use crate::dynamics::Model;
+use crate::packing;
+use crate::run::{self as runner, Silent};
+use anyhow::{anyhow, Result};
+use clap::Args;
+use std::time::Instant;
+
+#[derive(Args, Clone)]
+pub struct BenchArgs {
+    /// Bubble counts for the right-hand-side benchmark.
+    #[arg(long, value_delimiter = ',', default_values_t = vec![900usize, 10000])]
+    pub sizes: Vec<usize>,
+    /// Gas fractions for the right-hand-side benchmark.
+    #[arg(long, value_delimiter = ',', default_values_t = vec![1.0f64, 0.85])]
+    pub phis: Vec<f64>,
+    /// Dissipation forms to benchmark.
+    #[arg(long, value_delimiter = ',', default_values = ["mean-field"])]
+    pub dissipation: Vec<String>,
+    /// Strain of the sheared-run benchmark (144 bubbles, rate 1e-3); 0 skips it.
+    #[arg(long, default_value_t = 2.0)]
+    pub strain: f64,
+    /// Bubble counts of the sheared-run benchmark.
+    #[arg(long, value_delimiter = ',', default_values_t = vec![144usize])]
+    pub run_sizes: Vec<usize>,
+    /// Drag ramps of the sheared-run benchmark.
+    #[arg(long, value_delimiter = ',', default_values_t = vec![1e-3f64, 0.0])]
+    pub ramps: Vec<f64>,
+    /// Seconds to spend per right-hand-side measurement.
+    #[arg(long, default_value_t = 2.0)]
+    pub seconds: f64,
+}
+
+fn form(name: &str) -> Result<DissipationForm> {
+    match name {
+        "mean-field" => Ok(DissipationForm::MeanField),
+        "local" => Ok(DissipationForm::Local),
+        _ => Err(anyhow!("--dissipation {name}: must be mean-field or local")),
+    }
+}
+
+/// Nanoseconds per bubble of one right-hand-side evaluation (contacts, forces, velocities)
+/// on an equilibrated, boundary-assigned packing.
+pub fn rhs_ns_per_bubble(cfg: &Config, seconds: f64) -> Result<f64> {
+    let (foam, _) = packing::generate(cfg, &mut |_, _, _| {}).map_err(|e| anyhow!(e))?;
+    let mut model = Model::from_config(&foam, cfg);
+    let mut vel = vec![[0.0; 2]; foam.len()];
+    let mut pos = foam.pos.clone();
+    model.eval(&pos, &mut vel)?;
+    let mut evals = 0u64;
+    let clock = Instant::now();
+    while clock.elapsed().as_secs_f64() < seconds {
+        for _ in 0..20 {
+            // a tiny move keeps the work honest without rebuilding the list
+            pos[0][0] += 1e-9;
+            model.eval(&pos, &mut vel)?;
+        }
+        evals += 20;
+    }
+    Ok(clock.elapsed().as_secs_f64() * 1e9 / (evals as f64 * foam.len() as f64))
+}
+
+pub fn run(args: &BenchArgs) -> Result<()> {
+    println!("| N | phi | dissipation | ns / bubble / RHS | bubble-RHS / s |");
+    println!("|---|---|---|---|---|");
+    for d in &args.dissipation {
+        for &n in &args.sizes {
+            for &phi in &args.phis {
+                let mut cfg = Config::default();
+                cfg.system.n_bubbles = n;
+                cfg.system.phi = phi;
+                cfg.packing.force_tol = 1e-4;
+                cfg.dynamics.dissipation = form(d)?;
+                let ns = rhs_ns_per_bubble(&cfg, args.seconds)?;
+                println!("| {n} | {phi} | {d} | {ns:.1} | {:.3e} |", 1e9 / ns);
+            }
+        }
+    }
+    if args.strain > 0.0 {
+        println!();
+        println!("| N | phi | rate | dissipation | drag_ramp | strain | steps/strain | rejected | RHS/strain | strain/s | bubble-steps/s |");
+        println!("|---|---|---|---|---|---|---|---|---|---|---|");
+        let dir = tempfile_dir()?;
+        for d in &args.dissipation {
+            for &n in &args.run_sizes {
+                for &ramp in &args.ramps {
+                    let mut cfg = Config::default();
+                    cfg.system.n_bubbles = n;
+                    cfg.shear.transient = 0.0;
+                    cfg.shear.strain = args.strain;
+                    cfg.dynamics.drag_ramp = ramp;
+                    cfg.dynamics.dissipation = form(d)?;
+                    // time the shear only: the packing is made once, outside the clock
+                    let (foam, _) = packing::generate(&cfg, &mut |_, _, _| {}).map_err(|e| anyhow!(e))?;
+                    let s = runner::run(&cfg, Some(foam), &dir, &mut Silent)?;
+                    let sps = args.strain / s.wall_seconds;
+                    println!(
+                        "| {n} | {} | {} | {d} | {ramp} | {} | {:.0} | {} | {:.0} | {:.3} | {:.3e} |",
+                        cfg.system.phi,
+                        cfg.shear.rate,
+                        args.strain,
+                        s.steps_accepted as f64 / args.strain,
+                        s.steps_rejected,
+                        s.rhs_evaluations as f64 / args.strain,
+                        sps,
+                        s.steps_accepted as f64 * n as f64 / s.wall_seconds
+                    );
+                }
+            }
+        }
+        std::fs::remove_dir_all(&dir).ok();
+    }
+    Ok(())
+}
+
+fn tempfile_dir() -> Result<std::path::PathBuf> {
+    let dir = std::env::temp_dir().join(format!("foam-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    Ok(dir)
+}

@@ -1,0 +1,159 @@
+//! The command line: `foam run`, `foam config`, `foam bench`.
+
+use crate::config::{commented_default, Config};
+use crate::output::read_foam_csv;
+use crate::run::{run, Progress};
+use anyhow::Result;
+use clap::{Args, Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::time::Instant;
+
+#[derive(Parser)]
+#[command(
+    name = "foam",
+    version,
+    about = "Sheared 2D wet foams in Durian's bubble model, and their rearrangements",
+    long_about = "Simulates a two-dimensional wet foam (Durian's bubble model) sheared between \
+                  plates, after Tewari et al., Phys. Rev. E 60, 4385 (1999), and measures its \
+                  energy drops and T1 events. Start with `foam run` (144 bubbles, phi = 1, \
+                  rate 1e-3, strain 5) and `foam config` for every setting."
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand)]
+pub enum Command {
+    /// Shear one foam and write its run folder.
+    Run(RunArgs),
+    /// Print the default configuration, every key with its comment.
+    Config,
+    /// Measure throughput: right-hand-side evaluations and a short sheared run.
+    Bench(crate::bench::BenchArgs),
+}
+
+#[derive(Args)]
+pub struct RunArgs {
+    /// TOML configuration file (defaults for every missing key).
+    #[arg(long, short)]
+    pub config: Option<PathBuf>,
+    /// Override a key: `--set shear.rate=1e-2` (repeatable).
+    #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Run folder (default: output.dir of the configuration).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Shear this configuration (a start.csv or final.csv) instead of a new packing.
+    #[arg(long, value_name = "FILE")]
+    pub start: Option<PathBuf>,
+    /// No progress output.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// A bar on a terminal, a line per 10% of strain otherwise, nothing with `--quiet`.
+struct Reporter {
+    bar: Option<ProgressBar>,
+    plain: bool,
+    next_tenth: u32,
+    started: Instant,
+}
+
+impl Reporter {
+    fn new(quiet: bool) -> Reporter {
+        let tty = std::io::stderr().is_terminal();
+        Reporter {
+            bar: None,
+            plain: !quiet && !tty,
+            next_tenth: 1,
+            started: Instant::now(),
+        }
+        .with_bar(!quiet && tty)
+    }
+
+    fn with_bar(mut self, on: bool) -> Reporter {
+        if on {
+            let bar = ProgressBar::new(1_000_000);
+            bar.set_style(
+                ProgressStyle::with_template("{spinner} {msg:28} [{bar:40}] {percent:>3}%  ETA {eta}")
+                    .expect("valid template")
+                    .progress_chars("=> "),
+            );
+            bar.set_message("equilibrating");
+            self.bar = Some(bar);
+        }
+        self
+    }
+}
+
+impl Progress for Reporter {
+    fn packing(&mut self, iteration: u64, _energy: f64, max_force: f64) {
+        if let Some(bar) = &self.bar {
+            if iteration % 1000 == 0 {
+                bar.set_message(format!("equilibrating |F| {max_force:.1e}"));
+                bar.tick();
+            }
+        }
+    }
+
+    fn shear(&mut self, strain: f64, total: f64) {
+        let frac = (strain / total).clamp(0.0, 1.0);
+        if let Some(bar) = &self.bar {
+            bar.set_message(format!("strain {strain:.3} / {total}"));
+            bar.set_position((frac * 1e6) as u64);
+        } else if self.plain && frac * 10.0 >= self.next_tenth as f64 - 1e-9 {
+            eprintln!(
+                "strain {strain:.3} / {total} ({:.0}%), {:.1} s",
+                100.0 * frac,
+                self.started.elapsed().as_secs_f64()
+            );
+            self.next_tenth += 1;
+        }
+    }
+}
+
+impl Drop for Reporter {
+    fn drop(&mut self) {
+        if let Some(bar) = &self.bar {
+            bar.finish_and_clear();
+        }
+    }
+}
+
+pub fn main_with(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Config => {
+            print!("{}", commented_default());
+            Ok(())
+        }
+        Command::Run(a) => {
+            let mut cfg = Config::load(a.config.as_deref(), &a.set)?;
+            if let Some(out) = &a.out {
+                cfg.output.dir = out.display().to_string();
+            }
+            let start = a.start.as_deref().map(read_foam_csv).transpose()?;
+            let out = PathBuf::from(&cfg.output.dir);
+            let mut reporter = Reporter::new(a.quiet);
+            let s = run(&cfg, start, &out, &mut reporter)?;
+            drop(reporter);
+            if !a.quiet {
+                eprintln!(
+                    "{}: {} bubbles, strain {} at rate {}: E_b = {:.4e}, {} steps ({} rejected), {:.1} s",
+                    out.display(),
+                    s.n_bubbles,
+                    s.strain_measured,
+                    s.rate,
+                    s.e_b,
+                    s.steps_accepted,
+                    s.steps_rejected,
+                    s.wall_seconds
+                );
+            }
+            Ok(())
+        }
+        Command::Bench(b) => crate::bench::run(&b),
+    }
+}

@@ -1,0 +1,318 @@
+//! Adaptive explicit Runge–Kutta integration of `dr/dt = v(r)` (SPEC 6).
+//!
+//! Bogacki–Shampine 3(2) (Appl. Math. Lett. 2, 321 (1989)): third-order solution, embedded
+//! second-order error estimate, first-same-as-last, so an accepted step costs three
+//! right-hand-side evaluations. Low order suits this right-hand side, which is continuous
+//! but only piecewise smooth: each contact change is a kink that a high-order method cannot
+//! exploit. The controller is the standard one (Hairer, Nørsett & Wanner I, II.4) with the
+//! error in the max norm over all coordinates against an absolute tolerance in units `<R>`;
+//! a kink shows up as a rejected step and a shorter next step, nothing more.
+//! After every accepted step the right-hand side's last evaluation was at the new point, so
+//! its by-products (energy, contacts) describe the accepted state.
+
+use crate::dynamics::{DynamicsError, Model};
+use std::fmt;
+
+/// Step-size control settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Settings {
+    /// Absolute local error tolerance on positions.
+    pub tol: f64,
+    pub h_init: f64,
+    pub h_min: f64,
+    pub h_max: f64,
+    /// Limit on accepted plus rejected steps.
+    pub max_steps: u64,
+}
+
+/// Work done so far.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct Counters {
+    pub accepted: u64,
+    pub rejected: u64,
+    pub rhs_evaluations: u64,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum IntegrationError {
+    /// The step size fell below `h_min`; carries the last right-hand-side failure, if any.
+    StepUnderflow { t: f64, h: f64, cause: Option<DynamicsError> },
+    TooManySteps(u64),
+    /// The right-hand side failed at an accepted point.
+    Dynamics(DynamicsError),
+}
+
+impl fmt::Display for IntegrationError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            IntegrationError::StepUnderflow { t, h, cause } => {
+                write!(f, "step size {h:.3e} below integrator.h_min at t = {t}")?;
+                if let Some(c) = cause {
+                    write!(f, " ({c})")?;
+                }
+                Ok(())
+            }
+            IntegrationError::TooManySteps(n) => {
+                write!(f, "integrator.max_steps = {n} reached")
+            }
+            IntegrationError::Dynamics(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl std::error::Error for IntegrationError {}
+
+// Bogacki–Shampine tableau
+const A21: f64 = 0.5;
+const A32: f64 = 0.75;
+const B1: f64 = 2.0 / 9.0;
+const B2: f64 = 1.0 / 3.0;
+const B3: f64 = 4.0 / 9.0;
+// b - b_hat, the error weights
+const E1: f64 = -5.0 / 72.0;
+const E2: f64 = 1.0 / 12.0;
+const E3: f64 = 1.0 / 9.0;
+const E4: f64 = -1.0 / 8.0;
+
+/// The integrator's state: stage buffers sized once, the proposed step, the counters.
+pub struct Integrator {
+    pub settings: Settings,
+    /// Step size proposed for the next step.
+    pub h: f64,
+    /// Size of the last accepted step.
+    pub last_h: f64,
+    pub counters: Counters,
+    k1: Vec<[f64; 2]>,
+    k2: Vec<[f64; 2]>,
+    k3: Vec<[f64; 2]>,
+    k4: Vec<[f64; 2]>,
+    stage: Vec<[f64; 2]>,
+    y_new: Vec<[f64; 2]>,
+}
+
+#[inline(always)]
+fn axpy_into(out: &mut [[f64; 2]], y: &[[f64; 2]], terms: &[(f64, &[[f64; 2]])]) {
+    for (i, o) in out.iter_mut().enumerate() {
+        let mut v = y[i];
+        for (c, k) in terms {
+            v[0] += c * k[i][0];
+            v[1] += c * k[i][1];
+        }
+        *o = v;
+    }
+}
+
+impl Integrator {
+    /// Prepares to integrate from `y`: evaluates the first stage there.
+    pub fn new(settings: Settings, model: &mut Model, y: &[[f64; 2]]) -> Result<Integrator, IntegrationError> {
+        let n = y.len();
+        let mut it = Integrator {
+            settings,
+            h: settings.h_init.clamp(settings.h_min, settings.h_max),
+            last_h: 0.0,
+            counters: Counters::default(),
+            k1: vec![[0.0; 2]; n],
+            k2: vec![[0.0; 2]; n],
+            k3: vec![[0.0; 2]; n],
+            k4: vec![[0.0; 2]; n],
+            stage: vec![[0.0; 2]; n],
+            y_new: vec![[0.0; 2]; n],
+        };
+        it.refresh(model, y)?;
+        Ok(it)
+    }
+
+    /// Re-evaluates the first stage at `y` (after `y` or the model changed outside).
+    pub fn refresh(&mut self, model: &mut Model, y: &[[f64; 2]]) -> Result<(), IntegrationError> {
+        self.counters.rhs_evaluations += 1;
+        model.eval(y, &mut self.k1).map_err(IntegrationError::Dynamics)
+    }
+
+    /// The velocities at the current point (first stage).
+    pub fn velocity(&self) -> &[[f64; 2]] {
+        &self.k1
+    }
+
+    /// Takes one accepted step of at most `h_cap`, retrying with shorter steps as needed.
+    /// Advances `t` and `y`; returns the step size taken.
+    pub fn step(
+        &mut self,
+        model: &mut Model,
+        t: &mut f64,
+        y: &mut Vec<[f64; 2]>,
+        h_cap: f64,
+    ) -> Result<f64, IntegrationError> {
+        let s = self.settings;
+        loop {
+            if self.counters.accepted + self.counters.rejected >= s.max_steps {
+                return Err(IntegrationError::TooManySteps(s.max_steps));
+            }
+            let clipped = h_cap < self.h;
+            let h = if clipped { h_cap } else { self.h };
+            let attempt = self.attempt(model, y, h);
+            let err = match &attempt {
+                Ok(e) if e.is_finite() => *e,
+                _ => f64::INFINITY,
+            };
+            if err <= 1.0 {
+                self.counters.accepted += 1;
+                std::mem::swap(y, &mut self.y_new);
+                std::mem::swap(&mut self.k1, &mut self.k4);
+                *t += h;
+                self.last_h = h;
+                let fac = if err > 0.0 {
+                    (0.9 * err.powf(-1.0 / 3.0)).clamp(0.2, 5.0)
+                } else {
+                    5.0
+                };
+                // a step shortened to land on an output time says nothing against the proposal
+                if !(clipped && fac >= 1.0) {
+                    self.h = (h * fac).clamp(s.h_min, s.h_max);
+                }
+                return Ok(h);
+            }
+            self.counters.rejected += 1;
+            let fac = if err.is_finite() {
+                (0.9 * err.powf(-1.0 / 3.0)).clamp(0.2, 0.9)
+            } else {
+                0.2
+            };
+            self.h = h * fac;
+            if self.h < s.h_min {
+                return Err(IntegrationError::StepUnderflow {
+                    t: *t,
+                    h: self.h,
+                    cause: attempt.err(),
+                });
+            }
+        }
+    }
+
+    /// Computes the stages of a step of size `h` from `y` into `y_new`; returns the scaled
+    /// error norm `max |err| / tol`.
+    fn attempt(&mut self, model: &mut Model, y: &[[f64; 2]], h: f64) -> Result<f64, DynamicsError> {
+        axpy_into(&mut self.stage, y, &[(h * A21, &self.k1)]);
+        self.counters.rhs_evaluations += 1;
+        model.eval(&self.stage, &mut self.k2)?;
+        axpy_into(&mut self.stage, y, &[(h * A32, &self.k2)]);
+        self.counters.rhs_evaluations += 1;
+        model.eval(&self.stage, &mut self.k3)?;
+        axpy_into(
+            &mut self.y_new,
+            y,
+            &[(h * B1, &self.k1), (h * B2, &self.k2), (h * B3, &self.k3)],
+        );
+        self.counters.rhs_evaluations += 1;
+        model.eval(&self.y_new, &mut self.k4)?;
+        let mut err: f64 = 0.0;
+        for i in 0..y.len() {
+            for c in 0..2 {
+                let e = h
+                    * (E1 * self.k1[i][c] + E2 * self.k2[i][c] + E3 * self.k3[i][c] + E4 * self.k4[i][c]);
+                err = err.max(e.abs());
+            }
+        }
+        Ok(err / self.settings.tol)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dynamics::MeanField;
+    use crate::geometry::{Kind, SimBox};
+    use crate::packing::Foam;
+
+    fn settings(tol: f64) -> Settings {
+        Settings {
+            tol,
+            h_init: 1e-3,
+            h_min: 1e-14,
+            h_max: 1.0,
+            max_steps: 10_000_000,
+        }
+    }
+
+    /// Two free bubbles, overlap above the ramp: `delta(t) = delta_0 exp(-2 k t)`.
+    #[test]
+    fn pair_overlap_decays_exponentially_under_mean_field() {
+        let (r1, r2, d0) = (1.0, 0.6, 1.2);
+        let foam = Foam {
+            bx: SimBox { lx: 40.0, ly: 40.0 },
+            pos: vec![[20.0, 20.0], [20.0 + d0, 20.0]],
+            radii: vec![r1, r2],
+            kinds: vec![Kind::Interior; 2],
+        };
+        let k = 1.0 / (r1 + r2);
+        let delta0 = r1 + r2 - d0;
+        for (ramp, tol, bound) in [(1e-3, 1e-8, 1e-7), (0.0, 1e-10, 1e-9)] {
+            let mut m = Model::new(&foam, 0.0, ramp, 0.3, 1.0, Box::new(MeanField));
+            let mut y = foam.pos.clone();
+            let mut it = Integrator::new(settings(tol), &mut m, &y).unwrap();
+            let mut t = 0.0;
+            let mut worst: f64 = 0.0;
+            // until the overlap reaches 5x the ramp
+            while t < 2.5 {
+                it.step(&mut m, &mut t, &mut y, 2.5 - t).unwrap();
+                let delta = r1 + r2 - (y[1][0] - y[0][0]);
+                worst = worst.max((delta - delta0 * (-2.0 * k * t).exp()).abs());
+            }
+            assert!(worst < bound, "ramp {ramp}: deviation {worst}");
+            assert!((y[0][0] + y[1][0] - 2.0 * 20.0 - d0).abs() < 1e-12, "centre moved");
+        }
+    }
+
+    /// Below the ramp the pair separates in finite time at relative speed `2 k delta_w`.
+    #[test]
+    fn pair_below_the_ramp_separates_in_finite_time() {
+        let (r, ramp) = (1.0, 1e-3);
+        let foam = Foam {
+            bx: SimBox { lx: 40.0, ly: 40.0 },
+            pos: vec![[20.0, 20.0], [20.0 + 2.0 - 0.8 * ramp, 20.0]],
+            radii: vec![r, r],
+            kinds: vec![Kind::Interior; 2],
+        };
+        let mut m = Model::new(&foam, 0.0, ramp, 0.3, 1.0, Box::new(MeanField));
+        let mut y = foam.pos.clone();
+        let mut it = Integrator::new(settings(1e-9), &mut m, &y).unwrap();
+        let mut t = 0.0;
+        // exact separation time 0.8 delta_w / (2 k delta_w) = 0.8
+        while t < 0.85 {
+            it.step(&mut m, &mut t, &mut y, 0.85 - t).unwrap();
+        }
+        assert!(y[1][0] - y[0][0] > 2.0, "still overlapping");
+        assert!(m.inter.overlaps.is_empty());
+    }
+
+    #[test]
+    fn halving_the_tolerance_shrinks_the_error_at_third_order() {
+        // a small sheared foam over a short interval against a tight reference
+        let mut cfg = crate::config::Config::default();
+        cfg.system.n_bubbles = 36;
+        cfg.shear.rate = 1e-2;
+        let (foam, _) = crate::packing::generate(&cfg, &mut |_, _, _| {}).unwrap();
+        let run = |tol: f64| {
+            let mut m = Model::new(&foam, 1e-2, 1e-3, 0.3, 1.0, Box::new(MeanField));
+            let mut y = foam.pos.clone();
+            let mut it = Integrator::new(settings(tol), &mut m, &y).unwrap();
+            let mut t = 0.0;
+            while t < 20.0 {
+                it.step(&mut m, &mut t, &mut y, 20.0 - t).unwrap();
+            }
+            y
+        };
+        let reference = run(1e-11);
+        let errs: Vec<f64> = [1e-5, 1e-6, 1e-7]
+            .iter()
+            .map(|&tol| {
+                run(tol)
+                    .iter()
+                    .zip(&reference)
+                    .map(|(a, b)| (a[0] - b[0]).abs().max((a[1] - b[1]).abs()))
+                    .fold(0.0, f64::max)
+            })
+            .collect();
+        assert!(errs[0] > errs[1] && errs[1] > errs[2], "{errs:?}");
+        assert!(errs[2] < 1e-4, "{errs:?}");
+    }
+}

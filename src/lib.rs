@@ -1,0 +1,20 @@
+//! `foam`: sheared two-dimensional wet foams in Durian's bubble model (Durian, PRL 75, 4780
+//! (1995)), after Tewari et al., Phys. Rev. E 60, 4385 (1999).
+//!
+//! Data flow: [`config`] -> [`packing`] -> [`dynamics`] ([`contacts`], [`forces`], [`local`])
+//! advanced by [`integrator`] in [`run`] -> [`observers`] on every accepted step ->
+//! [`output`] files.
+
+pub mod bench;
+pub mod cli;
+pub mod config;
+pub mod contacts;
+pub mod dynamics;
+pub mod forces;
+pub mod geometry;
+pub mod integrator;
+pub mod local;
+pub mod observers;
+pub mod output;
+pub mod packing;
+pub mod run;

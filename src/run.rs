@@ -1,0 +1,132 @@
+//! One run (SPEC 5): packing, shear at constant rate, observers on every accepted step,
+//! and the files of the run folder (SPEC 9).
+
+use crate::config::Config;
+use crate::dynamics::Model;
+use crate::geometry::Kind;
+use crate::integrator::{Integrator, Settings};
+use crate::observers::{EnergyAverage, Observer, StepView, TimeSeries};
+use crate::output::{foam_csv, write_atomic, Summary};
+use crate::packing::{self, Foam};
+use anyhow::{anyhow, Context, Result};
+use std::io::BufWriter;
+use std::path::Path;
+use std::time::Instant;
+
+/// Where a run reports how far it got (a progress bar in the CLI).
+pub trait Progress {
+    fn packing(&mut self, _iteration: u64, _energy: f64, _max_force: f64) {}
+    fn shear(&mut self, _strain: f64, _total: f64) {}
+}
+
+/// Reports nothing.
+pub struct Silent;
+impl Progress for Silent {}
+
+/// Runs `cfg` into `out_dir`: from `start` if given (no equilibration, kinds as given),
+/// else from a new packing. On a failure mid-run the files written so far stay, with
+/// `summary.json` saying `failed` and why, and `final.csv` the last accepted state.
+pub fn run(cfg: &Config, start: Option<Foam>, out_dir: &Path, progress: &mut dyn Progress) -> Result<Summary> {
+    let clock = Instant::now();
+    std::fs::create_dir_all(out_dir).with_context(|| format!("cannot create {}", out_dir.display()))?;
+    write_atomic(&out_dir.join("config.toml"), cfg.to_toml().as_bytes())?;
+    let (foam, eq_iterations) = match start {
+        Some(f) => (f, 0),
+        None => {
+            let (f, eq) = packing::generate(cfg, &mut |it, e, fm| progress.packing(it, e, fm))
+                .map_err(|e| anyhow!(e))?;
+            (f, eq.iterations)
+        }
+    };
+    write_atomic(&out_dir.join("start.csv"), foam_csv(&foam).as_bytes())?;
+
+    let mut model = Model::from_config(&foam, cfg);
+    let settings = Settings {
+        tol: cfg.integrator.tol,
+        h_init: cfg.integrator.h_init,
+        h_min: cfg.integrator.h_min,
+        h_max: cfg.integrator.h_max,
+        max_steps: cfg.integrator.max_steps,
+    };
+    let mut y = foam.pos.clone();
+    let mut summary = Summary {
+        version: env!("CARGO_PKG_VERSION").into(),
+        status: "running".into(),
+        n_bubbles: foam.len(),
+        n_interior: foam.kinds.iter().filter(|k| **k == Kind::Interior).count(),
+        n_bottom: foam.kinds.iter().filter(|k| **k == Kind::Bottom).count(),
+        n_top: foam.kinds.iter().filter(|k| **k == Kind::Top).count(),
+        phi: foam.bx.phi(&foam.radii),
+        rate: cfg.shear.rate,
+        dissipation: cfg.dynamics.dissipation.to_string(),
+        drag_ramp: cfg.dynamics.drag_ramp,
+        seed: cfg.system.seed,
+        lx: foam.bx.lx,
+        ly: foam.bx.ly,
+        proximity: cfg.proximity(),
+        equilibration_iterations: eq_iterations,
+        ..Summary::default()
+    };
+
+    let ts_file = std::fs::File::create(out_dir.join("timeseries.csv")).context("cannot create timeseries.csv")?;
+    let mut series = TimeSeries::new(BufWriter::new(ts_file))?;
+    let mut energy = EnergyAverage::new(cfg.shear.transient);
+    let mut integ = None;
+    let mut shear = || -> Result<()> {
+        let it = integ.insert(Integrator::new(settings, &mut model, &y)?);
+        let rate = cfg.shear.rate;
+        let t_transient = cfg.shear.transient / rate;
+        let total = cfg.shear.transient + cfg.shear.strain;
+        let t_end = total / rate;
+        let dt_out = cfg.output.interval / rate;
+        let mut t = 0.0;
+        let mut next_out = 1u64;
+        let mut notify = |view: &StepView| -> Result<()> {
+            series.observe(view)?;
+            energy.observe(view)?;
+            Ok(())
+        };
+        notify(&StepView { t, strain: 0.0, h: 0.0, on_output: true, pos: &y, model: &model })?;
+        while t < t_end {
+            let t_out = (next_out as f64 * dt_out).min(t_end);
+            let target = if t < t_transient { t_out.min(t_transient) } else { t_out };
+            let cap = target - t;
+            let h = it.step(&mut model, &mut t, &mut y, cap).map_err(|e| {
+                anyhow!("integration failed at strain {:.6}: {e}", rate * t)
+            })?;
+            let on_output = h == cap && target == t_out;
+            if h == cap {
+                t = target; // land exactly on the grid, free of round-off
+            }
+            if on_output {
+                next_out += 1;
+                progress.shear(rate * t, total);
+            }
+            notify(&StepView { t, strain: rate * t, h, on_output, pos: &y, model: &model })?;
+        }
+        Ok(())
+    };
+    let result = shear();
+    series.flush()?;
+    if let Some(it) = &integ {
+        summary.steps_accepted = it.counters.accepted;
+        summary.steps_rejected = it.counters.rejected;
+        summary.rhs_evaluations = it.counters.rhs_evaluations;
+    }
+    summary.neighbour_list_builds = model.nlist.builds();
+    summary.strain_measured = cfg.shear.strain;
+    summary.e_b = energy.mean().unwrap_or(f64::NAN) / foam.len() as f64;
+    let final_foam = Foam { pos: y, ..foam };
+    write_atomic(&out_dir.join("final.csv"), foam_csv(&final_foam).as_bytes())?;
+    summary.wall_seconds = clock.elapsed().as_secs_f64();
+    match &result {
+        Ok(()) => summary.status = "completed".into(),
+        Err(e) => {
+            summary.status = "failed".into();
+            summary.error = Some(format!("{e:#}"));
+            summary.e_b = 0.0;
+        }
+    }
+    write_atomic(&out_dir.join("summary.json"), serde_json::to_string_pretty(&summary)?.as_bytes())?;
+    result.map(|_| summary)
+}
