@@ -31,6 +31,8 @@ pub enum Command {
     Run(RunArgs),
     /// Print the default configuration, every key with its comment.
     Config,
+    /// Aggregate runs of the same parameters (different seeds): distributions, rates, fit.
+    Analyze(AnalyzeArgs),
     /// Measure throughput: right-hand-side evaluations and a short sheared run.
     Bench(crate::bench::BenchArgs),
 }
@@ -52,6 +54,22 @@ pub struct RunArgs {
     /// No progress output.
     #[arg(long, short)]
     pub quiet: bool,
+}
+
+#[derive(Args)]
+pub struct AnalyzeArgs {
+    /// Run folders written by `foam run`.
+    #[arg(required = true)]
+    pub runs: Vec<PathBuf>,
+    /// Folder for the tables and analysis.json.
+    #[arg(long, default_value = "analysis")]
+    pub out: PathBuf,
+    /// Logarithmic bins per decade of P(Delta E / E_b).
+    #[arg(long, default_value_t = 5)]
+    pub bins_per_decade: usize,
+    /// Range of Delta E / E_b over which the power-law slope is fitted, `LO,HI`.
+    #[arg(long, value_delimiter = ',', num_args = 2, default_values_t = vec![1e-3f64, 1.0])]
+    pub fit_range: Vec<f64>,
 }
 
 /// A bar on a terminal, a line per 10% of strain otherwise, nothing with `--quiet`.
@@ -152,6 +170,24 @@ pub fn main_with(cli: Cli) -> Result<()> {
                     s.wall_seconds
                 );
             }
+            Ok(())
+        }
+        Command::Analyze(a) => {
+            let (lo, hi) = (a.fit_range[0], a.fit_range[1]);
+            if !(lo > 0.0 && hi > lo) {
+                anyhow::bail!("--fit-range {lo},{hi}: need 0 < LO < HI");
+            }
+            if a.bins_per_decade == 0 {
+                anyhow::bail!("--bins-per-decade 0: must be >= 1");
+            }
+            let opts = crate::analysis::AnalyzeOptions {
+                bins_per_decade: a.bins_per_decade,
+                fit_range: (lo, hi),
+                ..Default::default()
+            };
+            std::fs::create_dir_all(&a.out)?;
+            let report = crate::analysis::analyze(&a.runs, &a.out, &opts)?;
+            print!("{}", report.table());
             Ok(())
         }
         Command::Bench(b) => crate::bench::run(&b),

@@ -1,6 +1,5 @@
 //! Online event detectors of SPEC 7: energy drops (with the number `N` of bubbles that
-//! change overlapping neighbours), T1 events, and the time average of the energy behind
-//! `E_b`.
+//! change overlapping neighbours) and T1 events, and their CSV files (SPEC 9).
 //!
 //! The detectors are fed every accepted integration step as a [`Frame`]. Their memory is
 //! bounded by the system size (a few copies of a pair list) plus the events found, never by
@@ -447,53 +446,6 @@ fn unlink(adjacency: &mut [Vec<u32>], i: u32, j: u32) {
     }
 }
 
-/// Time average of `E` over the measured part (`strain >= measure_from_strain`), by the
-/// trapezoidal rule in strain: the steps are adaptive, so a plain mean over steps would weight
-/// slow stretches by their step count. `E_b` (SPEC 7) is this mean divided by `N_bub`.
-#[derive(Clone, Copy, Debug)]
-pub struct EnergyAverage {
-    measure_from: f64,
-    first_strain: f64,
-    last: Option<(f64, f64)>,
-    integral: f64,
-}
-
-impl EnergyAverage {
-    /// An average over the frames with `strain >= measure_from_strain`.
-    pub fn new(measure_from_strain: f64) -> Self {
-        Self {
-            measure_from: measure_from_strain,
-            first_strain: measure_from_strain,
-            last: None,
-            integral: 0.0,
-        }
-    }
-
-    /// Feeds one accepted step. Frames must come in increasing strain.
-    pub fn observe(&mut self, f: &Frame) {
-        if f.strain < self.measure_from {
-            return;
-        }
-        match self.last {
-            None => self.first_strain = f.strain,
-            Some((s, e)) => self.integral += 0.5 * (e + f.energy) * (f.strain - s),
-        }
-        self.last = Some((f.strain, f.energy));
-    }
-
-    /// The mean energy; the single value if only one frame was measured, `None` if none.
-    pub fn mean(&self) -> Option<f64> {
-        self.last.map(|(s, e)| {
-            let span = s - self.first_strain;
-            if span > 0.0 {
-                self.integral / span
-            } else {
-                e
-            }
-        })
-    }
-}
-
 /// `drops.csv` (SPEC 9): one row per drop, `Delta E / E_b` computed with the run's `e_b`.
 pub fn drops_csv(drops: &[Drop], e_b: f64) -> String {
     let mut out = String::from(
@@ -746,22 +698,6 @@ mod tests {
         let t1s = t1s_of(&traj, 2.0, 0.0);
         assert_eq!(t1s.len(), 1);
         assert_eq!((t1s[0].k, t1s[0].l, t1s[0].end_strain), (3, 4, 0.2));
-    }
-
-    #[test]
-    fn energy_average_weights_by_strain() {
-        let mut a = EnergyAverage::new(1.0);
-        assert_eq!(a.mean(), None);
-        // E = strain, sampled unevenly; before 1.0 ignored; mean over [1, 3] is 2.
-        for s in [0.0, 0.5, 1.0, 1.1, 2.5, 3.0] {
-            a.observe(&Frame {
-                strain: s,
-                energy: s,
-                overlaps: &[],
-                neighbours: &[],
-            });
-        }
-        assert!((a.mean().unwrap() - 2.0).abs() < 1e-12);
     }
 
     #[test]

@@ -253,7 +253,8 @@ mod tests {
             let mut worst: f64 = 0.0;
             // until the overlap reaches 5x the ramp
             while t < 2.5 {
-                it.step(&mut m, &mut t, &mut y, 2.5 - t).unwrap();
+                let cap = 2.5 - t;
+                it.step(&mut m, &mut t, &mut y, cap).unwrap();
                 let delta = r1 + r2 - (y[1][0] - y[0][0]);
                 worst = worst.max((delta - delta0 * (-2.0 * k * t).exp()).abs());
             }
@@ -278,41 +279,49 @@ mod tests {
         let mut t = 0.0;
         // exact separation time 0.8 delta_w / (2 k delta_w) = 0.8
         while t < 0.85 {
-            it.step(&mut m, &mut t, &mut y, 0.85 - t).unwrap();
+            let cap = 0.85 - t;
+                it.step(&mut m, &mut t, &mut y, cap).unwrap();
         }
         assert!(y[1][0] - y[0][0] > 2.0, "still overlapping");
         assert!(m.inter.overlaps.is_empty());
     }
 
+    /// The right-hand side has kinks where contacts change, so the controller works in the
+    /// regime where the global error scales like the tolerance (first order in tol), not
+    /// like tol^(1/3) of a smooth problem: halving tol must roughly halve the error of E(t).
     #[test]
-    fn halving_the_tolerance_shrinks_the_error_at_third_order() {
-        // a small sheared foam over a short interval against a tight reference
+    fn halving_the_tolerance_shrinks_the_energy_error() {
         let mut cfg = crate::config::Config::default();
         cfg.system.n_bubbles = 36;
-        cfg.shear.rate = 1e-2;
         let (foam, _) = crate::packing::generate(&cfg, &mut |_, _, _| {}).unwrap();
-        let run = |tol: f64| {
+        let energies = |tol: f64| {
             let mut m = Model::new(&foam, 1e-2, 1e-3, 0.3, 1.0, Box::new(MeanField));
             let mut y = foam.pos.clone();
             let mut it = Integrator::new(settings(tol), &mut m, &y).unwrap();
             let mut t = 0.0;
-            while t < 20.0 {
-                it.step(&mut m, &mut t, &mut y, 20.0 - t).unwrap();
+            let mut e = Vec::new();
+            for k in 1..=20 {
+                while t < k as f64 {
+                    let cap = k as f64 - t;
+                    it.step(&mut m, &mut t, &mut y, cap).unwrap();
+                }
+                t = k as f64;
+                e.push(m.inter.energy);
             }
-            y
+            e
         };
-        let reference = run(1e-11);
-        let errs: Vec<f64> = [1e-5, 1e-6, 1e-7]
+        let reference = energies(1e-8);
+        let errs: Vec<f64> = [4e-5, 2e-5, 1e-5]
             .iter()
             .map(|&tol| {
-                run(tol)
+                energies(tol)
                     .iter()
                     .zip(&reference)
-                    .map(|(a, b)| (a[0] - b[0]).abs().max((a[1] - b[1]).abs()))
+                    .map(|(a, b)| (a - b).abs())
                     .fold(0.0, f64::max)
             })
             .collect();
-        assert!(errs[0] > errs[1] && errs[1] > errs[2], "{errs:?}");
-        assert!(errs[2] < 1e-4, "{errs:?}");
+        assert!(errs[1] < 0.8 * errs[0] && errs[2] < 0.8 * errs[1], "{errs:?}");
+        assert!(errs[2] < 1e-3 * reference[0], "{errs:?}");
     }
 }

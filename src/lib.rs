@@ -5,11 +5,13 @@
 //! advanced by [`integrator`] in [`run`] -> [`observers`] on every accepted step ->
 //! [`output`] files.
 
+pub mod analysis;
 pub mod bench;
 pub mod cli;
 pub mod config;
 pub mod contacts;
 pub mod dynamics;
+pub mod events;
 pub mod forces;
 pub mod geometry;
 pub mod integrator;
@@ -18,3 +20,4 @@ pub mod observers;
 pub mod output;
 pub mod packing;
 pub mod run;
+pub mod stats;

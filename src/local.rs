@@ -258,3 +258,265 @@ impl LocalDrag {
         )))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dynamics::{MeanField, Model};
+    use crate::geometry::SimBox;
+    use crate::integrator::{Integrator, Settings};
+    use crate::packing::Foam;
+
+    fn model(foam: &Foam, rate: f64, ramp: f64) -> Model {
+        Model::new(foam, rate, ramp, 0.3, 1.0, Box::new(LocalDrag::new(1e-12)))
+    }
+
+    /// `b sum_j w_ij (v_i - v_j) + sum_p w_p (v_i - V_p) - F_i`, the local equations' residual.
+    fn residual(m: &Model, v: &[[f64; 2]]) -> f64 {
+        let inter = &m.inter;
+        let mut res: Vec<[f64; 2]> = inter.force.iter().map(|f| [-f[0], -f[1]]).collect();
+        for (&(i, j), &w) in inter.overlaps.iter().zip(&inter.weights) {
+            let (i, j) = (i as usize, j as usize);
+            for c in 0..2 {
+                res[i][c] += w * (v[i][c] - v[j][c]);
+                res[j][c] += w * (v[j][c] - v[i][c]);
+            }
+        }
+        for wc in &inter.walls {
+            let i = wc.i as usize;
+            res[i][0] += wc.weight * (v[i][0] - m.shear.plate_velocity(wc.top));
+            res[i][1] += wc.weight * v[i][1];
+        }
+        res.iter()
+            .zip(&m.kinds)
+            .filter(|(_, k)| **k == Kind::Interior)
+            .map(|(r, _)| r[0].abs().max(r[1].abs()))
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn solved_velocities_satisfy_the_local_equations() {
+        let mut cfg = crate::config::Config::default();
+        for (seed, phi) in [(1, 1.0), (2, 0.85), (3, 0.9)] {
+            cfg.system.seed = seed;
+            cfg.system.phi = phi;
+            cfg.system.n_bubbles = 100;
+            let (foam, _) = crate::packing::generate(&cfg, &mut |_, _, _| {}).unwrap();
+            let mut m = model(&foam, 1e-3, 1e-3);
+            // perturb so that forces are large
+            let pos: Vec<[f64; 2]> = foam
+                .pos
+                .iter()
+                .enumerate()
+                .map(|(i, p)| [p[0] + 0.05 * ((i * 7 % 11) as f64 / 11.0 - 0.5), p[1]])
+                .collect();
+            let mut v = vec![[0.0; 2]; foam.len()];
+            m.eval(&pos, &mut v).unwrap();
+            let fmax = m.inter.max_interior_force(&m.kinds);
+            assert!(residual(&m, &v) < 1e-9 * fmax.max(1.0), "seed {seed}");
+        }
+    }
+
+    #[test]
+    fn free_pair_decays_at_half_the_mean_field_rate_and_moves_affinely() {
+        let (r1, r2, d0, rate) = (1.0, 0.6, 1.2, 1e-2);
+        let foam = Foam {
+            bx: SimBox { lx: 40.0, ly: 40.0 },
+            pos: vec![[20.0, 12.0], [20.0 + d0, 12.0]],
+            radii: vec![r1, r2],
+            kinds: vec![Kind::Interior; 2],
+        };
+        let mut m = model(&foam, rate, 1e-3);
+        let mut v = vec![[0.0; 2]; 2];
+        m.eval(&foam.pos, &mut v).unwrap();
+        // mean velocity is the mean affine one: both at y = 12
+        assert!(((v[0][0] + v[1][0]) / 2.0 - rate * 12.0).abs() < 1e-14);
+        let settings = Settings { tol: 1e-9, h_init: 1e-3, h_min: 1e-14, h_max: 1.0, max_steps: 1_000_000 };
+        let mut y = foam.pos.clone();
+        let mut it = Integrator::new(settings, &mut m, &y).unwrap();
+        let k = 1.0 / (r1 + r2);
+        let delta0 = r1 + r2 - d0;
+        let mut t = 0.0;
+        let mut worst: f64 = 0.0;
+        // the pair also rotates a little in the shear; the overlap follows exp(-k t)
+        while t < 5.0 {
+            let cap = 5.0 - t;
+            it.step(&mut m, &mut t, &mut y, cap).unwrap();
+            let d = m.bx.separation(y[1], y[0]);
+            let delta = r1 + r2 - (d[0] * d[0] + d[1] * d[1]).sqrt();
+            worst = worst.max((delta - delta0 * (-k * t).exp()).abs());
+        }
+        assert!(worst < 1e-7, "{worst}");
+        // below the ramp: relative speed k delta_w, separation in finite time 0.8 / k
+        let foam2 = Foam {
+            pos: vec![[20.0, 12.0], [20.0 + 2.0 - 0.8e-3, 12.0]],
+            radii: vec![1.0, 1.0],
+            ..foam
+        };
+        let mut m = model(&foam2, 0.0, 1e-3);
+        let mut y = foam2.pos.clone();
+        let mut it = Integrator::new(settings, &mut m, &y).unwrap();
+        let mut t = 0.0;
+        while t < 1.7 {
+            let cap = 1.7 - t;
+            it.step(&mut m, &mut t, &mut y, cap).unwrap();
+        }
+        assert!(m.inter.overlaps.is_empty(), "pair did not separate by t = 1.7 > 1.6");
+    }
+
+    #[test]
+    fn bubble_on_boundary_bubbles_of_one_plate_agrees_with_mean_field() {
+        let foam = Foam {
+            bx: SimBox { lx: 30.0, ly: 30.0 },
+            pos: vec![[10.0, 1.0], [12.0, 1.0], [11.0, 2.4]],
+            radii: vec![1.0, 1.0, 1.0],
+            kinds: vec![Kind::Top, Kind::Top, Kind::Interior],
+        };
+        let rate = 1e-2;
+        let mut v_local = vec![[0.0; 2]; 3];
+        let mut m = model(&foam, rate, 1e-3);
+        m.eval(&foam.pos, &mut v_local).unwrap();
+        let f = m.inter.force[2];
+        let v_plate = rate * 30.0;
+        assert!((v_local[2][0] - (v_plate + f[0] / 2.0)).abs() < 1e-12);
+        assert!((v_local[2][1] - f[1] / 2.0).abs() < 1e-12);
+        // mean field with the plate's velocity as the affine flow at this height agrees
+        let mut mf = Model::new(&foam, rate, 1e-3, 0.3, 1.0, Box::new(MeanField));
+        let mut v_mf = vec![[0.0; 2]; 3];
+        mf.eval(&foam.pos, &mut v_mf).unwrap();
+        assert!((v_mf[2][1] - v_local[2][1]).abs() < 1e-12);
+        assert!((v_mf[2][0] - rate * 2.4 - f[0] / 2.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn chain_between_the_plates_has_the_hand_solved_velocities() {
+        // bottom - 1 - 2 - top, in a vertical line, every overlap above the ramp
+        let foam = Foam {
+            bx: SimBox { lx: 30.0, ly: 7.4 },
+            pos: vec![[10.0, 1.0], [10.0, 2.8], [10.0, 4.5], [10.0, 6.4]],
+            radii: vec![1.0, 1.0, 1.0, 1.0],
+            kinds: vec![Kind::Bottom, Kind::Interior, Kind::Interior, Kind::Top],
+        };
+        let rate = 0.1;
+        let v_top = rate * 7.4;
+        let mut m = model(&foam, rate, 1e-3);
+        let mut v = vec![[0.0; 2]; 4];
+        m.eval(&foam.pos, &mut v).unwrap();
+        // overlaps 0.2, 0.3, 0.1 with k = 1/2: F1 = 0.1 - 0.15, F2 = 0.15 - 0.05
+        let (f1, f2) = (0.5 * 0.2 - 0.5 * 0.3, 0.5 * 0.3 - 0.5 * 0.1);
+        // 2 v1 - v2 = F1, -v1 + 2 v2 = F2 + V (per coordinate)
+        let v1 = [v_top / 3.0, (2.0 * f1 + f2) / 3.0];
+        let v2 = [2.0 * v_top / 3.0, (f1 + 2.0 * f2) / 3.0];
+        for c in 0..2 {
+            assert!((v[1][c] - v1[c]).abs() < 1e-12, "{:?} vs {v1:?}", v[1]);
+            assert!((v[2][c] - v2[c]).abs() < 1e-12, "{:?} vs {v2:?}", v[2]);
+        }
+    }
+
+    /// Dense solve of `(A + eps I) v = rhs + eps v_affine` over interior bubbles.
+    fn background_drag_solution(m: &Model, pos: &[[f64; 2]], v_known: &[[f64; 2]], eps: f64) -> Vec<[f64; 2]> {
+        let n = pos.len();
+        let mut a = vec![vec![0.0; n]; n];
+        let mut b = vec![[0.0; 2]; n];
+        for i in 0..n {
+            a[i][i] = m.inter.drag[i] + eps;
+            b[i] = [m.inter.force[i][0] + eps * m.shear.affine(pos[i][1]), m.inter.force[i][1]];
+        }
+        for (&(i, j), &w) in m.inter.overlaps.iter().zip(&m.inter.weights) {
+            a[i as usize][j as usize] -= w;
+            a[j as usize][i as usize] -= w;
+        }
+        for i in 0..n {
+            if m.kinds[i] != Kind::Interior {
+                for r in 0..n {
+                    a[r][i] = 0.0;
+                }
+                a[i] = vec![0.0; n];
+                a[i][i] = 1.0;
+                b[i] = v_known[i];
+            }
+        }
+        // move known boundary columns to the right-hand side
+        for (&(i, j), &w) in m.inter.overlaps.iter().zip(&m.inter.weights) {
+            let (i, j) = (i as usize, j as usize);
+            if m.kinds[i] == Kind::Interior && m.kinds[j] != Kind::Interior {
+                b[i][0] += w * v_known[j][0];
+                b[i][1] += w * v_known[j][1];
+            }
+            if m.kinds[j] == Kind::Interior && m.kinds[i] != Kind::Interior {
+                b[j][0] += w * v_known[i][0];
+                b[j][1] += w * v_known[i][1];
+            }
+        }
+        // Gaussian elimination with partial pivoting
+        for c in 0..n {
+            let p = (c..n).max_by(|&x, &y| a[x][c].abs().total_cmp(&a[y][c].abs())).unwrap();
+            a.swap(c, p);
+            b.swap(c, p);
+            for r in c + 1..n {
+                let f = a[r][c] / a[c][c];
+                if f != 0.0 {
+                    for k in c..n {
+                        a[r][k] -= f * a[c][k];
+                    }
+                    b[r][0] -= f * b[c][0];
+                    b[r][1] -= f * b[c][1];
+                }
+            }
+        }
+        let mut x = vec![[0.0; 2]; n];
+        for r in (0..n).rev() {
+            let mut s = b[r];
+            for k in r + 1..n {
+                s[0] -= a[r][k] * x[k][0];
+                s[1] -= a[r][k] * x[k][1];
+            }
+            x[r] = [s[0] / a[r][r], s[1] / a[r][r]];
+        }
+        x
+    }
+
+    #[test]
+    fn floating_cluster_is_the_vanishing_background_drag_limit() {
+        // a floating triangle, an isolated bubble, and an anchored pair on the bottom plate
+        let foam = Foam {
+            bx: SimBox { lx: 40.0, ly: 30.0 },
+            pos: vec![
+                [10.0, 15.0],
+                [11.7, 15.2],
+                [10.8, 16.6],
+                [25.0, 20.0],
+                [30.0, 1.0],
+                [30.3, 2.7],
+            ],
+            radii: vec![1.0, 0.9, 1.1, 1.0, 1.0, 1.0],
+            kinds: vec![
+                Kind::Interior,
+                Kind::Interior,
+                Kind::Interior,
+                Kind::Interior,
+                Kind::Bottom,
+                Kind::Interior,
+            ],
+        };
+        let rate = 0.05;
+        let mut m = model(&foam, rate, 1e-3);
+        let mut v = vec![[0.0; 2]; foam.len()];
+        m.eval(&foam.pos, &mut v).unwrap();
+        let mean_affine = (15.0 + 15.2 + 16.6) / 3.0 * rate;
+        assert!(((v[0][0] + v[1][0] + v[2][0]) / 3.0 - mean_affine).abs() < 1e-13);
+        assert!((v[0][1] + v[1][1] + v[2][1]).abs() < 1e-13);
+        assert_eq!(v[3], [rate * 20.0, 0.0]);
+        let mut gaps = Vec::new();
+        for eps in [1e-2, 1e-4, 1e-6] {
+            let x = background_drag_solution(&m, &foam.pos, &v, eps);
+            let gap = (0..foam.len())
+                .filter(|&i| foam.kinds[i] == Kind::Interior)
+                .map(|i| (x[i][0] - v[i][0]).abs().max((x[i][1] - v[i][1]).abs()))
+                .fold(0.0, f64::max);
+            gaps.push(gap);
+        }
+        assert!(gaps[0] > 10.0 * gaps[1] && gaps[1] > 10.0 * gaps[2], "{gaps:?}");
+        assert!(gaps[2] < 1e-6, "{gaps:?}");
+    }
+}

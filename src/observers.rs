@@ -1,7 +1,9 @@
 //! Operations run on every accepted integration step (HOOMD's "analyzers"): the step is
 //! shown to each [`Observer`] through a [`StepView`].
 
+use crate::contacts::pairs_within;
 use crate::dynamics::Model;
+use crate::events::{DropDetector, Frame, T1Detector};
 use anyhow::{Context, Result};
 use std::io::Write;
 
@@ -49,8 +51,8 @@ impl EnergyAverage {
 
 impl Observer for EnergyAverage {
     fn observe(&mut self, s: &StepView) -> Result<()> {
-        // steps are cut at the transient, so a step never straddles it
-        if s.strain + 1e-12 * s.strain.max(1.0) < self.from_strain {
+        // steps land exactly on the transient, so a step never straddles it
+        if s.strain < self.from_strain {
             return Ok(());
         }
         let e = s.model.inter.energy;
@@ -121,5 +123,47 @@ impl<W: Write> Observer for TimeSeries<W> {
             s.h
         )
         .context("cannot write timeseries.csv")
+    }
+}
+
+/// Feeds every accepted step to the drop and T1 detectors (SPEC 7).
+pub struct Events {
+    pub drops: DropDetector,
+    pub t1: T1Detector,
+    /// T1 proximity coefficient `a`.
+    proximity: f64,
+    neighbours: Vec<(u32, u32)>,
+}
+
+impl Events {
+    pub fn new(n_bubbles: usize, measure_from: f64, proximity: f64, t1_max_duration: f64) -> Self {
+        Events {
+            drops: DropDetector::new(n_bubbles, measure_from),
+            t1: T1Detector::new(t1_max_duration, measure_from),
+            proximity,
+            neighbours: Vec::new(),
+        }
+    }
+}
+
+impl Observer for Events {
+    fn observe(&mut self, s: &StepView) -> Result<()> {
+        let m = s.model;
+        let overlaps = &m.inter.overlaps;
+        let neighbours = if self.proximity == 1.0 {
+            overlaps.as_slice()
+        } else {
+            pairs_within(s.pos, &m.radii, &m.bx, m.nlist.pairs(), self.proximity, &mut self.neighbours);
+            self.neighbours.as_slice()
+        };
+        let frame = Frame {
+            strain: s.strain,
+            energy: m.inter.energy,
+            overlaps,
+            neighbours,
+        };
+        self.drops.observe(&frame);
+        self.t1.observe(&frame);
+        Ok(())
     }
 }

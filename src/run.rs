@@ -5,7 +5,9 @@ use crate::config::Config;
 use crate::dynamics::Model;
 use crate::geometry::Kind;
 use crate::integrator::{Integrator, Settings};
-use crate::observers::{EnergyAverage, Observer, StepView, TimeSeries};
+use crate::events::{drops_csv, t1_csv};
+use crate::observers::{EnergyAverage, Events, Observer, StepView, TimeSeries};
+use crate::stats::event_rate;
 use crate::output::{foam_csv, write_atomic, Summary};
 use crate::packing::{self, Foam};
 use anyhow::{anyhow, Context, Result};
@@ -71,38 +73,48 @@ pub fn run(cfg: &Config, start: Option<Foam>, out_dir: &Path, progress: &mut dyn
     let ts_file = std::fs::File::create(out_dir.join("timeseries.csv")).context("cannot create timeseries.csv")?;
     let mut series = TimeSeries::new(BufWriter::new(ts_file))?;
     let mut energy = EnergyAverage::new(cfg.shear.transient);
+    let mut events = Events::new(
+        foam.len(),
+        cfg.shear.transient,
+        cfg.proximity(),
+        cfg.analysis.t1_max_duration,
+    );
     let mut integ = None;
+    let (mut t, mut strain) = (0.0, 0.0);
     let mut shear = || -> Result<()> {
         let it = integ.insert(Integrator::new(settings, &mut model, &y)?);
         let rate = cfg.shear.rate;
-        let t_transient = cfg.shear.transient / rate;
-        let total = cfg.shear.transient + cfg.shear.strain;
-        let t_end = total / rate;
-        let dt_out = cfg.output.interval / rate;
-        let mut t = 0.0;
+        let transient = cfg.shear.transient;
+        let total = transient + cfg.shear.strain;
         let mut next_out = 1u64;
         let mut notify = |view: &StepView| -> Result<()> {
             series.observe(view)?;
             energy.observe(view)?;
-            Ok(())
+            events.observe(view)
         };
-        notify(&StepView { t, strain: 0.0, h: 0.0, on_output: true, pos: &y, model: &model })?;
-        while t < t_end {
-            let t_out = (next_out as f64 * dt_out).min(t_end);
-            let target = if t < t_transient { t_out.min(t_transient) } else { t_out };
-            let cap = target - t;
+        notify(&StepView { t, strain, h: 0.0, on_output: true, pos: &y, model: &model })?;
+        while strain < total {
+            // steps land exactly on the output grid, the transient and the end
+            let s_out = (next_out as f64 * cfg.output.interval).min(total);
+            let s_target = if strain < transient { s_out.min(transient) } else { s_out };
+            let t_target = s_target / rate;
+            let cap = t_target - t;
             let h = it.step(&mut model, &mut t, &mut y, cap).map_err(|e| {
-                anyhow!("integration failed at strain {:.6}: {e}", rate * t)
+                anyhow!("integration failed at strain {strain:.6}: {e}")
             })?;
-            let on_output = h == cap && target == t_out;
-            if h == cap {
-                t = target; // land exactly on the grid, free of round-off
+            let landed = h == cap;
+            let on_output = landed && s_target == s_out;
+            if landed {
+                t = t_target;
+                strain = s_target;
+            } else {
+                strain = rate * t;
             }
             if on_output {
                 next_out += 1;
-                progress.shear(rate * t, total);
+                progress.shear(strain, total);
             }
-            notify(&StepView { t, strain: rate * t, h, on_output, pos: &y, model: &model })?;
+            notify(&StepView { t, strain, h, on_output, pos: &y, model: &model })?;
         }
         Ok(())
     };
@@ -114,8 +126,21 @@ pub fn run(cfg: &Config, start: Option<Foam>, out_dir: &Path, progress: &mut dyn
         summary.rhs_evaluations = it.counters.rhs_evaluations;
     }
     summary.neighbour_list_builds = model.nlist.builds();
-    summary.strain_measured = cfg.shear.strain;
-    summary.e_b = energy.mean().unwrap_or(f64::NAN) / foam.len() as f64;
+    summary.strain_measured = (strain - cfg.shear.transient).max(0.0);
+    let n = foam.len();
+    summary.e_b = energy.mean().map_or(0.0, |e| e / n as f64);
+    let drops = events.drops.finish();
+    let t1s = events.t1.finish();
+    summary.drops_total = drops.len();
+    summary.drops_counted = drops.iter().filter(|d| d.counted).count();
+    summary.t1_total = t1s.len();
+    summary.t1_counted = t1s.iter().filter(|e| e.counted).count();
+    if summary.strain_measured > 0.0 {
+        summary.rate_drops = event_rate(summary.drops_counted, n, summary.strain_measured);
+        summary.rate_t1 = event_rate(summary.t1_counted, n, summary.strain_measured);
+    }
+    write_atomic(&out_dir.join("drops.csv"), drops_csv(&drops, summary.e_b).as_bytes())?;
+    write_atomic(&out_dir.join("t1.csv"), t1_csv(&t1s).as_bytes())?;
     let final_foam = Foam { pos: y, ..foam };
     write_atomic(&out_dir.join("final.csv"), foam_csv(&final_foam).as_bytes())?;
     summary.wall_seconds = clock.elapsed().as_secs_f64();
@@ -124,7 +149,6 @@ pub fn run(cfg: &Config, start: Option<Foam>, out_dir: &Path, progress: &mut dyn
         Err(e) => {
             summary.status = "failed".into();
             summary.error = Some(format!("{e:#}"));
-            summary.e_b = 0.0;
         }
     }
     write_atomic(&out_dir.join("summary.json"), serde_json::to_string_pretty(&summary)?.as_bytes())?;
