@@ -32,6 +32,7 @@ pub fn run(cfg: &Config, start: Option<Foam>, out_dir: &Path, progress: &mut dyn
     let clock = Instant::now();
     std::fs::create_dir_all(out_dir).with_context(|| format!("cannot create {}", out_dir.display()))?;
     write_atomic(&out_dir.join("config.toml"), cfg.to_toml().as_bytes())?;
+    let given = start.is_some();
     let (foam, eq_iterations) = match start {
         Some(f) => (f, 0),
         None => {
@@ -58,7 +59,8 @@ pub fn run(cfg: &Config, start: Option<Foam>, out_dir: &Path, progress: &mut dyn
         n_interior: foam.kinds.iter().filter(|k| **k == Kind::Interior).count(),
         n_bottom: foam.kinds.iter().filter(|k| **k == Kind::Bottom).count(),
         n_top: foam.kinds.iter().filter(|k| **k == Kind::Top).count(),
-        phi: foam.bx.phi(&foam.radii),
+        // a given configuration has the fraction of its box; a new packing the configured one
+        phi: if given { foam.bx.phi(&foam.radii) } else { cfg.system.phi },
         rate: cfg.shear.rate,
         dissipation: cfg.dynamics.dissipation.to_string(),
         drag_ramp: cfg.dynamics.drag_ramp,
