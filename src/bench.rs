@@ -94,7 +94,8 @@ pub fn run(args: &BenchArgs) -> Result<()> {
                     cfg.dynamics.drag_ramp = ramp;
                     cfg.dynamics.dissipation = form(d)?;
                     // time the shear only: the packing is made once, outside the clock
-                    let (foam, _) = packing::generate(&cfg, &mut |_, _, _| {}).map_err(|e| anyhow!(e))?;
+                    let (foam, _) =
+                        packing::generate(&cfg, &mut |_, _, _| {}).map_err(|e| anyhow!(e))?;
                     let s = runner::run(&cfg, Some(foam), &dir, &mut Silent)?;
                     let sps = args.strain / s.wall_seconds;
                     println!(

@@ -96,9 +96,11 @@ impl Reporter {
         if on {
             let bar = ProgressBar::new(1_000_000);
             bar.set_style(
-                ProgressStyle::with_template("{spinner} {msg:28} [{bar:40}] {percent:>3}%  ETA {eta}")
-                    .expect("valid template")
-                    .progress_chars("=> "),
+                ProgressStyle::with_template(
+                    "{spinner} {msg:28} [{bar:40}] {percent:>3}%  ETA {eta}",
+                )
+                .expect("valid template")
+                .progress_chars("=> "),
             );
             bar.set_message("equilibrating");
             self.bar = Some(bar);
@@ -110,7 +112,7 @@ impl Reporter {
 impl Progress for Reporter {
     fn packing(&mut self, iteration: u64, _energy: f64, max_force: f64) {
         if let Some(bar) = &self.bar {
-            if iteration % 1000 == 0 {
+            if iteration.is_multiple_of(1000) {
                 bar.set_message(format!("equilibrating |F| {max_force:.1e}"));
                 bar.tick();
             }

@@ -262,30 +262,106 @@ impl Default for Analysis {
 const KEY_DOCS: &[(&str, &str, &str)] = &[
     ("", "version", "configuration format version (must be 1)"),
     ("system", "n_bubbles", "N_bub, number of bubbles (>= 2)"),
-    ("system", "phi", "gas area fraction sum(pi R^2)/(L_x L_y), in (0, 2]"),
-    ("system", "radii", "radius distribution: flat | triangular | gaussian | mono (mean <R> = 1)"),
-    ("system", "radius_half_width", "radii lie in [1 - w, 1 + w]; w in (0, 1); paper: 0.8"),
-    ("system", "radius_sigma", "standard deviation of the gaussian distribution, > 0"),
+    (
+        "system",
+        "phi",
+        "gas area fraction sum(pi R^2)/(L_x L_y), in (0, 2]",
+    ),
+    (
+        "system",
+        "radii",
+        "radius distribution: flat | triangular | gaussian | mono (mean <R> = 1)",
+    ),
+    (
+        "system",
+        "radius_half_width",
+        "radii lie in [1 - w, 1 + w]; w in (0, 1); paper: 0.8",
+    ),
+    (
+        "system",
+        "radius_sigma",
+        "standard deviation of the gaussian distribution, > 0",
+    ),
     ("system", "aspect", "L_x / L_y, > 0"),
     ("system", "seed", "random seed: radii and initial positions"),
-    ("packing", "force_tol", "equilibration ends when the largest force |F_i| < force_tol (units F0), > 0"),
-    ("packing", "max_iterations", "limit on FIRE iterations of the equilibration, >= 1"),
-    ("shear", "rate", "gamma_dot, the capillary number (units 1/tau_d), > 0"),
-    ("shear", "strain", "strain sheared after the transient (measured part), > 0"),
-    ("shear", "transient", "strain discarded before statistics, >= 0"),
-    ("dynamics", "dissipation", "mean-field (paper eq. 4) | local (paper eqs. 3, 5)"),
-    ("dynamics", "drag_ramp", "delta_w: contact drag weight min(1, overlap/delta_w); 0 = paper's literal equations; >= 0"),
-    ("dynamics", "solver_tol", "relative residual of the local-dissipation linear solve, in (0, 1e-3]"),
-    ("integrator", "tol", "local error tolerance on positions (units <R>), > 0"),
+    (
+        "packing",
+        "force_tol",
+        "equilibration ends when the largest force |F_i| < force_tol (units F0), > 0",
+    ),
+    (
+        "packing",
+        "max_iterations",
+        "limit on FIRE iterations of the equilibration, >= 1",
+    ),
+    (
+        "shear",
+        "rate",
+        "gamma_dot, the capillary number (units 1/tau_d), > 0",
+    ),
+    (
+        "shear",
+        "strain",
+        "strain sheared after the transient (measured part), > 0",
+    ),
+    (
+        "shear",
+        "transient",
+        "strain discarded before statistics, >= 0",
+    ),
+    (
+        "dynamics",
+        "dissipation",
+        "mean-field (paper eq. 4) | local (paper eqs. 3, 5)",
+    ),
+    (
+        "dynamics",
+        "drag_ramp",
+        "delta_w: contact drag weight min(1, overlap/delta_w); 0 = paper's literal equations; >= 0",
+    ),
+    (
+        "dynamics",
+        "solver_tol",
+        "relative residual of the local-dissipation linear solve, in (0, 1e-3]",
+    ),
+    (
+        "integrator",
+        "tol",
+        "local error tolerance on positions (units <R>), > 0",
+    ),
     ("integrator", "h_init", "first step size (units tau_d), > 0"),
-    ("integrator", "h_min", "smallest step size before the run stops with an error, > 0"),
-    ("integrator", "h_max", "largest step size (units tau_d), >= h_min"),
-    ("integrator", "max_steps", "limit on accepted plus rejected steps, >= 1"),
+    (
+        "integrator",
+        "h_min",
+        "smallest step size before the run stops with an error, > 0",
+    ),
+    (
+        "integrator",
+        "h_max",
+        "largest step size (units tau_d), >= h_min",
+    ),
+    (
+        "integrator",
+        "max_steps",
+        "limit on accepted plus rejected steps, >= 1",
+    ),
     ("integrator", "skin", "Verlet-list skin (units <R>), > 0"),
     ("output", "dir", "run folder (overridden by --out)"),
-    ("output", "interval", "strain between rows of timeseries.csv, > 0"),
-    ("analysis", "proximity", "T1 proximity coefficient a >= 1, or \"auto\" for 1/phi"),
-    ("analysis", "t1_max_duration", "only T1 events shorter than this strain are counted, > 0"),
+    (
+        "output",
+        "interval",
+        "strain between rows of timeseries.csv, > 0",
+    ),
+    (
+        "analysis",
+        "proximity",
+        "T1 proximity coefficient a >= 1, or \"auto\" for 1/phi",
+    ),
+    (
+        "analysis",
+        "t1_max_duration",
+        "only T1 events shorter than this strain are counted, > 0",
+    ),
 ];
 
 /// The default configuration as a TOML file with a comment on every key.
@@ -321,7 +397,12 @@ fn check(ok: bool, key: &str, value: impl fmt::Display, range: &str) -> Result<(
 }
 
 fn finite_positive(key: &str, v: f64) -> Result<(), ConfigError> {
-    check(v.is_finite() && v > 0.0, key, v, "must be a finite number > 0")
+    check(
+        v.is_finite() && v > 0.0,
+        key,
+        v,
+        "must be a finite number > 0",
+    )
 }
 
 impl Config {
@@ -374,7 +455,12 @@ impl Config {
             "this build reads version 1",
         )?;
         let s = &self.system;
-        check(s.n_bubbles >= 2, "system.n_bubbles", s.n_bubbles, "must be >= 2")?;
+        check(
+            s.n_bubbles >= 2,
+            "system.n_bubbles",
+            s.n_bubbles,
+            "must be >= 2",
+        )?;
         check(
             s.phi.is_finite() && s.phi > 0.0 && s.phi <= 2.0,
             "system.phi",
@@ -433,10 +519,20 @@ impl Config {
             i.h_max,
             &format!("must be finite and >= integrator.h_min = {}", i.h_min),
         )?;
-        check(i.max_steps >= 1, "integrator.max_steps", i.max_steps, "must be >= 1")?;
+        check(
+            i.max_steps >= 1,
+            "integrator.max_steps",
+            i.max_steps,
+            "must be >= 1",
+        )?;
         finite_positive("integrator.skin", i.skin)?;
         finite_positive("output.interval", self.output.interval)?;
-        check(!self.output.dir.is_empty(), "output.dir", "\"\"", "must not be empty")?;
+        check(
+            !self.output.dir.is_empty(),
+            "output.dir",
+            "\"\"",
+            "must not be empty",
+        )?;
         if let Proximity::Value(a) = self.analysis.proximity {
             check(
                 a.is_finite() && (1.0..=3.0).contains(&a),
@@ -456,9 +552,9 @@ fn clean_de_error(e: toml::de::Error) -> String {
 }
 
 fn apply_override(table: &mut toml::Table, item: &str) -> Result<(), ConfigError> {
-    let (key, raw) = item.split_once('=').ok_or_else(|| {
-        ConfigError(format!("--set {item}: expected section.key=value"))
-    })?;
+    let (key, raw) = item
+        .split_once('=')
+        .ok_or_else(|| ConfigError(format!("--set {item}: expected section.key=value")))?;
     let key = key.trim();
     let raw = raw.trim();
     let value = format!("v = {raw}")
@@ -473,9 +569,9 @@ fn apply_override(table: &mut toml::Table, item: &str) -> Result<(), ConfigError
         let entry = cur
             .entry(sec.to_string())
             .or_insert_with(|| toml::Value::Table(toml::Table::new()));
-        cur = entry.as_table_mut().ok_or_else(|| {
-            ConfigError(format!("--set {item}: `{sec}` is not a section"))
-        })?;
+        cur = entry
+            .as_table_mut()
+            .ok_or_else(|| ConfigError(format!("--set {item}: `{sec}` is not a section")))?;
     }
     cur.insert(last.to_string(), value);
     Ok(())
@@ -496,7 +592,10 @@ mod tests {
     #[test]
     fn commented_default_parses_to_default_and_documents_every_key() {
         let text = commented_default();
-        assert_eq!(Config::from_toml_str(&text, &[]).unwrap(), Config::default());
+        assert_eq!(
+            Config::from_toml_str(&text, &[]).unwrap(),
+            Config::default()
+        );
         let table = toml::Table::try_from(Config::default()).unwrap();
         let mut n_keys = 0;
         for (k, v) in &table {
@@ -520,7 +619,10 @@ mod tests {
     fn overrides_apply_and_unknown_keys_fail() {
         let c = Config::from_toml_str(
             "",
-            &["shear.rate=1e-2".into(), "dynamics.dissipation=local".into()],
+            &[
+                "shear.rate=1e-2".into(),
+                "dynamics.dissipation=local".into(),
+            ],
         )
         .unwrap();
         assert_eq!(c.shear.rate, 1e-2);

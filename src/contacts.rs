@@ -9,11 +9,21 @@
 
 use crate::geometry::SimBox;
 
+/// A candidate pair with the constants of its interaction, so the force loop loads one
+/// stream and divides once: `sum_r = R_i + R_j`, `k = F0 / (R_i + R_j)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Candidate {
+    pub i: u32,
+    pub j: u32,
+    pub sum_r: f64,
+    pub k: f64,
+}
+
 #[derive(Debug, Clone)]
 pub struct NeighbourList {
     skin: f64,
     reach: f64,
-    pairs: Vec<(u32, u32)>,
+    pairs: Vec<Candidate>,
     reference: Vec<[f64; 2]>,
     builds: u64,
     cell_of: Vec<u32>,
@@ -43,7 +53,7 @@ impl NeighbourList {
     }
 
     /// The candidate pairs of the last build.
-    pub fn pairs(&self) -> &[(u32, u32)] {
+    pub fn pairs(&self) -> &[Candidate] {
         &self.pairs
     }
 
@@ -138,7 +148,15 @@ impl NeighbourList {
                 }
             }
             self.scratch.sort_unstable();
-            self.pairs.extend(self.scratch.iter().map(|&j| (i as u32, j)));
+            self.pairs.extend(self.scratch.iter().map(|&j| {
+                let sum_r = radii[i] + radii[j as usize];
+                Candidate {
+                    i: i as u32,
+                    j,
+                    sum_r,
+                    k: 1.0 / sum_r,
+                }
+            }));
         }
         self.reference.clear();
         self.reference.extend_from_slice(pos);
@@ -149,17 +167,16 @@ impl NeighbourList {
 /// Pairs `i < j` with `d_ij < a (R_i + R_j)` among `candidates`, sorted like them.
 pub fn pairs_within(
     pos: &[[f64; 2]],
-    radii: &[f64],
     bx: &SimBox,
-    candidates: &[(u32, u32)],
+    candidates: &[Candidate],
     a: f64,
     out: &mut Vec<(u32, u32)>,
 ) {
     out.clear();
-    out.extend(candidates.iter().copied().filter(|&(i, j)| {
-        let d = bx.separation(pos[i as usize], pos[j as usize]);
-        let cut = a * (radii[i as usize] + radii[j as usize]);
-        d[0] * d[0] + d[1] * d[1] < cut * cut
+    out.extend(candidates.iter().filter_map(|c| {
+        let d = bx.separation(pos[c.i as usize], pos[c.j as usize]);
+        let cut = a * c.sum_r;
+        (d[0] * d[0] + d[1] * d[1] < cut * cut).then_some((c.i, c.j))
     }));
 }
 
@@ -168,7 +185,12 @@ mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
 
-    fn brute_force(pos: &[[f64; 2]], radii: &[f64], bx: &SimBox, cut_extra: f64) -> Vec<(u32, u32)> {
+    fn brute_force(
+        pos: &[[f64; 2]],
+        radii: &[f64],
+        bx: &SimBox,
+        cut_extra: f64,
+    ) -> Vec<(u32, u32)> {
         let mut v = Vec::new();
         for i in 0..pos.len() {
             for j in i + 1..pos.len() {
@@ -190,17 +212,23 @@ mod tests {
             let radii: Vec<f64> = (0..n).map(|_| rng.gen_range(0.2..1.8)).collect();
             // unwrapped x far outside the box and y slightly outside the plates
             let pos: Vec<[f64; 2]> = (0..n)
-                .map(|_| [rng.gen_range(-3.0 * lx..3.0 * lx), rng.gen_range(-0.5..ly + 0.5)])
+                .map(|_| {
+                    [
+                        rng.gen_range(-3.0 * lx..3.0 * lx),
+                        rng.gen_range(-0.5..ly + 0.5),
+                    ]
+                })
                 .collect();
             let mut nl = NeighbourList::new(0.3, 1.0);
             nl.build(&pos, &radii, &bx);
-            assert_eq!(nl.pairs(), brute_force(&pos, &radii, &bx, 0.3).as_slice());
+            let ij: Vec<(u32, u32)> = nl.pairs().iter().map(|c| (c.i, c.j)).collect();
+            assert_eq!(ij, brute_force(&pos, &radii, &bx, 0.3));
             let mut within = Vec::new();
-            pairs_within(&pos, &radii, &bx, nl.pairs(), 1.0, &mut within);
+            pairs_within(&pos, &bx, nl.pairs(), 1.0, &mut within);
             assert_eq!(within, brute_force(&pos, &radii, &bx, 0.0));
             let mut wide = NeighbourList::new(0.3, 1.2);
             wide.build(&pos, &radii, &bx);
-            pairs_within(&pos, &radii, &bx, wide.pairs(), 1.2, &mut within);
+            pairs_within(&pos, &bx, wide.pairs(), 1.2, &mut within);
             let expect: Vec<(u32, u32)> = brute_force(&pos, &radii, &bx, 2.0)
                 .into_iter()
                 .filter(|&(i, j)| {

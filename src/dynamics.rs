@@ -167,7 +167,10 @@ impl Model {
 
     /// `vel = dr/dt` at `pos`.
     pub fn eval(&mut self, pos: &[[f64; 2]], vel: &mut [[f64; 2]]) -> Result<(), DynamicsError> {
-        if let Some(i) = pos.iter().position(|p| !(p[0].is_finite() && p[1].is_finite())) {
+        if let Some(i) = pos
+            .iter()
+            .position(|p| !(p[0].is_finite() && p[1].is_finite()))
+        {
             return Err(DynamicsError::NonFinite(format!("position of bubble {i}")));
         }
         self.nlist.update(pos, &self.radii, &self.bx);
@@ -193,7 +196,10 @@ impl Model {
         }
         self.dissipation
             .velocities(pos, &self.kinds, &self.inter, self.shear, vel)?;
-        if let Some(i) = vel.iter().position(|v| !(v[0].is_finite() && v[1].is_finite())) {
+        if let Some(i) = vel
+            .iter()
+            .position(|v| !(v[0].is_finite() && v[1].is_finite()))
+        {
             return Err(DynamicsError::NonFinite(format!("velocity of bubble {i}")));
         }
         Ok(())
@@ -266,6 +272,9 @@ mod tests {
             Err(DynamicsError::RunawayOverlap(_))
         ));
         pos[1][0] = f64::NAN;
-        assert!(matches!(m.eval(&pos, &mut v), Err(DynamicsError::NonFinite(_))));
+        assert!(matches!(
+            m.eval(&pos, &mut v),
+            Err(DynamicsError::NonFinite(_))
+        ));
     }
 }

@@ -3,7 +3,8 @@
 //!
 //! Units: `<R> = F0 = b = 1`.
 
-use crate::geometry::{Kind, SimBox};
+use crate::contacts::Candidate;
+use crate::geometry::{round_fast, Kind, SimBox};
 
 /// A plate that an interior bubble overlaps: enters the drag as one more neighbour.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -78,7 +79,7 @@ pub fn compute(
     radii: &[f64],
     kinds: &[Kind],
     bx: &SimBox,
-    pairs: &[(u32, u32)],
+    pairs: &[Candidate],
     drag_ramp: f64,
     out: &mut Interactions,
 ) {
@@ -94,28 +95,28 @@ pub fn compute(
     let mut virial = 0.0;
     let mut max_ratio: f64 = 0.0;
     let (lx, inv_lx) = (bx.lx, 1.0 / bx.lx);
-    for &(i, j) in pairs {
+    for c in pairs {
+        let (i, j) = (c.i, c.j);
         let (iu, ju) = (i as usize, j as usize);
         let (pi, pj) = (pos[iu], pos[ju]);
         let mut dx = pi[0] - pj[0];
-        dx -= lx * (dx * inv_lx).round();
+        dx -= lx * round_fast(dx * inv_lx);
         let dy = pi[1] - pj[1];
-        let sum_r = radii[iu] + radii[ju];
         let d2 = dx * dx + dy * dy;
-        if d2 >= sum_r * sum_r {
+        if d2 >= c.sum_r * c.sum_r {
             continue;
         }
-        let d = d2.sqrt();
-        let overlap = sum_r - d;
-        let k = 1.0 / sum_r;
-        energy += 0.5 * k * overlap * overlap;
-        // coincident centres: no direction, no force (measure zero; keeps E's gradient finite)
-        let (fx, fy) = if d > 0.0 {
-            let s = k * overlap / d;
-            (s * dx, s * dy)
+        // k overlap / d = 1/d - k: one division per contact
+        let (d, s) = if d2 > 0.0 {
+            let inv_d = 1.0 / d2.sqrt();
+            (d2 * inv_d, inv_d - c.k)
         } else {
+            // coincident centres: no direction, no force (keeps E's gradient finite)
             (0.0, 0.0)
         };
+        let overlap = c.sum_r - d;
+        energy += 0.5 * c.k * overlap * overlap;
+        let (fx, fy) = (s * dx, s * dy);
         virial += dx * fy;
         out.force[iu][0] += fx;
         out.force[iu][1] += fy;
@@ -126,7 +127,7 @@ pub fn compute(
         out.drag[ju] += w;
         out.overlaps.push((i, j));
         out.weights.push(w);
-        max_ratio = max_ratio.max(overlap * k);
+        max_ratio = max_ratio.max(overlap * c.k);
     }
     let mut wall_energy = 0.0;
     for i in 0..n {
@@ -171,7 +172,12 @@ pub(crate) mod tests {
         let radii: Vec<f64> = (0..n).map(|_| rng.gen_range(0.2..1.8)).collect();
         let bx = SimBox::from_phi(&radii, 1.0, 1.0);
         let pos = (0..n)
-            .map(|_| [rng.gen_range(-bx.lx..2.0 * bx.lx), rng.gen_range(0.0..bx.ly)])
+            .map(|_| {
+                [
+                    rng.gen_range(-bx.lx..2.0 * bx.lx),
+                    rng.gen_range(0.0..bx.ly),
+                ]
+            })
             .collect();
         (pos, radii, bx)
     }
@@ -199,13 +205,13 @@ pub(crate) mod tests {
                     let up = eval(&p, &radii, &kinds, &bx);
                     p[i][c] -= 2.0 * h;
                     let down = eval(&p, &radii, &kinds, &bx);
-                    let de = (up.energy + up.wall_energy - down.energy - down.wall_energy)
-                        / (2.0 * h);
+                    let de =
+                        (up.energy + up.wall_energy - down.energy - down.wall_energy) / (2.0 * h);
                     worst = worst.max((base.force[i][c] + de).abs());
                 }
             }
             assert!(worst < 1e-6, "seed {seed}: |F + dE/dr| = {worst}");
-            assert!(base.walls.len() > 0 && base.overlaps.len() > pos.len());
+            assert!(!base.walls.is_empty() && base.overlaps.len() > pos.len());
         }
     }
 
@@ -214,7 +220,10 @@ pub(crate) mod tests {
         let (pos, radii, bx) = random_foam(80, 7);
         let kinds = vec![Kind::Bottom; pos.len()]; // no wall forces
         let out = eval(&pos, &radii, &kinds, &bx);
-        let s = out.force.iter().fold([0.0, 0.0], |a, f| [a[0] + f[0], a[1] + f[1]]);
+        let s = out
+            .force
+            .iter()
+            .fold([0.0, 0.0], |a, f| [a[0] + f[0], a[1] + f[1]]);
         assert!(s[0].abs() < 1e-10 && s[1].abs() < 1e-10, "{s:?}");
         // a pair straddling the seam
         let bx = SimBox { lx: 10.0, ly: 10.0 };
@@ -231,7 +240,10 @@ pub(crate) mod tests {
         let (pos, radii, bx) = random_foam(50, 11);
         let kinds = vec![Kind::Top; pos.len()];
         let a = eval(&pos, &radii, &kinds, &bx);
-        let shifted: Vec<[f64; 2]> = pos.iter().map(|p| [p[0] + 3.7 * bx.lx + 0.3, p[1]]).collect();
+        let shifted: Vec<[f64; 2]> = pos
+            .iter()
+            .map(|p| [p[0] + 3.7 * bx.lx + 0.3, p[1]])
+            .collect();
         let b = eval(&shifted, &radii, &kinds, &bx);
         assert!((a.energy - b.energy).abs() < 1e-9 * a.energy);
         let perm: Vec<usize> = (0..pos.len()).rev().collect();

@@ -47,9 +47,16 @@ pub struct SimBox {
 impl SimBox {
     /// Box of area `sum(pi R_i^2) / phi` with `L_x / L_y = aspect` (SPEC 2).
     pub fn from_phi(radii: &[f64], phi: f64, aspect: f64) -> SimBox {
-        let area: f64 = radii.iter().map(|r| std::f64::consts::PI * r * r).sum::<f64>() / phi;
+        let area: f64 = radii
+            .iter()
+            .map(|r| std::f64::consts::PI * r * r)
+            .sum::<f64>()
+            / phi;
         let ly = (area / aspect).sqrt();
-        SimBox { lx: aspect * ly, ly }
+        SimBox {
+            lx: aspect * ly,
+            ly,
+        }
     }
 
     pub fn area(&self) -> f64 {
@@ -58,14 +65,18 @@ impl SimBox {
 
     /// Gas area fraction `sum(pi R^2) / (L_x L_y)`.
     pub fn phi(&self, radii: &[f64]) -> f64 {
-        radii.iter().map(|r| std::f64::consts::PI * r * r).sum::<f64>() / self.area()
+        radii
+            .iter()
+            .map(|r| std::f64::consts::PI * r * r)
+            .sum::<f64>()
+            / self.area()
     }
 
     /// `r_a - r_b` with the minimum image in x.
     #[inline(always)]
     pub fn separation(&self, a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
         let dx = a[0] - b[0];
-        [dx - self.lx * (dx / self.lx).round(), a[1] - b[1]]
+        [dx - self.lx * round_fast(dx / self.lx), a[1] - b[1]]
     }
 
     /// x folded into `[0, L_x)`.
@@ -93,6 +104,14 @@ impl SimBox {
     }
 }
 
+/// Nearest integer (ties to even) for `|x| < 2^51`, by the add-and-subtract trick: on the
+/// baseline x86-64 target `f64::round` is a library call and dominated the pair loop.
+#[inline(always)]
+pub fn round_fast(x: f64) -> f64 {
+    const MAGIC: f64 = 6_755_399_441_055_744.0; // 1.5 * 2^52
+    (x + MAGIC) - MAGIC
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -105,6 +124,9 @@ mod tests {
         let d = b.separation([100.5, 1.0], [-0.5, 1.0]);
         assert!((d[0] - 1.0).abs() < 1e-12);
         assert_eq!(b.wrap_x(-1e-20), 0.0);
+        for x in [-3.7, -2.5, -0.49, 0.0, 0.51, 1.5, 2.5, 1e6 + 0.3] {
+            assert_eq!(round_fast(x), x.round_ties_even(), "{x}");
+        }
         assert!((b.wrap_x(23.0) - 3.0).abs() < 1e-12);
     }
 

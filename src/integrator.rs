@@ -36,7 +36,11 @@ pub struct Counters {
 #[derive(Debug, Clone, PartialEq)]
 pub enum IntegrationError {
     /// The step size fell below `h_min`; carries the last right-hand-side failure, if any.
-    StepUnderflow { t: f64, h: f64, cause: Option<DynamicsError> },
+    StepUnderflow {
+        t: f64,
+        h: f64,
+        cause: Option<DynamicsError>,
+    },
     TooManySteps(u64),
     /// The right-hand side failed at an accepted point.
     Dynamics(DynamicsError),
@@ -104,7 +108,11 @@ fn axpy_into(out: &mut [[f64; 2]], y: &[[f64; 2]], terms: &[(f64, &[[f64; 2]])])
 
 impl Integrator {
     /// Prepares to integrate from `y`: evaluates the first stage there.
-    pub fn new(settings: Settings, model: &mut Model, y: &[[f64; 2]]) -> Result<Integrator, IntegrationError> {
+    pub fn new(
+        settings: Settings,
+        model: &mut Model,
+        y: &[[f64; 2]],
+    ) -> Result<Integrator, IntegrationError> {
         let n = y.len();
         let mut it = Integrator {
             settings,
@@ -125,7 +133,9 @@ impl Integrator {
     /// Re-evaluates the first stage at `y` (after `y` or the model changed outside).
     pub fn refresh(&mut self, model: &mut Model, y: &[[f64; 2]]) -> Result<(), IntegrationError> {
         self.counters.rhs_evaluations += 1;
-        model.eval(y, &mut self.k1).map_err(IntegrationError::Dynamics)
+        model
+            .eval(y, &mut self.k1)
+            .map_err(IntegrationError::Dynamics)
     }
 
     /// The velocities at the current point (first stage).
@@ -208,7 +218,10 @@ impl Integrator {
         for i in 0..y.len() {
             for c in 0..2 {
                 let e = h
-                    * (E1 * self.k1[i][c] + E2 * self.k2[i][c] + E3 * self.k3[i][c] + E4 * self.k4[i][c]);
+                    * (E1 * self.k1[i][c]
+                        + E2 * self.k2[i][c]
+                        + E3 * self.k3[i][c]
+                        + E4 * self.k4[i][c]);
                 err = err.max(e.abs());
             }
         }
@@ -259,7 +272,10 @@ mod tests {
                 worst = worst.max((delta - delta0 * (-2.0 * k * t).exp()).abs());
             }
             assert!(worst < bound, "ramp {ramp}: deviation {worst}");
-            assert!((y[0][0] + y[1][0] - 2.0 * 20.0 - d0).abs() < 1e-12, "centre moved");
+            assert!(
+                (y[0][0] + y[1][0] - 2.0 * 20.0 - d0).abs() < 1e-12,
+                "centre moved"
+            );
         }
     }
 
@@ -280,7 +296,7 @@ mod tests {
         // exact separation time 0.8 delta_w / (2 k delta_w) = 0.8
         while t < 0.85 {
             let cap = 0.85 - t;
-                it.step(&mut m, &mut t, &mut y, cap).unwrap();
+            it.step(&mut m, &mut t, &mut y, cap).unwrap();
         }
         assert!(y[1][0] - y[0][0] > 2.0, "still overlapping");
         assert!(m.inter.overlaps.is_empty());
@@ -321,7 +337,10 @@ mod tests {
                     .fold(0.0, f64::max)
             })
             .collect();
-        assert!(errs[1] < 0.8 * errs[0] && errs[2] < 0.8 * errs[1], "{errs:?}");
+        assert!(
+            errs[1] < 0.8 * errs[0] && errs[2] < 0.8 * errs[1],
+            "{errs:?}"
+        );
         assert!(errs[2] < 1e-3 * reference[0], "{errs:?}");
     }
 }

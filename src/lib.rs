@@ -5,6 +5,10 @@
 //! advanced by [`integrator`] in [`run`] -> [`observers`] on every accepted step ->
 //! [`output`] files.
 
+// Numerical kernels index several parallel arrays with one bubble index; iterator zips of
+// four slices read worse than the index they replace.
+#![allow(clippy::needless_range_loop)]
+
 pub mod analysis;
 pub mod bench;
 pub mod cli;

@@ -72,9 +72,9 @@ impl LocalDrag {
 }
 
 fn dot(a: &[[f64; 2]], b: &[[f64; 2]]) -> [f64; 2] {
-    a.iter()
-        .zip(b)
-        .fold([0.0; 2], |s, (x, y)| [s[0] + x[0] * y[0], s[1] + x[1] * y[1]])
+    a.iter().zip(b).fold([0.0; 2], |s, (x, y)| {
+        [s[0] + x[0] * y[0], s[1] + x[1] * y[1]]
+    })
 }
 
 impl Dissipation for LocalDrag {
@@ -90,13 +90,13 @@ impl Dissipation for LocalDrag {
         self.diag.clear();
         self.diag.extend_from_slice(&inter.drag);
         self.rhs.clear();
-        self.rhs.extend(
-            inter
-                .force
-                .iter()
-                .zip(kinds)
-                .map(|(f, k)| if *k == Kind::Interior { *f } else { [0.0; 2] }),
-        );
+        self.rhs.extend(inter.force.iter().zip(kinds).map(|(f, k)| {
+            if *k == Kind::Interior {
+                *f
+            } else {
+                [0.0; 2]
+            }
+        }));
         self.parent.clear();
         self.parent.extend(0..n as u32);
         self.anchored.clear();
@@ -331,7 +331,13 @@ mod tests {
         m.eval(&foam.pos, &mut v).unwrap();
         // mean velocity is the mean affine one: both at y = 12
         assert!(((v[0][0] + v[1][0]) / 2.0 - rate * 12.0).abs() < 1e-14);
-        let settings = Settings { tol: 1e-9, h_init: 1e-3, h_min: 1e-14, h_max: 1.0, max_steps: 1_000_000 };
+        let settings = Settings {
+            tol: 1e-9,
+            h_init: 1e-3,
+            h_min: 1e-14,
+            h_max: 1.0,
+            max_steps: 1_000_000,
+        };
         let mut y = foam.pos.clone();
         let mut it = Integrator::new(settings, &mut m, &y).unwrap();
         let k = 1.0 / (r1 + r2);
@@ -361,7 +367,10 @@ mod tests {
             let cap = 1.7 - t;
             it.step(&mut m, &mut t, &mut y, cap).unwrap();
         }
-        assert!(m.inter.overlaps.is_empty(), "pair did not separate by t = 1.7 > 1.6");
+        assert!(
+            m.inter.overlaps.is_empty(),
+            "pair did not separate by t = 1.7 > 1.6"
+        );
     }
 
     #[test]
@@ -414,13 +423,21 @@ mod tests {
     }
 
     /// Dense solve of `(A + eps I) v = rhs + eps v_affine` over interior bubbles.
-    fn background_drag_solution(m: &Model, pos: &[[f64; 2]], v_known: &[[f64; 2]], eps: f64) -> Vec<[f64; 2]> {
+    fn background_drag_solution(
+        m: &Model,
+        pos: &[[f64; 2]],
+        v_known: &[[f64; 2]],
+        eps: f64,
+    ) -> Vec<[f64; 2]> {
         let n = pos.len();
         let mut a = vec![vec![0.0; n]; n];
         let mut b = vec![[0.0; 2]; n];
         for i in 0..n {
             a[i][i] = m.inter.drag[i] + eps;
-            b[i] = [m.inter.force[i][0] + eps * m.shear.affine(pos[i][1]), m.inter.force[i][1]];
+            b[i] = [
+                m.inter.force[i][0] + eps * m.shear.affine(pos[i][1]),
+                m.inter.force[i][1],
+            ];
         }
         for (&(i, j), &w) in m.inter.overlaps.iter().zip(&m.inter.weights) {
             a[i as usize][j as usize] -= w;
@@ -450,7 +467,9 @@ mod tests {
         }
         // Gaussian elimination with partial pivoting
         for c in 0..n {
-            let p = (c..n).max_by(|&x, &y| a[x][c].abs().total_cmp(&a[y][c].abs())).unwrap();
+            let p = (c..n)
+                .max_by(|&x, &y| a[x][c].abs().total_cmp(&a[y][c].abs()))
+                .unwrap();
             a.swap(c, p);
             b.swap(c, p);
             for r in c + 1..n {
@@ -516,7 +535,10 @@ mod tests {
                 .fold(0.0, f64::max);
             gaps.push(gap);
         }
-        assert!(gaps[0] > 10.0 * gaps[1] && gaps[1] > 10.0 * gaps[2], "{gaps:?}");
+        assert!(
+            gaps[0] > 10.0 * gaps[1] && gaps[1] > 10.0 * gaps[2],
+            "{gaps:?}"
+        );
         assert!(gaps[2] < 1e-6, "{gaps:?}");
     }
 }

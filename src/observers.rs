@@ -153,7 +153,13 @@ impl Observer for Events {
         let neighbours = if self.proximity == 1.0 {
             overlaps.as_slice()
         } else {
-            pairs_within(s.pos, &m.radii, &m.bx, m.nlist.pairs(), self.proximity, &mut self.neighbours);
+            pairs_within(
+                s.pos,
+                &m.bx,
+                m.nlist.pairs(),
+                self.proximity,
+                &mut self.neighbours,
+            );
             self.neighbours.as_slice()
         };
         let frame = Frame {

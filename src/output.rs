@@ -14,7 +14,8 @@ pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<()> {
         "{}.tmp",
         path.extension().and_then(|e| e.to_str()).unwrap_or("")
     ));
-    let mut f = std::fs::File::create(&tmp).with_context(|| format!("cannot create {}", tmp.display()))?;
+    let mut f =
+        std::fs::File::create(&tmp).with_context(|| format!("cannot create {}", tmp.display()))?;
     f.write_all(contents)
         .and_then(|_| f.sync_all())
         .with_context(|| format!("cannot write {}", tmp.display()))?;
@@ -41,8 +42,10 @@ pub fn foam_csv(foam: &Foam) -> String {
 
 /// Reads a configuration written by [`foam_csv`] (or by a user in that format).
 pub fn read_foam_csv(path: &Path) -> Result<Foam> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    parse_foam_csv(&text).with_context(|| format!("malformed configuration file {}", path.display()))
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    parse_foam_csv(&text)
+        .with_context(|| format!("malformed configuration file {}", path.display()))
 }
 
 pub fn parse_foam_csv(text: &str) -> Result<Foam> {
@@ -70,7 +73,13 @@ pub fn parse_foam_csv(text: &str) -> Result<Foam> {
             .position(|c| *c == name)
             .with_context(|| format!("line 2: header lacks column `{name}`"))
     };
-    let (ci, cx, cy, cr, ck) = (col("i")?, col("x")?, col("y")?, col("radius")?, col("kind")?);
+    let (ci, cx, cy, cr, ck) = (
+        col("i")?,
+        col("x")?,
+        col("y")?,
+        col("radius")?,
+        col("kind")?,
+    );
     let mut foam = Foam {
         bx: SimBox { lx, ly },
         pos: Vec::new(),
@@ -84,7 +93,11 @@ pub fn parse_foam_csv(text: &str) -> Result<Foam> {
         let f: Vec<&str> = line.split(',').map(str::trim).collect();
         let lineno = n + 1;
         if f.len() != cols.len() {
-            bail!("line {lineno}: {} fields, header has {}", f.len(), cols.len());
+            bail!(
+                "line {lineno}: {} fields, header has {}",
+                f.len(),
+                cols.len()
+            );
         }
         let num = |c: usize, name: &str| -> Result<f64> {
             let v: f64 = f[c]
@@ -99,14 +112,20 @@ pub fn parse_foam_csv(text: &str) -> Result<Foam> {
             .parse()
             .with_context(|| format!("line {lineno}: i = `{}` is not an index", f[ci]))?;
         if idx != foam.len() {
-            bail!("line {lineno}: i = {idx}, expected {} (rows in order from 0)", foam.len());
+            bail!(
+                "line {lineno}: i = {idx}, expected {} (rows in order from 0)",
+                foam.len()
+            );
         }
         let r = num(cr, "radius")?;
         if r <= 0.0 {
             bail!("line {lineno}: radius = {r} must be > 0");
         }
         let kind = Kind::parse(f[ck]).with_context(|| {
-            format!("line {lineno}: kind = `{}`: must be interior, bottom or top", f[ck])
+            format!(
+                "line {lineno}: kind = `{}`: must be interior, bottom or top",
+                f[ck]
+            )
         })?;
         foam.pos.push([num(cx, "x")?, num(cy, "y")?]);
         foam.radii.push(r);
@@ -168,7 +187,10 @@ mod tests {
     #[test]
     fn foam_csv_round_trips_bit_for_bit() {
         let foam = Foam {
-            bx: SimBox { lx: 12.345678901234567, ly: 9.87 },
+            bx: SimBox {
+                lx: 12.345678901234567,
+                ly: 9.87,
+            },
             pos: vec![[0.1 + 0.2, 1.0 / 3.0], [12.0, 9.0], [5.0, 0.25]],
             radii: vec![0.2, std::f64::consts::PI / 2.0, 1.0],
             kinds: vec![Kind::Bottom, Kind::Top, Kind::Interior],
@@ -183,12 +205,27 @@ mod tests {
         assert!(parse_foam_csv(ok).is_ok());
         for (bad, needle) in [
             ("i,x\n", "line 1"),
-            ("# lx=10 ly=10\ni,x,y,radius,kind\n0,1,1,1,interior\n1,5,x,1,top\n", "line 4: y"),
-            ("# lx=10 ly=10\ni,x,y,radius,kind\n0,1,1,-1,interior\n1,5,5,1,top\n", "radius = -1"),
-            ("# lx=10 ly=10\ni,x,y,radius,kind\n0,1,1,1,inside\n1,5,5,1,top\n", "kind"),
+            (
+                "# lx=10 ly=10\ni,x,y,radius,kind\n0,1,1,1,interior\n1,5,x,1,top\n",
+                "line 4: y",
+            ),
+            (
+                "# lx=10 ly=10\ni,x,y,radius,kind\n0,1,1,-1,interior\n1,5,5,1,top\n",
+                "radius = -1",
+            ),
+            (
+                "# lx=10 ly=10\ni,x,y,radius,kind\n0,1,1,1,inside\n1,5,5,1,top\n",
+                "kind",
+            ),
             ("# lx=10 ly=10\ni,x,y,kind\n0,1,1,interior\n", "radius"),
-            ("# lx=10 ly=10\ni,x,y,radius,kind\n0,1,1,1,interior\n", "at least 2"),
-            ("# lx=10 ly=10\ni,x,y,radius,kind\n0,1,1,1,interior\n1,5,5,1\n", "fields"),
+            (
+                "# lx=10 ly=10\ni,x,y,radius,kind\n0,1,1,1,interior\n",
+                "at least 2",
+            ),
+            (
+                "# lx=10 ly=10\ni,x,y,radius,kind\n0,1,1,1,interior\n1,5,5,1\n",
+                "fields",
+            ),
         ] {
             let e = format!("{:#}", parse_foam_csv(bad).unwrap_err());
             assert!(e.contains(needle), "`{bad}` -> {e}");

@@ -119,7 +119,15 @@ pub fn equilibrate(
     let mut inter = Interactions::default();
     let eval = |pos: &[[f64; 2]], nl: &mut NeighbourList, inter: &mut Interactions| {
         nl.update(pos, &foam.radii, &foam.bx);
-        forces::compute(pos, &foam.radii, &foam.kinds, &foam.bx, nl.pairs(), 0.0, inter);
+        forces::compute(
+            pos,
+            &foam.radii,
+            &foam.kinds,
+            &foam.bx,
+            nl.pairs(),
+            0.0,
+            inter,
+        );
         inter.energy + inter.wall_energy
     };
     let mut energy = eval(&foam.pos, &mut nl, &mut inter);
@@ -135,10 +143,22 @@ pub fn equilibrate(
             v[0] += dt * f[0];
             v[1] += dt * f[1];
         }
-        let power: f64 = vel.iter().zip(&force).map(|(v, f)| v[0] * f[0] + v[1] * f[1]).sum();
+        let power: f64 = vel
+            .iter()
+            .zip(&force)
+            .map(|(v, f)| v[0] * f[0] + v[1] * f[1])
+            .sum();
         if power > 0.0 {
-            let vnorm = vel.iter().map(|v| v[0] * v[0] + v[1] * v[1]).sum::<f64>().sqrt();
-            let fnorm = force.iter().map(|f| f[0] * f[0] + f[1] * f[1]).sum::<f64>().sqrt();
+            let vnorm = vel
+                .iter()
+                .map(|v| v[0] * v[0] + v[1] * v[1])
+                .sum::<f64>()
+                .sqrt();
+            let fnorm = force
+                .iter()
+                .map(|f| f[0] * f[0] + f[1] * f[1])
+                .sum::<f64>()
+                .sqrt();
             let mix = alpha * vnorm / fnorm.max(f64::MIN_POSITIVE);
             for (v, f) in vel.iter_mut().zip(&force) {
                 v[0] = (1.0 - alpha) * v[0] + mix * f[0];
@@ -239,7 +259,9 @@ mod tests {
         cfg.system.n_bubbles = 64;
         let mut foam = random_foam(&cfg).unwrap();
         let mut energies = Vec::new();
-        let eq = equilibrate(&mut foam, 1e-8, 1_000_000, 0.3, &mut |_, e, _| energies.push(e));
+        let eq = equilibrate(&mut foam, 1e-8, 1_000_000, 0.3, &mut |_, e, _| {
+            energies.push(e)
+        });
         assert!(eq.converged && eq.max_force < 1e-8, "{eq:?}");
         assert!(energies.windows(2).all(|w| w[1] <= w[0]));
         assert!(energies[0] > 10.0 * eq.energy);
@@ -247,7 +269,15 @@ mod tests {
         let mut nl = NeighbourList::new(0.3, 1.0);
         nl.build(&foam.pos, &foam.radii, &foam.bx);
         let mut inter = Interactions::default();
-        forces::compute(&foam.pos, &foam.radii, &foam.kinds, &foam.bx, nl.pairs(), 0.0, &mut inter);
+        forces::compute(
+            &foam.pos,
+            &foam.radii,
+            &foam.kinds,
+            &foam.bx,
+            nl.pairs(),
+            0.0,
+            &mut inter,
+        );
         assert!(inter.max_interior_force(&foam.kinds) < 1e-8);
     }
 
@@ -260,7 +290,8 @@ mod tests {
         let n_top = foam.kinds.iter().filter(|k| **k == Kind::Top).count();
         assert!(n_bottom > 0 && n_top > 0);
         for i in 0..foam.len() {
-            let touches = foam.pos[i][1] < foam.radii[i] || foam.pos[i][1] > foam.bx.ly - foam.radii[i];
+            let touches =
+                foam.pos[i][1] < foam.radii[i] || foam.pos[i][1] > foam.bx.ly - foam.radii[i];
             assert_eq!(touches, foam.kinds[i] != Kind::Interior);
         }
     }

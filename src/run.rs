@@ -3,13 +3,13 @@
 
 use crate::config::Config;
 use crate::dynamics::Model;
+use crate::events::{drops_csv, t1_csv};
 use crate::geometry::Kind;
 use crate::integrator::{Integrator, Settings};
-use crate::events::{drops_csv, t1_csv};
 use crate::observers::{EnergyAverage, Events, Observer, StepView, TimeSeries};
-use crate::stats::event_rate;
 use crate::output::{foam_csv, write_atomic, Summary};
 use crate::packing::{self, Foam};
+use crate::stats::event_rate;
 use anyhow::{anyhow, Context, Result};
 use std::io::BufWriter;
 use std::path::Path;
@@ -28,9 +28,15 @@ impl Progress for Silent {}
 /// Runs `cfg` into `out_dir`: from `start` if given (no equilibration, kinds as given),
 /// else from a new packing. On a failure mid-run the files written so far stay, with
 /// `summary.json` saying `failed` and why, and `final.csv` the last accepted state.
-pub fn run(cfg: &Config, start: Option<Foam>, out_dir: &Path, progress: &mut dyn Progress) -> Result<Summary> {
+pub fn run(
+    cfg: &Config,
+    start: Option<Foam>,
+    out_dir: &Path,
+    progress: &mut dyn Progress,
+) -> Result<Summary> {
     let clock = Instant::now();
-    std::fs::create_dir_all(out_dir).with_context(|| format!("cannot create {}", out_dir.display()))?;
+    std::fs::create_dir_all(out_dir)
+        .with_context(|| format!("cannot create {}", out_dir.display()))?;
     write_atomic(&out_dir.join("config.toml"), cfg.to_toml().as_bytes())?;
     let given = start.is_some();
     let (foam, eq_iterations) = match start {
@@ -60,7 +66,11 @@ pub fn run(cfg: &Config, start: Option<Foam>, out_dir: &Path, progress: &mut dyn
         n_bottom: foam.kinds.iter().filter(|k| **k == Kind::Bottom).count(),
         n_top: foam.kinds.iter().filter(|k| **k == Kind::Top).count(),
         // a given configuration has the fraction of its box; a new packing the configured one
-        phi: if given { foam.bx.phi(&foam.radii) } else { cfg.system.phi },
+        phi: if given {
+            foam.bx.phi(&foam.radii)
+        } else {
+            cfg.system.phi
+        },
         rate: cfg.shear.rate,
         dissipation: cfg.dynamics.dissipation.to_string(),
         drag_ramp: cfg.dynamics.drag_ramp,
@@ -72,7 +82,8 @@ pub fn run(cfg: &Config, start: Option<Foam>, out_dir: &Path, progress: &mut dyn
         ..Summary::default()
     };
 
-    let ts_file = std::fs::File::create(out_dir.join("timeseries.csv")).context("cannot create timeseries.csv")?;
+    let ts_file = std::fs::File::create(out_dir.join("timeseries.csv"))
+        .context("cannot create timeseries.csv")?;
     let mut series = TimeSeries::new(BufWriter::new(ts_file))?;
     let mut energy = EnergyAverage::new(cfg.shear.transient);
     let mut events = Events::new(
@@ -94,16 +105,27 @@ pub fn run(cfg: &Config, start: Option<Foam>, out_dir: &Path, progress: &mut dyn
             energy.observe(view)?;
             events.observe(view)
         };
-        notify(&StepView { t, strain, h: 0.0, on_output: true, pos: &y, model: &model })?;
+        notify(&StepView {
+            t,
+            strain,
+            h: 0.0,
+            on_output: true,
+            pos: &y,
+            model: &model,
+        })?;
         while strain < total {
             // steps land exactly on the output grid, the transient and the end
             let s_out = (next_out as f64 * cfg.output.interval).min(total);
-            let s_target = if strain < transient { s_out.min(transient) } else { s_out };
+            let s_target = if strain < transient {
+                s_out.min(transient)
+            } else {
+                s_out
+            };
             let t_target = s_target / rate;
             let cap = t_target - t;
-            let h = it.step(&mut model, &mut t, &mut y, cap).map_err(|e| {
-                anyhow!("integration failed at strain {strain:.6}: {e}")
-            })?;
+            let h = it
+                .step(&mut model, &mut t, &mut y, cap)
+                .map_err(|e| anyhow!("integration failed at strain {strain:.6}: {e}"))?;
             let landed = h == cap;
             let on_output = landed && s_target == s_out;
             if landed {
@@ -116,7 +138,14 @@ pub fn run(cfg: &Config, start: Option<Foam>, out_dir: &Path, progress: &mut dyn
                 next_out += 1;
                 progress.shear(strain, total);
             }
-            notify(&StepView { t, strain, h, on_output, pos: &y, model: &model })?;
+            notify(&StepView {
+                t,
+                strain,
+                h,
+                on_output,
+                pos: &y,
+                model: &model,
+            })?;
         }
         Ok(())
     };
@@ -141,7 +170,10 @@ pub fn run(cfg: &Config, start: Option<Foam>, out_dir: &Path, progress: &mut dyn
         summary.rate_drops = event_rate(summary.drops_counted, n, summary.strain_measured);
         summary.rate_t1 = event_rate(summary.t1_counted, n, summary.strain_measured);
     }
-    write_atomic(&out_dir.join("drops.csv"), drops_csv(&drops, summary.e_b).as_bytes())?;
+    write_atomic(
+        &out_dir.join("drops.csv"),
+        drops_csv(&drops, summary.e_b).as_bytes(),
+    )?;
     write_atomic(&out_dir.join("t1.csv"), t1_csv(&t1s).as_bytes())?;
     let final_foam = Foam { pos: y, ..foam };
     write_atomic(&out_dir.join("final.csv"), foam_csv(&final_foam).as_bytes())?;
@@ -153,6 +185,9 @@ pub fn run(cfg: &Config, start: Option<Foam>, out_dir: &Path, progress: &mut dyn
             summary.error = Some(format!("{e:#}"));
         }
     }
-    write_atomic(&out_dir.join("summary.json"), serde_json::to_string_pretty(&summary)?.as_bytes())?;
+    write_atomic(
+        &out_dir.join("summary.json"),
+        serde_json::to_string_pretty(&summary)?.as_bytes(),
+    )?;
     result.map(|_| summary)
 }

@@ -4,7 +4,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 fn foam(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_foam")).args(args).output().unwrap()
+    Command::new(env!("CARGO_BIN_EXE_foam"))
+        .args(args)
+        .output()
+        .unwrap()
 }
 
 fn ok(out: &Output) {
@@ -56,7 +59,11 @@ fn read(dir: &Path, name: &str) -> String {
             v.to_string()
         }
         // the run folder is the one key that differs
-        "config.toml" => s.lines().filter(|l| !l.starts_with("dir = ")).collect::<Vec<_>>().join("\n"),
+        "config.toml" => s
+            .lines()
+            .filter(|l| !l.starts_with("dir = "))
+            .collect::<Vec<_>>()
+            .join("\n"),
         _ => s,
     }
 }
@@ -73,28 +80,72 @@ fn run_folder_has_the_contracted_files_and_columns() {
     for f in FILES {
         assert!(dir.join(f).is_file(), "{f} missing");
     }
-    let header = |f: &str| read(&dir, f).lines().find(|l| !l.starts_with('#')).unwrap().to_string();
+    let header = |f: &str| {
+        read(&dir, f)
+            .lines()
+            .find(|l| !l.starts_with('#'))
+            .unwrap()
+            .to_string()
+    };
     for col in ["t", "strain", "energy", "stress_xy", "contacts"] {
-        assert!(header("timeseries.csv").split(',').any(|c| c == col), "timeseries lacks {col}");
+        assert!(
+            header("timeseries.csv").split(',').any(|c| c == col),
+            "timeseries lacks {col}"
+        );
     }
-    for col in ["start_strain", "end_strain", "delta_e", "delta_e_over_eb", "n_changed", "counted"] {
+    for col in [
+        "start_strain",
+        "end_strain",
+        "delta_e",
+        "delta_e_over_eb",
+        "n_changed",
+        "counted",
+    ] {
         assert!(header("drops.csv").split(',').any(|c| c == col));
     }
-    for col in ["i", "j", "k", "l", "begin_strain", "end_strain", "mid_strain", "duration", "counted"] {
+    for col in [
+        "i",
+        "j",
+        "k",
+        "l",
+        "begin_strain",
+        "end_strain",
+        "mid_strain",
+        "duration",
+        "counted",
+    ] {
         assert!(header("t1.csv").split(',').any(|c| c == col));
     }
     let s: serde_json::Value = serde_json::from_str(&read(&dir, "summary.json")).unwrap();
     for key in [
-        "n_bubbles", "phi", "rate", "dissipation", "seed", "strain_measured", "e_b", "drops_counted",
-        "t1_counted", "rate_drops", "rate_t1", "steps_accepted", "steps_rejected", "rhs_evaluations",
-        "version", "lx", "ly",
+        "n_bubbles",
+        "phi",
+        "rate",
+        "dissipation",
+        "seed",
+        "strain_measured",
+        "e_b",
+        "drops_counted",
+        "t1_counted",
+        "rate_drops",
+        "rate_t1",
+        "steps_accepted",
+        "steps_rejected",
+        "rhs_evaluations",
+        "version",
+        "lx",
+        "ly",
     ] {
         assert!(s.get(key).is_some(), "summary lacks {key}");
     }
     assert_eq!(s["status"], "completed");
     assert!(s["e_b"].as_f64().unwrap() > 0.0);
     // the time series sits on the strain grid 0, 0.01, ..., 0.4
-    let rows: Vec<String> = read(&dir, "timeseries.csv").lines().skip(1).map(String::from).collect();
+    let rows: Vec<String> = read(&dir, "timeseries.csv")
+        .lines()
+        .skip(1)
+        .map(String::from)
+        .collect();
     assert_eq!(rows.len(), 41);
     let last_strain: f64 = rows[40].split(',').nth(1).unwrap().parse().unwrap();
     assert_eq!(last_strain, 0.4);
@@ -111,7 +162,11 @@ fn same_seed_gives_identical_files_and_another_seed_differs() {
     ok(&small_run(&b, &[]));
     ok(&small_run(&c, &["--set", "system.seed=2"]));
     for f in FILES {
-        assert_eq!(read(&a, f), read(&b, f), "{f} differs between identical runs");
+        assert_eq!(
+            read(&a, f),
+            read(&b, f),
+            "{f} differs between identical runs"
+        );
     }
     for f in ["start.csv", "final.csv", "timeseries.csv"] {
         assert_ne!(read(&a, f), read(&c, f), "{f} equal for different seeds");
@@ -125,7 +180,13 @@ fn start_from_a_written_configuration_reproduces_the_run() {
     ok(&small_run(&a, &[]));
     let start = a.join("start.csv");
     ok(&small_run(&b, &["--start", start.to_str().unwrap()]));
-    for f in ["start.csv", "final.csv", "timeseries.csv", "drops.csv", "t1.csv"] {
+    for f in [
+        "start.csv",
+        "final.csv",
+        "timeseries.csv",
+        "drops.csv",
+        "t1.csv",
+    ] {
         assert_eq!(read(&a, f), read(&b, f), "{f}");
     }
 }
@@ -134,15 +195,37 @@ fn start_from_a_written_configuration_reproduces_the_run() {
 fn bad_input_exits_nonzero_with_a_message_and_no_panic() {
     let d = tmp();
     let bad = d.path().join("bad.csv");
-    std::fs::write(&bad, "# lx=30 ly=30\ni,x,y,radius,kind\n0,1,1,1,interior\n1,2,oops,1,top\n").unwrap();
+    std::fs::write(
+        &bad,
+        "# lx=30 ly=30\ni,x,y,radius,kind\n0,1,1,1,interior\n1,2,oops,1,top\n",
+    )
+    .unwrap();
     let dir = d.path().join("run");
     let cases: Vec<(Vec<String>, &str)> = vec![
-        (vec!["run".into(), "--set".into(), "system.phi=0".into()], "system.phi = 0"),
-        (vec!["run".into(), "--set".into(), "shear.rate=-1".into()], "shear.rate = -1"),
-        (vec!["run".into(), "--set".into(), "shear.speed=1".into()], "unknown field `speed`"),
-        (vec!["run".into(), "--config".into(), "/nonexistent.toml".into()], "cannot read config"),
         (
-            vec!["run".into(), "--out".into(), dir.display().to_string(), "--start".into(), bad.display().to_string()],
+            vec!["run".into(), "--set".into(), "system.phi=0".into()],
+            "system.phi = 0",
+        ),
+        (
+            vec!["run".into(), "--set".into(), "shear.rate=-1".into()],
+            "shear.rate = -1",
+        ),
+        (
+            vec!["run".into(), "--set".into(), "shear.speed=1".into()],
+            "unknown field `speed`",
+        ),
+        (
+            vec!["run".into(), "--config".into(), "/nonexistent.toml".into()],
+            "cannot read config",
+        ),
+        (
+            vec![
+                "run".into(),
+                "--out".into(),
+                dir.display().to_string(),
+                "--start".into(),
+                bad.display().to_string(),
+            ],
             "line 4: y = `oops`",
         ),
     ];
@@ -163,7 +246,10 @@ fn config_command_prints_the_documented_defaults() {
     let text = String::from_utf8(out.stdout).unwrap();
     let cfg = foam::config::Config::from_toml_str(&text, &[]).unwrap();
     assert_eq!(cfg, foam::config::Config::default());
-    assert!(text.lines().filter(|l| l.contains(" = ")).all(|l| l.contains('#')));
+    assert!(text
+        .lines()
+        .filter(|l| l.contains(" = "))
+        .all(|l| l.contains('#')));
     let help = foam(&["--help"]);
     ok(&help);
     assert!(String::from_utf8_lossy(&help.stdout).contains("run"));
@@ -182,7 +268,13 @@ fn analyze_aggregates_runs() {
     let o = foam(&args);
     ok(&o);
     assert!(String::from_utf8_lossy(&o.stdout).contains("S(T1)"));
-    for f in ["analysis.json", "p_delta_e.csv", "p_n.csv", "rates.csv", "scatter.csv"] {
+    for f in [
+        "analysis.json",
+        "p_delta_e.csv",
+        "p_n.csv",
+        "rates.csv",
+        "scatter.csv",
+    ] {
         assert!(out.join(f).is_file(), "{f}");
     }
 }
