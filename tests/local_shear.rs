@@ -20,9 +20,14 @@ fn local_dissipation_shears_144_bubbles_to_strain_2() {
         .collect();
     assert_eq!(e.len(), 201);
     assert!(e.iter().all(|x| x.is_finite() && *x > 0.0));
-    // saw-tooth: slow rises interrupted by sudden drops of at least 5% of E
-    let big_drops = e.windows(2).filter(|w| w[1] < 0.95 * w[0]).count();
+    // saw-tooth: E rises most of the time, and falls in drops of several E_b
     let rises = e.windows(2).filter(|w| w[1] > w[0]).count();
-    assert!(big_drops >= 1 && rises > e.len() / 2, "{big_drops} drops, {rises} rises");
-    assert!(s.drops_counted >= 1);
+    assert!(rises > e.len() / 2, "{rises} rises");
+    let drops = std::fs::read_to_string(dir.path().join("drops.csv")).unwrap();
+    let largest = drops
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(4).unwrap().parse::<f64>().unwrap())
+        .fold(0.0, f64::max);
+    assert!(s.drops_counted >= 1 && largest > 2.0, "largest drop {largest} E_b");
 }
