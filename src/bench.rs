@@ -44,7 +44,7 @@ fn form(name: &str) -> Result<DissipationForm> {
 
 /// Nanoseconds per bubble of one right-hand-side evaluation (contacts, forces, velocities)
 /// on an equilibrated, boundary-assigned packing.
-pub fn rhs_ns_per_bubble(cfg: &Config, seconds: f64) -> Result<f64> {
+pub fn rhs_ns_per_bubble(cfg: &Config, seconds: f64) -> Result<RhsBench> {
     let (foam, _) = packing::generate(cfg, &mut |_, _, _| {}).map_err(|e| anyhow!(e))?;
     let mut model = Model::from_config(&foam, cfg);
     let mut vel = vec![[0.0; 2]; foam.len()];
@@ -60,12 +60,24 @@ pub fn rhs_ns_per_bubble(cfg: &Config, seconds: f64) -> Result<f64> {
         }
         evals += 20;
     }
-    Ok(clock.elapsed().as_secs_f64() * 1e9 / (evals as f64 * foam.len() as f64))
+    let n = foam.len() as f64;
+    Ok(RhsBench {
+        ns_per_bubble: clock.elapsed().as_secs_f64() * 1e9 / (evals as f64 * n),
+        candidates_per_bubble: model.nlist.pairs().len() as f64 / n,
+        contacts_per_bubble: model.inter.contacts() as f64 / n,
+    })
+}
+
+/// Cost of one right-hand-side evaluation and the work behind it.
+pub struct RhsBench {
+    pub ns_per_bubble: f64,
+    pub candidates_per_bubble: f64,
+    pub contacts_per_bubble: f64,
 }
 
 pub fn run(args: &BenchArgs) -> Result<()> {
-    println!("| N | phi | dissipation | ns / bubble / RHS | bubble-RHS / s |");
-    println!("|---|---|---|---|---|");
+    println!("| N | phi | dissipation | ns / bubble / RHS | bubble-RHS / s | candidate pairs / bubble | contacts / bubble |");
+    println!("|---|---|---|---|---|---|---|");
     for d in &args.dissipation {
         for &n in &args.sizes {
             for &phi in &args.phis {
@@ -74,8 +86,14 @@ pub fn run(args: &BenchArgs) -> Result<()> {
                 cfg.system.phi = phi;
                 cfg.packing.force_tol = 1e-4;
                 cfg.dynamics.dissipation = form(d)?;
-                let ns = rhs_ns_per_bubble(&cfg, args.seconds)?;
-                println!("| {n} | {phi} | {d} | {ns:.1} | {:.3e} |", 1e9 / ns);
+                let b = rhs_ns_per_bubble(&cfg, args.seconds)?;
+                println!(
+                    "| {n} | {phi} | {d} | {:.1} | {:.3e} | {:.2} | {:.2} |",
+                    b.ns_per_bubble,
+                    1e9 / b.ns_per_bubble,
+                    b.candidates_per_bubble,
+                    b.contacts_per_bubble
+                );
             }
         }
     }

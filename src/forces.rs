@@ -64,10 +64,33 @@ impl Interactions {
 /// Drag weight of SPEC 4: `w = min(1, overlap / delta_w)`, or 1 for `delta_w = 0`.
 #[inline(always)]
 pub fn drag_weight(overlap: f64, drag_ramp: f64) -> f64 {
-    if drag_ramp > 0.0 {
-        (overlap / drag_ramp).min(1.0)
-    } else {
-        1.0
+    Ramp::new(drag_ramp).weight(overlap)
+}
+
+/// The drag ramp with its reciprocal precomputed (no division in the pair loop).
+#[derive(Debug, Clone, Copy)]
+struct Ramp {
+    inv: f64,
+}
+
+impl Ramp {
+    fn new(drag_ramp: f64) -> Ramp {
+        Ramp {
+            inv: if drag_ramp > 0.0 {
+                1.0 / drag_ramp
+            } else {
+                0.0
+            },
+        }
+    }
+
+    #[inline(always)]
+    fn weight(self, overlap: f64) -> f64 {
+        if self.inv > 0.0 {
+            (overlap * self.inv).min(1.0)
+        } else {
+            1.0
+        }
     }
 }
 
@@ -95,10 +118,28 @@ pub fn compute(
     let mut virial = 0.0;
     let mut max_ratio: f64 = 0.0;
     let (lx, inv_lx) = (bx.lx, 1.0 / bx.lx);
+    let ramp = Ramp::new(drag_ramp);
+    // Pairs come sorted by i: bubble i's sums stay in registers until i changes, which
+    // keeps the loop free of store-to-load chains through out.force[i].
+    let mut cur = u32::MAX;
+    let mut acc = [0.0f64; 3];
+    let flush = |cur: u32, acc: [f64; 3], out: &mut Interactions| {
+        if cur != u32::MAX {
+            let f = &mut out.force[cur as usize];
+            f[0] += acc[0];
+            f[1] += acc[1];
+            out.drag[cur as usize] += acc[2];
+        }
+    };
     for c in pairs {
+        if c.i != cur {
+            flush(cur, acc, out);
+            cur = c.i;
+            acc = [0.0; 3];
+        }
         let (i, j) = (c.i, c.j);
-        let (iu, ju) = (i as usize, j as usize);
-        let (pi, pj) = (pos[iu], pos[ju]);
+        let ju = j as usize;
+        let (pi, pj) = (pos[i as usize], pos[ju]);
         let mut dx = pi[0] - pj[0];
         dx -= lx * round_fast(dx * inv_lx);
         let dy = pi[1] - pj[1];
@@ -118,17 +159,18 @@ pub fn compute(
         energy += 0.5 * c.k * overlap * overlap;
         let (fx, fy) = (s * dx, s * dy);
         virial += dx * fy;
-        out.force[iu][0] += fx;
-        out.force[iu][1] += fy;
+        let w = ramp.weight(overlap);
+        acc[0] += fx;
+        acc[1] += fy;
+        acc[2] += w;
         out.force[ju][0] -= fx;
         out.force[ju][1] -= fy;
-        let w = drag_weight(overlap, drag_ramp);
-        out.drag[iu] += w;
         out.drag[ju] += w;
         out.overlaps.push((i, j));
         out.weights.push(w);
         max_ratio = max_ratio.max(overlap * c.k);
     }
+    flush(cur, acc, out);
     let mut wall_energy = 0.0;
     for i in 0..n {
         if kinds[i] != Kind::Interior {
@@ -146,7 +188,7 @@ pub fn compute(
         let f = depth / r;
         out.force[i][1] += if top { -f } else { f };
         wall_energy += 0.5 * depth * depth / r;
-        let w = drag_weight(depth, drag_ramp);
+        let w = ramp.weight(depth);
         out.drag[i] += w;
         out.walls.push(WallContact {
             i: i as u32,

@@ -29,5 +29,8 @@ fn local_dissipation_shears_144_bubbles_to_strain_2() {
         .skip(1)
         .map(|l| l.split(',').nth(4).unwrap().parse::<f64>().unwrap())
         .fold(0.0, f64::max);
-    assert!(s.drops_counted >= 1 && largest > 2.0, "largest drop {largest} E_b");
+    assert!(
+        s.drops_counted >= 1 && largest > 2.0,
+        "largest drop {largest} E_b"
+    );
 }
