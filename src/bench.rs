@@ -1,7 +1,7 @@
 //! `foam bench`: throughput of the right-hand side and of whole sheared runs.
 //! Figures go to stdout as Markdown tables, for `BENCHMARKS.md`.
 
-use crate::config::{Config, DissipationForm};
+use crate::config::{Config, DissipationForm, LocalSolver};
 use crate::dynamics::Model;
 use crate::packing;
 use crate::run::{self as runner, Silent};
@@ -17,7 +17,7 @@ pub struct BenchArgs {
     /// Gas fractions for the right-hand-side benchmark.
     #[arg(long, value_delimiter = ',', default_values_t = vec![1.0f64, 0.85])]
     pub phis: Vec<f64>,
-    /// Dissipation forms to benchmark.
+    /// Dissipation forms to benchmark: mean-field, local (= local-cholesky), local-cg.
     #[arg(long, value_delimiter = ',', default_values = ["mean-field"])]
     pub dissipation: Vec<String>,
     /// Strain of the sheared-run benchmark (144 bubbles, rate 1e-3); 0 skips it.
@@ -34,12 +34,21 @@ pub struct BenchArgs {
     pub seconds: f64,
 }
 
-fn form(name: &str) -> Result<DissipationForm> {
-    match name {
-        "mean-field" => Ok(DissipationForm::MeanField),
-        "local" => Ok(DissipationForm::Local),
-        _ => Err(anyhow!("--dissipation {name}: must be mean-field or local")),
-    }
+/// Sets the dissipation form (and local solver) named `name` in `cfg`.
+fn set_form(cfg: &mut Config, name: &str) -> Result<()> {
+    let (form, solver) = match name {
+        "mean-field" => (DissipationForm::MeanField, cfg.dynamics.local_solver),
+        "local" | "local-cholesky" => (DissipationForm::Local, LocalSolver::Cholesky),
+        "local-cg" => (DissipationForm::Local, LocalSolver::Cg),
+        _ => {
+            return Err(anyhow!(
+                "--dissipation {name}: must be mean-field, local, local-cholesky or local-cg"
+            ))
+        }
+    };
+    cfg.dynamics.dissipation = form;
+    cfg.dynamics.local_solver = solver;
+    Ok(())
 }
 
 /// Nanoseconds per bubble of one right-hand-side evaluation (contacts, forces, velocities)
@@ -85,7 +94,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
                 cfg.system.n_bubbles = n;
                 cfg.system.phi = phi;
                 cfg.packing.force_tol = 1e-4;
-                cfg.dynamics.dissipation = form(d)?;
+                set_form(&mut cfg, d)?;
                 let b = rhs_ns_per_bubble(&cfg, args.seconds)?;
                 println!(
                     "| {n} | {phi} | {d} | {:.1} | {:.3e} | {:.2} | {:.2} |",
@@ -110,7 +119,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
                     cfg.shear.transient = 0.0;
                     cfg.shear.strain = args.strain;
                     cfg.dynamics.drag_ramp = ramp;
-                    cfg.dynamics.dissipation = form(d)?;
+                    set_form(&mut cfg, d)?;
                     // time the shear only: the packing is made once, outside the clock
                     let (foam, _) =
                         packing::generate(&cfg, &mut |_, _, _| {}).map_err(|e| anyhow!(e))?;

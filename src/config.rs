@@ -97,11 +97,22 @@ impl fmt::Display for DissipationForm {
     }
 }
 
+/// Linear solver of the local-dissipation equations (SPEC 4).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LocalSolver {
+    /// Sparse Cholesky (faer), symbolic factorisation reused while the neighbour list stands.
+    Cholesky,
+    /// Jacobi-preconditioned conjugate gradients, warm-started.
+    Cg,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Dynamics {
     pub dissipation: DissipationForm,
     pub drag_ramp: f64,
+    pub local_solver: LocalSolver,
     pub solver_tol: f64,
 }
 
@@ -220,7 +231,8 @@ impl Default for Dynamics {
     fn default() -> Self {
         Dynamics {
             dissipation: DissipationForm::MeanField,
-            drag_ramp: 1e-3,
+            drag_ramp: 1e-4,
+            local_solver: LocalSolver::Cholesky,
             solver_tol: 1e-10,
         }
     }
@@ -317,12 +329,17 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     (
         "dynamics",
         "drag_ramp",
-        "delta_w: contact drag weight min(1, overlap/delta_w); 0 = paper's literal equations; >= 0",
+        "delta_w: contact drag weight min(1, overlap/delta_w); 0 = the paper's literal equations; in [0, 0.5]; default from docs/VALIDATION.md",
+    ),
+    (
+        "dynamics",
+        "local_solver",
+        "local-dissipation solver: cholesky (sparse direct) | cg (conjugate gradients)",
     ),
     (
         "dynamics",
         "solver_tol",
-        "relative residual of the local-dissipation linear solve, in (0, 1e-3]",
+        "cg only: relative residual of the local-dissipation solve, in (0, 1e-3]",
     ),
     (
         "integrator",

@@ -70,10 +70,12 @@ impl Shear {
 /// A form of the viscous drag: interior velocities from the interactions.
 /// Boundary velocities are set by [`Model`] before the call.
 pub trait Dissipation {
+    /// `nlist` is the candidate list `inter` was computed from.
     fn velocities(
         &mut self,
         pos: &[[f64; 2]],
         kinds: &[Kind],
+        nlist: &NeighbourList,
         inter: &Interactions,
         shear: Shear,
         vel: &mut [[f64; 2]],
@@ -91,6 +93,7 @@ impl Dissipation for MeanField {
         &mut self,
         pos: &[[f64; 2]],
         kinds: &[Kind],
+        _nlist: &NeighbourList,
         inter: &Interactions,
         shear: Shear,
         vel: &mut [[f64; 2]],
@@ -152,7 +155,10 @@ impl Model {
     pub fn from_config(foam: &Foam, cfg: &Config) -> Model {
         let dissipation: Box<dyn Dissipation + Send> = match cfg.dynamics.dissipation {
             DissipationForm::MeanField => Box::new(MeanField),
-            DissipationForm::Local => Box::new(LocalDrag::new(cfg.dynamics.solver_tol)),
+            DissipationForm::Local => Box::new(LocalDrag::new(
+                cfg.dynamics.local_solver,
+                cfg.dynamics.solver_tol,
+            )),
         };
         // T1 neighbours at proximity a must lie inside the candidate list
         Model::new(
@@ -195,7 +201,7 @@ impl Model {
             }
         }
         self.dissipation
-            .velocities(pos, &self.kinds, &self.inter, self.shear, vel)?;
+            .velocities(pos, &self.kinds, &self.nlist, &self.inter, self.shear, vel)?;
         if let Some(i) = vel
             .iter()
             .position(|v| !(v[0].is_finite() && v[1].is_finite()))

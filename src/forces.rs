@@ -26,6 +26,8 @@ pub struct Interactions {
     pub overlaps: Vec<(u32, u32)>,
     /// Drag weight `w_ij` of each entry of `overlaps`.
     pub weights: Vec<f64>,
+    /// Position of each entry of `overlaps` in the candidate list it came from.
+    pub candidate: Vec<u32>,
     /// Plates overlapped by interior bubbles.
     pub walls: Vec<WallContact>,
     /// Elastic energy `E = sum_pairs k_ij delta_ij^2 / 2` (units F0 <R>).
@@ -113,6 +115,7 @@ pub fn compute(
     out.drag.resize(n, 0.0);
     out.overlaps.clear();
     out.weights.clear();
+    out.candidate.clear();
     out.walls.clear();
     let mut energy = 0.0;
     let mut virial = 0.0;
@@ -131,7 +134,7 @@ pub fn compute(
             out.drag[cur as usize] += acc[2];
         }
     };
-    for c in pairs {
+    for (p, c) in pairs.iter().enumerate() {
         if c.i != cur {
             flush(cur, acc, out);
             cur = c.i;
@@ -168,6 +171,7 @@ pub fn compute(
         out.drag[ju] += w;
         out.overlaps.push((i, j));
         out.weights.push(w);
+        out.candidate.push(p as u32);
         max_ratio = max_ratio.max(overlap * c.k);
     }
     flush(cur, acc, out);

@@ -3,21 +3,31 @@
 //!
 //! With boundary velocities known this is `A v_I = F_I / b + L_IB v_B + W_p V_p`, `A` the
 //! interior block of the weighted overlap-network Laplacian plus the plate weights on its
-//! diagonal, solved for x and y at once by Jacobi-preconditioned conjugate gradients, warm
-//! started from the previous solution. Components of interior bubbles with no path to a
+//! diagonal, solved for x and y at once, either by a sparse Cholesky factorisation (faer)
+//! whose symbolic part is computed once per neighbour list (its pattern holds every
+//! interior candidate pair, explicit zeros for those not overlapping) or by
+//! Jacobi-preconditioned conjugate gradients warm-started from the previous solution
+//! (`dynamics.local_solver`; BENCHMARKS.md compares them). Components of interior bubbles with no path to a
 //! boundary bubble or a plate ("floating", isolated bubbles included) make `A` singular;
 //! their forces sum to zero, so the equations are consistent and we take the limit of a
 //! vanishing background drag: the component's mean velocity is the mean affine velocity of
 //! its members, the rest solved exactly.
 
+use crate::config::LocalSolver;
+use crate::contacts::NeighbourList;
 use crate::dynamics::{Dissipation, DynamicsError, Shear};
 use crate::forces::Interactions;
 use crate::geometry::Kind;
+use faer::linalg::solvers::Solve;
+use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
+use faer::{Mat, Side};
 
 /// The local drag with its scratch space (sized on first use, reused after).
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct LocalDrag {
-    /// Relative residual `|b - A v| / |b|` at which the solve stops, per coordinate.
+    pub method: LocalSolver,
+    /// Conjugate gradients: relative residual `|b - A v| / |b|` at which the solve stops.
     pub tol: f64,
     /// Iterations of the last solve.
     pub last_iterations: usize,
@@ -28,11 +38,117 @@ pub struct LocalDrag {
     z: Vec<[f64; 2]>,
     p: Vec<[f64; 2]>,
     ap: Vec<[f64; 2]>,
-    /// Interior-interior edges `(i, j, w)`.
-    edges: Vec<(u32, u32, f64)>,
+    /// Interior-interior edges `(i, j, w, candidate index)`.
+    edges: Vec<(u32, u32, f64, u32)>,
     parent: Vec<u32>,
     anchored: Vec<bool>,
+    /// Roots of floating components: pinned to zero in the direct solve.
+    pinned: Vec<bool>,
     comp_sum: Vec<[f64; 3]>,
+    direct: Option<Direct>,
+}
+
+/// The sparse Cholesky path: pattern and symbolic factorisation of one neighbour list.
+#[derive(Debug, Clone)]
+struct Direct {
+    /// `NeighbourList::builds()` of the list the pattern was made from.
+    list_build: u64,
+    /// Bubble of each column.
+    bubble: Vec<u32>,
+    pattern: SymbolicSparseColMat<usize>,
+    symbolic: SymbolicLlt<usize>,
+    values: Vec<f64>,
+    diag_pos: Vec<usize>,
+    /// Value slot of each candidate pair (`usize::MAX` unless both bubbles are interior).
+    candidate_pos: Vec<usize>,
+    rhs: Mat<f64>,
+}
+
+impl Direct {
+    /// The lower triangle of `A`'s pattern over all interior candidate pairs, and its
+    /// symbolic Cholesky factorisation (fill-reducing ordering chosen by faer).
+    fn new(kinds: &[Kind], nlist: &NeighbourList) -> Result<Direct, DynamicsError> {
+        let mut column = vec![u32::MAX; kinds.len()];
+        let mut bubble = Vec::new();
+        for (i, k) in kinds.iter().enumerate() {
+            if *k == Kind::Interior {
+                column[i] = bubble.len() as u32;
+                bubble.push(i as u32);
+            }
+        }
+        let m = bubble.len();
+        let mut rows: Vec<Vec<(usize, usize)>> = (0..m).map(|c| vec![(c, usize::MAX)]).collect();
+        for (p, c) in nlist.pairs().iter().enumerate() {
+            let (a, b) = (column[c.i as usize], column[c.j as usize]);
+            if a != u32::MAX && b != u32::MAX {
+                let (col, row) = (a.min(b) as usize, a.max(b) as usize);
+                rows[col].push((row, p));
+            }
+        }
+        let mut col_ptr = Vec::with_capacity(m + 1);
+        let mut row_idx = Vec::new();
+        let mut diag_pos = vec![0; m];
+        let mut candidate_pos = vec![usize::MAX; nlist.pairs().len()];
+        col_ptr.push(0);
+        for (c, list) in rows.iter_mut().enumerate() {
+            list.sort_unstable();
+            for &(row, p) in list.iter() {
+                if p == usize::MAX {
+                    diag_pos[c] = row_idx.len();
+                } else {
+                    candidate_pos[p] = row_idx.len();
+                }
+                row_idx.push(row);
+            }
+            col_ptr.push(row_idx.len());
+        }
+        let pattern = SymbolicSparseColMat::new_checked(m, m, col_ptr, None, row_idx);
+        let symbolic = SymbolicLlt::try_new(pattern.as_ref(), Side::Lower)
+            .map_err(|e| DynamicsError::Solver(format!("symbolic Cholesky: {e:?}")))?;
+        Ok(Direct {
+            list_build: nlist.builds(),
+            values: vec![0.0; pattern.row_idx().len()],
+            bubble,
+            pattern,
+            symbolic,
+            diag_pos,
+            candidate_pos,
+            rhs: Mat::zeros(m, 2),
+        })
+    }
+
+    /// Solves `A x = rhs` with pinned bubbles' rows and columns replaced by the identity
+    /// (and their right-hand side by 0), which grounds each floating component.
+    fn solve(
+        &mut self,
+        diag: &[f64],
+        edges: &[(u32, u32, f64, u32)],
+        pinned: &[bool],
+        rhs: &[[f64; 2]],
+        x: &mut [[f64; 2]],
+    ) -> Result<(), DynamicsError> {
+        self.values.iter_mut().for_each(|v| *v = 0.0);
+        for (c, &i) in self.bubble.iter().enumerate() {
+            let i = i as usize;
+            self.values[self.diag_pos[c]] = if pinned[i] { 1.0 } else { diag[i] };
+            let b = if pinned[i] { [0.0; 2] } else { rhs[i] };
+            self.rhs[(c, 0)] = b[0];
+            self.rhs[(c, 1)] = b[1];
+        }
+        for &(i, j, w, p) in edges {
+            if !(pinned[i as usize] || pinned[j as usize]) {
+                self.values[self.candidate_pos[p as usize]] = -w;
+            }
+        }
+        let a = SparseColMatRef::new(self.pattern.as_ref(), &self.values);
+        let llt = Llt::try_new_with_symbolic(self.symbolic.clone(), a, Side::Lower)
+            .map_err(|e| DynamicsError::Solver(format!("Cholesky factorisation failed: {e:?}")))?;
+        llt.solve_in_place(self.rhs.as_mut());
+        for (c, &i) in self.bubble.iter().enumerate() {
+            x[i as usize] = [self.rhs[(c, 0)], self.rhs[(c, 1)]];
+        }
+        Ok(())
+    }
 }
 
 fn find(parent: &mut [u32], mut i: u32) -> u32 {
@@ -45,10 +161,24 @@ fn find(parent: &mut [u32], mut i: u32) -> u32 {
 }
 
 impl LocalDrag {
-    pub fn new(tol: f64) -> LocalDrag {
+    pub fn new(method: LocalSolver, tol: f64) -> LocalDrag {
         LocalDrag {
+            method,
             tol,
-            ..LocalDrag::default()
+            last_iterations: 0,
+            diag: Vec::new(),
+            rhs: Vec::new(),
+            x: Vec::new(),
+            r: Vec::new(),
+            z: Vec::new(),
+            p: Vec::new(),
+            ap: Vec::new(),
+            edges: Vec::new(),
+            parent: Vec::new(),
+            anchored: Vec::new(),
+            pinned: Vec::new(),
+            comp_sum: Vec::new(),
+            direct: None,
         }
     }
 
@@ -61,7 +191,7 @@ impl LocalDrag {
                 [0.0; 2]
             };
         }
-        for &(i, j, w) in &self.edges {
+        for &(i, j, w, _) in &self.edges {
             let (i, j) = (i as usize, j as usize);
             out[i][0] -= w * x[j][0];
             out[i][1] -= w * x[j][1];
@@ -82,6 +212,7 @@ impl Dissipation for LocalDrag {
         &mut self,
         pos: &[[f64; 2]],
         kinds: &[Kind],
+        nlist: &NeighbourList,
         inter: &Interactions,
         shear: Shear,
         vel: &mut [[f64; 2]],
@@ -102,11 +233,16 @@ impl Dissipation for LocalDrag {
         self.anchored.clear();
         self.anchored.resize(n, false);
         self.edges.clear();
-        for (&(i, j), &w) in inter.overlaps.iter().zip(&inter.weights) {
+        for ((&(i, j), &w), &p) in inter
+            .overlaps
+            .iter()
+            .zip(&inter.weights)
+            .zip(&inter.candidate)
+        {
             let (iu, ju) = (i as usize, j as usize);
             match (kinds[iu] == Kind::Interior, kinds[ju] == Kind::Interior) {
                 (true, true) => {
-                    self.edges.push((i, j, w));
+                    self.edges.push((i, j, w, p));
                     let (a, b) = (find(&mut self.parent, i), find(&mut self.parent, j));
                     if a != b {
                         self.parent[a.max(b) as usize] = a.min(b);
@@ -162,7 +298,36 @@ impl Dissipation for LocalDrag {
                 self.rhs[i][1] -= c[1] / c[2];
             }
         }
-        self.solve(kinds)?;
+        self.pinned.clear();
+        self.pinned.resize(n, false);
+        for i in 0..n {
+            if floating(self, i) == Some(i) {
+                self.pinned[i] = true;
+            }
+        }
+        if self.x.len() != n {
+            self.x = vec![[0.0; 2]; n];
+        }
+        match self.method {
+            LocalSolver::Cg => self.solve_cg(kinds)?,
+            LocalSolver::Cholesky => {
+                let stale = self
+                    .direct
+                    .as_ref()
+                    .is_none_or(|d| d.list_build != nlist.builds());
+                if stale {
+                    self.direct = Some(Direct::new(kinds, nlist)?);
+                }
+                let d = self.direct.as_mut().expect("built above");
+                d.solve(
+                    &self.diag,
+                    &self.edges,
+                    &self.pinned,
+                    &self.rhs,
+                    &mut self.x,
+                )?;
+            }
+        }
         // floating components: mean velocity = mean affine velocity of the members
         self.comp_sum.iter_mut().for_each(|c| *c = [0.0; 3]);
         for i in 0..n {
@@ -190,11 +355,8 @@ impl Dissipation for LocalDrag {
 
 impl LocalDrag {
     /// Jacobi-preconditioned CG on `A x = rhs` for both coordinates, from the previous `x`.
-    fn solve(&mut self, kinds: &[Kind]) -> Result<(), DynamicsError> {
+    fn solve_cg(&mut self, kinds: &[Kind]) -> Result<(), DynamicsError> {
         let n = kinds.len();
-        if self.x.len() != n {
-            self.x = vec![[0.0; 2]; n];
-        }
         for v in [&mut self.r, &mut self.z, &mut self.p, &mut self.ap] {
             v.resize(n, [0.0; 2]);
         }
@@ -267,8 +429,21 @@ mod tests {
     use crate::integrator::{Integrator, Settings};
     use crate::packing::Foam;
 
+    const SOLVERS: [LocalSolver; 2] = [LocalSolver::Cholesky, LocalSolver::Cg];
+
+    fn model_with(method: LocalSolver, foam: &Foam, rate: f64, ramp: f64) -> Model {
+        Model::new(
+            foam,
+            rate,
+            ramp,
+            0.3,
+            1.0,
+            Box::new(LocalDrag::new(method, 1e-12)),
+        )
+    }
+
     fn model(foam: &Foam, rate: f64, ramp: f64) -> Model {
-        Model::new(foam, rate, ramp, 0.3, 1.0, Box::new(LocalDrag::new(1e-12)))
+        model_with(LocalSolver::Cholesky, foam, rate, ramp)
     }
 
     /// `b sum_j w_ij (v_i - v_j) + sum_p w_p (v_i - V_p) - F_i`, the local equations' residual.
@@ -302,7 +477,6 @@ mod tests {
             cfg.system.phi = phi;
             cfg.system.n_bubbles = 100;
             let (foam, _) = crate::packing::generate(&cfg, &mut |_, _, _| {}).unwrap();
-            let mut m = model(&foam, 1e-3, 1e-3);
             // perturb so that forces are large
             let pos: Vec<[f64; 2]> = foam
                 .pos
@@ -310,10 +484,24 @@ mod tests {
                 .enumerate()
                 .map(|(i, p)| [p[0] + 0.05 * ((i * 7 % 11) as f64 / 11.0 - 0.5), p[1]])
                 .collect();
-            let mut v = vec![[0.0; 2]; foam.len()];
-            m.eval(&pos, &mut v).unwrap();
-            let fmax = m.inter.max_interior_force(&m.kinds);
-            assert!(residual(&m, &v) < 1e-9 * fmax.max(1.0), "seed {seed}");
+            let mut solutions = Vec::new();
+            for method in SOLVERS {
+                let mut m = model_with(method, &foam, 1e-3, 1e-3);
+                let mut v = vec![[0.0; 2]; foam.len()];
+                m.eval(&pos, &mut v).unwrap();
+                let fmax = m.inter.max_interior_force(&m.kinds);
+                assert!(
+                    residual(&m, &v) < 1e-9 * fmax.max(1.0),
+                    "seed {seed} {method:?}"
+                );
+                solutions.push(v);
+            }
+            let gap = solutions[0]
+                .iter()
+                .zip(&solutions[1])
+                .map(|(a, b)| (a[0] - b[0]).abs().max((a[1] - b[1]).abs()))
+                .fold(0.0, f64::max);
+            assert!(gap < 1e-8, "Cholesky and CG differ by {gap}");
         }
     }
 
@@ -519,7 +707,13 @@ mod tests {
             ],
         };
         let rate = 0.05;
-        let mut m = model(&foam, rate, 1e-3);
+        for method in SOLVERS {
+            floating_cluster_case(&foam, rate, method);
+        }
+    }
+
+    fn floating_cluster_case(foam: &Foam, rate: f64, method: LocalSolver) {
+        let mut m = model_with(method, foam, rate, 1e-3);
         let mut v = vec![[0.0; 2]; foam.len()];
         m.eval(&foam.pos, &mut v).unwrap();
         let mean_affine = (15.0 + 15.2 + 16.6) / 3.0 * rate;
