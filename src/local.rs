@@ -18,13 +18,12 @@ use crate::contacts::NeighbourList;
 use crate::dynamics::{Dissipation, DynamicsError, Shear};
 use crate::forces::Interactions;
 use crate::geometry::Kind;
-use faer::linalg::solvers::Solve;
-use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::sparse::linalg::cholesky::{factorize_symbolic_cholesky, SymbolicCholesky};
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
-use faer::{Mat, Side};
+use faer::{Conj, Mat, Par, Side};
 
 /// The local drag with its scratch space (sized on first use, reused after).
-#[derive(Debug, Clone)]
 pub struct LocalDrag {
     pub method: LocalSolver,
     /// Conjugate gradients: relative residual `|b - A v| / |b|` at which the solve stops.
@@ -48,16 +47,19 @@ pub struct LocalDrag {
     direct: Option<Direct>,
 }
 
-/// The sparse Cholesky path: pattern and symbolic factorisation of one neighbour list.
-#[derive(Debug, Clone)]
+/// The sparse Cholesky path: pattern and symbolic factorisation of one neighbour list,
+/// with the numeric factor and the workspaces sized once (no allocation per solve).
 struct Direct {
     /// `NeighbourList::builds()` of the list the pattern was made from.
     list_build: u64,
     /// Bubble of each column.
     bubble: Vec<u32>,
     pattern: SymbolicSparseColMat<usize>,
-    symbolic: SymbolicLlt<usize>,
+    symbolic: SymbolicCholesky<usize>,
     values: Vec<f64>,
+    factor: Vec<f64>,
+    factor_scratch: MemBuffer,
+    solve_scratch: MemBuffer,
     diag_pos: Vec<usize>,
     /// Value slot of each candidate pair (`usize::MAX` unless both bubbles are interior).
     candidate_pos: Vec<usize>,
@@ -103,11 +105,21 @@ impl Direct {
             col_ptr.push(row_idx.len());
         }
         let pattern = SymbolicSparseColMat::new_checked(m, m, col_ptr, None, row_idx);
-        let symbolic = SymbolicLlt::try_new(pattern.as_ref(), Side::Lower)
-            .map_err(|e| DynamicsError::Solver(format!("symbolic Cholesky: {e:?}")))?;
+        let symbolic = factorize_symbolic_cholesky(
+            pattern.as_ref(),
+            Side::Lower,
+            Default::default(),
+            Default::default(),
+        )
+        .map_err(|e| DynamicsError::Solver(format!("symbolic Cholesky: {e:?}")))?;
         Ok(Direct {
             list_build: nlist.builds(),
             values: vec![0.0; pattern.row_idx().len()],
+            factor: vec![0.0; symbolic.len_val()],
+            factor_scratch: MemBuffer::new(
+                symbolic.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()),
+            ),
+            solve_scratch: MemBuffer::new(symbolic.solve_in_place_scratch::<f64>(2, Par::Seq)),
             bubble,
             pattern,
             symbolic,
@@ -141,9 +153,24 @@ impl Direct {
             }
         }
         let a = SparseColMatRef::new(self.pattern.as_ref(), &self.values);
-        let llt = Llt::try_new_with_symbolic(self.symbolic.clone(), a, Side::Lower)
+        let llt = self
+            .symbolic
+            .factorize_numeric_llt(
+                &mut self.factor,
+                a,
+                Side::Lower,
+                Default::default(),
+                Par::Seq,
+                MemStack::new(&mut self.factor_scratch),
+                Default::default(),
+            )
             .map_err(|e| DynamicsError::Solver(format!("Cholesky factorisation failed: {e:?}")))?;
-        llt.solve_in_place(self.rhs.as_mut());
+        llt.solve_in_place_with_conj(
+            Conj::No,
+            self.rhs.as_mut(),
+            Par::Seq,
+            MemStack::new(&mut self.solve_scratch),
+        );
         for (c, &i) in self.bubble.iter().enumerate() {
             x[i as usize] = [self.rhs[(c, 0)], self.rhs[(c, 1)]];
         }
