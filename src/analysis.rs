@@ -144,13 +144,13 @@ fn read(path: &Path) -> Result<String> {
 }
 
 /// The selected fields of one CSV row.
-struct Fields<'a, const K: usize> {
+pub(crate) struct Fields<'a, const K: usize> {
     names: [&'a str; K],
     values: [&'a str; K],
 }
 
 impl<const K: usize> Fields<'_, K> {
-    fn get<T: FromStr>(&self, k: usize) -> Result<T> {
+    pub(crate) fn get<T: FromStr>(&self, k: usize) -> Result<T> {
         self.values[k].parse().map_err(|_| {
             anyhow!(
                 "column `{}`: cannot parse `{}`",
@@ -164,7 +164,7 @@ impl<const K: usize> Fields<'_, K> {
 /// Reads a headed CSV file (no quoting, as the run files are written), passing the fields
 /// named in `columns` of each non-blank row to `row`, which keeps a row by returning `Some`.
 /// Every error names the file and its 1-based line.
-fn read_csv<const K: usize, T>(
+pub(crate) fn read_csv<const K: usize, T>(
     path: &Path,
     columns: [&str; K],
     mut row: impl FnMut(&Fields<K>) -> Result<Option<T>>,

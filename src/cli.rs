@@ -33,6 +33,9 @@ pub enum Command {
     Config,
     /// Aggregate runs of the same parameters (different seeds): distributions, rates, fit.
     Analyze(AnalyzeArgs),
+    /// Draw the paper's figures (PNG and SVG) from run and analysis folders.
+    #[command(subcommand)]
+    Plot(PlotCommand),
     /// Measure throughput: right-hand-side evaluations and a short sheared run.
     Bench(crate::bench::BenchArgs),
 }
@@ -70,6 +73,37 @@ pub struct AnalyzeArgs {
     /// Range of Delta E / E_b over which the power-law slope is fitted, `LO,HI`.
     #[arg(long, value_delimiter = ',', num_args = 2, default_values_t = vec![1e-3f64, 1.0])]
     pub fit_range: Vec<f64>,
+}
+
+#[derive(Subcommand)]
+pub enum PlotCommand {
+    /// Paper Fig. 1 from a run folder: E, ΔE/E_b, N/N_bub and T1s against strain.
+    Fig1 {
+        run: PathBuf,
+        /// Folder for fig1.png and fig1.svg (default: the run folder).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Paper Figs. 4, 6 and 7-10 (a, b) from an analysis folder: P(ΔE/E_b) with the fitted
+    /// slope, P(N/N_bub), ΔE/E_b vs N, duration distributions.
+    Dist {
+        analysis: PathBuf,
+        /// Folder for distributions.png and .svg (default: the analysis folder).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Paper Figs. 7c-10c: S(ΔE) and S(T1) against a swept parameter, one analysis folder
+    /// per value.
+    Rates {
+        #[arg(required = true)]
+        analyses: Vec<PathBuf>,
+        /// The swept parameter: rate, phi or n_bubbles.
+        #[arg(long, default_value = "rate")]
+        by: String,
+        /// Folder for rates_<by>.png and .svg.
+        #[arg(long, default_value = ".")]
+        out: PathBuf,
+    },
 }
 
 /// A bar on a terminal, a line per 10% of strain otherwise, nothing with `--quiet`.
@@ -190,6 +224,35 @@ pub fn main_with(cli: Cli) -> Result<()> {
             std::fs::create_dir_all(&a.out)?;
             let report = crate::analysis::analyze(&a.runs, &a.out, &opts)?;
             print!("{}", report.table());
+            Ok(())
+        }
+        Command::Plot(p) => {
+            use crate::plot::{save, Distributions, Fig1, Rates};
+            let files = match p {
+                PlotCommand::Fig1 { run, out } => {
+                    let out = out.unwrap_or_else(|| run.clone());
+                    std::fs::create_dir_all(&out)?;
+                    save(&Fig1::load(&run)?, &out.join("fig1"))?
+                }
+                PlotCommand::Dist { analysis, out } => {
+                    let out = out.unwrap_or_else(|| analysis.clone());
+                    std::fs::create_dir_all(&out)?;
+                    save(&Distributions::load(&analysis)?, &out.join("distributions"))?
+                }
+                PlotCommand::Rates { analyses, by, out } => {
+                    if !["rate", "phi", "n_bubbles"].contains(&by.as_str()) {
+                        anyhow::bail!("--by {by}: must be rate, phi or n_bubbles");
+                    }
+                    std::fs::create_dir_all(&out)?;
+                    save(
+                        &Rates::load(&analyses, &by)?,
+                        &out.join(format!("rates_{by}")),
+                    )?
+                }
+            };
+            for f in files {
+                println!("{}", f.display());
+            }
             Ok(())
         }
         Command::Bench(b) => crate::bench::run(&b),

@@ -132,6 +132,7 @@ pub struct Integrator {
 pub struct Output {
     pub dir: String,
     pub interval: f64,
+    pub trajectory_interval: f64,
 }
 
 /// T1 proximity coefficient `a` of SPEC 7: a number `>= 1` or `auto` (= 1/phi).
@@ -256,6 +257,7 @@ impl Default for Output {
         Output {
             dir: "runs/default".into(),
             interval: 0.01,
+            trajectory_interval: 0.02,
         }
     }
 }
@@ -368,6 +370,11 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
         "output",
         "interval",
         "strain between rows of timeseries.csv, > 0",
+    ),
+    (
+        "output",
+        "trajectory_interval",
+        "strain between frames of trajectory.gsd (0 = no trajectory), >= 0",
     ),
     (
         "analysis",
@@ -544,6 +551,12 @@ impl Config {
         )?;
         finite_positive("integrator.skin", i.skin)?;
         finite_positive("output.interval", self.output.interval)?;
+        check(
+            self.output.trajectory_interval.is_finite() && self.output.trajectory_interval >= 0.0,
+            "output.trajectory_interval",
+            self.output.trajectory_interval,
+            "must be a finite number >= 0",
+        )?;
         check(
             !self.output.dir.is_empty(),
             "output.dir",

@@ -10,6 +10,7 @@ use crate::observers::{EnergyAverage, Events, Observer, StepView, TimeSeries};
 use crate::output::{foam_csv, write_atomic, Summary};
 use crate::packing::{self, Foam};
 use crate::stats::event_rate;
+use crate::trajectory::Trajectory;
 use anyhow::{anyhow, Context, Result};
 use std::io::BufWriter;
 use std::path::Path;
@@ -33,6 +34,26 @@ pub fn run(
     start: Option<Foam>,
     out_dir: &Path,
     progress: &mut dyn Progress,
+) -> Result<Summary> {
+    run_observed(cfg, start, out_dir, progress, &mut NoObserver)
+}
+
+/// An observer that does nothing.
+pub struct NoObserver;
+impl Observer for NoObserver {
+    fn observe(&mut self, _: &StepView) -> Result<()> {
+        Ok(())
+    }
+}
+
+/// [`run`] with one more observer on every accepted step (e.g. `foam render` capturing
+/// the configurations of an event while it re-runs a simulation).
+pub fn run_observed(
+    cfg: &Config,
+    start: Option<Foam>,
+    out_dir: &Path,
+    progress: &mut dyn Progress,
+    extra: &mut dyn Observer,
 ) -> Result<Summary> {
     let clock = Instant::now();
     std::fs::create_dir_all(out_dir)
@@ -85,6 +106,16 @@ pub fn run(
     let ts_file = std::fs::File::create(out_dir.join("timeseries.csv"))
         .context("cannot create timeseries.csv")?;
     let mut series = TimeSeries::new(BufWriter::new(ts_file))?;
+    let mut trajectory = if cfg.output.trajectory_interval > 0.0 {
+        Some(Trajectory::create(
+            &out_dir.join("trajectory.gsd"),
+            cfg.output.trajectory_interval,
+            &foam.radii,
+            &foam.kinds,
+        )?)
+    } else {
+        None
+    };
     let mut energy = EnergyAverage::new(cfg.shear.transient);
     let mut events = Events::new(
         foam.len(),
@@ -103,6 +134,10 @@ pub fn run(
         let mut notify = |view: &StepView| -> Result<()> {
             series.observe(view)?;
             energy.observe(view)?;
+            if let Some(tr) = trajectory.as_mut() {
+                tr.observe(view)?;
+            }
+            extra.observe(view)?;
             events.observe(view)
         };
         notify(&StepView {

@@ -1,0 +1,490 @@
+//! `foam plot`: the paper's figures from run and analysis folders, as PNG and SVG.
+//!
+//! Each figure is a [`Figure`], drawn once per backend by [`save`], so the PNG and the SVG
+//! are the same picture. Axis labels use the paper's symbols.
+
+use crate::analysis::read_csv;
+use anyhow::{anyhow, Context, Result};
+use plotters::coord::types::RangedCoordf64;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::{Path, PathBuf};
+
+/// A picture that can be drawn on any plotters backend.
+pub trait Figure {
+    /// Pixel size (width, height).
+    fn size(&self) -> (u32, u32);
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()>;
+}
+
+/// Any plotters error, as text (its type depends on the backend).
+pub(crate) fn pe<E: std::fmt::Debug>(e: E) -> anyhow::Error {
+    anyhow!("drawing failed: {e:?}")
+}
+
+/// Draws `fig` into `<stem>.png` and `<stem>.svg`; returns both paths.
+pub fn save(fig: &impl Figure, stem: &Path) -> Result<[PathBuf; 2]> {
+    let png = stem.with_extension("png");
+    let svg = stem.with_extension("svg");
+    {
+        let root = BitMapBackend::new(&png, fig.size()).into_drawing_area();
+        root.fill(&WHITE).map_err(pe)?;
+        fig.draw(&root)?;
+        root.present().map_err(pe)?;
+    }
+    {
+        let root = SVGBackend::new(&svg, fig.size()).into_drawing_area();
+        root.fill(&WHITE).map_err(pe)?;
+        fig.draw(&root)?;
+        root.present().map_err(pe)?;
+    }
+    Ok([png, svg])
+}
+
+/// `(lo, hi)` padded by 5%, never empty.
+fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (lo, hi) = values
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        });
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    let pad = 0.05 * (hi - lo).max(1e-12 * hi.abs().max(1.0));
+    (lo - pad, hi + pad)
+}
+
+/// Range for a logarithmic axis over the positive values, a factor 1.5 wider each side.
+fn log_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (lo, hi) = values
+        .filter(|v| v.is_finite() && *v > 0.0)
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        });
+    if !lo.is_finite() {
+        (0.1, 10.0)
+    } else {
+        (lo / 1.5, hi * 1.5)
+    }
+}
+
+/// Paper Fig. 1: E vs strain, ΔE/E_b and N/N_bub of each counted drop, T1 midpoints.
+pub struct Fig1 {
+    pub title: String,
+    pub energy: Vec<(f64, f64)>,
+    /// `(start strain, ΔE/E_b, N/N_bub)` of counted drops.
+    pub drops: Vec<(f64, f64, f64)>,
+    pub t1_mid: Vec<f64>,
+}
+
+impl Fig1 {
+    pub fn load(run: &Path) -> Result<Fig1> {
+        let n_bub = summary_value(run, "n_bubbles")?;
+        let energy = read_csv(&run.join("timeseries.csv"), ["strain", "energy"], |f| {
+            Ok(Some((f.get(0)?, f.get(1)?)))
+        })?;
+        let drops = read_csv(
+            &run.join("drops.csv"),
+            ["start_strain", "delta_e_over_eb", "n_changed", "counted"],
+            |f| {
+                Ok(f.get::<bool>(3)?
+                    .then_some((f.get(0)?, f.get(1)?, f.get::<f64>(2)? / n_bub)))
+            },
+        )?;
+        let t1_mid = read_csv(&run.join("t1.csv"), ["mid_strain", "counted"], |f| {
+            Ok(f.get::<bool>(1)?.then_some(f.get(0)?))
+        })?;
+        Ok(Fig1 {
+            title: format!("{} ({} bubbles)", run.display(), n_bub),
+            energy,
+            drops,
+            t1_mid,
+        })
+    }
+}
+
+/// A number from a run's or analysis's JSON summary.
+fn summary_value(dir: &Path, key: &str) -> Result<f64> {
+    let file = ["summary.json", "analysis.json"]
+        .iter()
+        .map(|f| dir.join(f))
+        .find(|p| p.is_file())
+        .with_context(|| format!("{}: no summary.json or analysis.json", dir.display()))?;
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&file)?)
+        .with_context(|| format!("{}: not JSON", file.display()))?;
+    v.get(key)
+        .and_then(|x| x.as_f64())
+        .with_context(|| format!("{}: no number `{key}`", file.display()))
+}
+
+impl Figure for Fig1 {
+    fn size(&self) -> (u32, u32) {
+        (900, 1000)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {
+        let root = root.titled(&self.title, ("sans-serif", 18)).map_err(pe)?;
+        let panels = root.split_evenly((4, 1));
+        let x_hi = self
+            .energy
+            .iter()
+            .map(|p| p.0)
+            .fold(0.0, f64::max)
+            .max(1e-9);
+        let spikes =
+            |area: &DrawingArea<DB, Shift>,
+             label: &str,
+             points: Vec<(f64, f64)>,
+             color: RGBColor,
+             xlab: &str|
+             -> Result<()> {
+                let y_hi = points.iter().map(|p| p.1).fold(0.0, f64::max).max(1e-9) * 1.1;
+                let mut c = ChartBuilder::on(area)
+                    .margin(8)
+                    .x_label_area_size(35)
+                    .y_label_area_size(70)
+                    .build_cartesian_2d(0.0..x_hi, 0.0..y_hi)
+                    .map_err(pe)?;
+                c.configure_mesh()
+                    .x_desc(xlab)
+                    .y_desc(label)
+                    .draw()
+                    .map_err(pe)?;
+                c.draw_series(points.iter().map(|&(x, y)| {
+                    PathElement::new(vec![(x, 0.0), (x, y)], color.stroke_width(2))
+                }))
+                .map_err(pe)?;
+                Ok(())
+            };
+        let (e_lo, e_hi) = range(self.energy.iter().map(|p| p.1));
+        let mut c = ChartBuilder::on(&panels[0])
+            .margin(8)
+            .x_label_area_size(35)
+            .y_label_area_size(70)
+            .build_cartesian_2d(0.0..x_hi, e_lo..e_hi)
+            .map_err(pe)?;
+        c.configure_mesh()
+            .x_desc("(a) strain γ")
+            .y_desc("E  [F₀⟨R⟩]")
+            .draw()
+            .map_err(pe)?;
+        c.draw_series(LineSeries::new(
+            self.energy.iter().copied(),
+            BLUE.stroke_width(2),
+        ))
+        .map_err(pe)?;
+        spikes(
+            &panels[1],
+            "ΔE / E_b",
+            self.drops.iter().map(|d| (d.0, d.1)).collect(),
+            BLACK,
+            "(b) strain γ",
+        )?;
+        spikes(
+            &panels[2],
+            "N / N_bub",
+            self.drops.iter().map(|d| (d.0, d.2)).collect(),
+            RED,
+            "(c) strain γ",
+        )?;
+        spikes(
+            &panels[3],
+            "T1",
+            self.t1_mid.iter().map(|&x| (x, 1.0)).collect(),
+            GREEN,
+            "(d) strain γ (T1 midpoints)",
+        )?;
+        Ok(())
+    }
+}
+
+/// A table `bin_center,density` of an analysis folder.
+fn density(path: &Path) -> Result<Vec<(f64, f64)>> {
+    read_csv(path, ["bin_center", "density", "count"], |f| {
+        Ok((f.get::<usize>(2)? > 0).then_some((f.get(0)?, f.get(1)?)))
+    })
+}
+
+/// Paper Figs. 7-10 (a, b), 4 and 6 from one analysis folder: P(ΔE/E_b) on log-log axes
+/// with the fitted slope as a guide, P(N/N_bub), the scatter of ΔE/E_b vs N, and the
+/// duration distributions.
+pub struct Distributions {
+    pub title: String,
+    pub p_delta_e: Vec<(f64, f64)>,
+    pub slope: Option<(f64, f64, f64)>,
+    pub p_n: Vec<(f64, f64)>,
+    pub scatter: Vec<(f64, f64)>,
+    pub drop_durations: Vec<(f64, f64)>,
+    pub t1_durations: Vec<(f64, f64)>,
+}
+
+impl Distributions {
+    pub fn load(dir: &Path) -> Result<Distributions> {
+        let json: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.join("analysis.json")).with_context(|| {
+                format!("{}: no analysis.json (run `foam analyze`)", dir.display())
+            })?,
+        )?;
+        let slope = json.get("slope_fit").and_then(|s| {
+            Some((
+                s.get("slope")?.as_f64()?,
+                s.get("x_lo")?.as_f64()?,
+                s.get("x_hi")?.as_f64()?,
+            ))
+        });
+        let get = |k: &str| json.get(k).map(|v| v.to_string()).unwrap_or_default();
+        Ok(Distributions {
+            title: format!(
+                "N_bub = {}, φ = {}, shear rate dγ/dt = {}, {} ({} drops)",
+                get("n_bubbles"),
+                get("phi"),
+                get("rate"),
+                get("dissipation").trim_matches('"'),
+                get("drops_counted")
+            ),
+            p_delta_e: density(&dir.join("p_delta_e.csv"))?,
+            slope,
+            p_n: density(&dir.join("p_n.csv"))?,
+            scatter: read_csv(
+                &dir.join("scatter.csv"),
+                ["delta_e_over_eb", "n_changed"],
+                |f| Ok(Some((f.get::<f64>(1)?, f.get(0)?))),
+            )?,
+            drop_durations: density(&dir.join("drop_durations.csv"))?,
+            t1_durations: density(&dir.join("t1_durations.csv"))?,
+        })
+    }
+}
+
+impl Figure for Distributions {
+    fn size(&self) -> (u32, u32) {
+        (1200, 800)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {
+        let root = root.titled(&self.title, ("sans-serif", 18)).map_err(pe)?;
+        let panels = root.split_evenly((2, 3));
+        // (a) P(ΔE/E_b), log-log, with the guide line of the fitted slope
+        let (x_lo, x_hi) = log_range(self.p_delta_e.iter().map(|p| p.0));
+        let (y_lo, y_hi) = log_range(self.p_delta_e.iter().map(|p| p.1));
+        let mut c = ChartBuilder::on(&panels[0])
+            .margin(10)
+            .x_label_area_size(40)
+            .y_label_area_size(60)
+            .build_cartesian_2d((x_lo..x_hi).log_scale(), (y_lo..y_hi).log_scale())
+            .map_err(pe)?;
+        c.configure_mesh()
+            .x_desc("ΔE / E_b")
+            .y_desc("P(ΔE / E_b)")
+            .draw()
+            .map_err(pe)?;
+        c.draw_series(
+            self.p_delta_e
+                .iter()
+                .map(|&p| Circle::new(p, 4, BLUE.filled())),
+        )
+        .map_err(pe)?;
+        if let Some((slope, lo, hi)) = self.slope {
+            // through the geometric mean of the data inside the fit range
+            let inside: Vec<&(f64, f64)> = self
+                .p_delta_e
+                .iter()
+                .filter(|p| p.0 >= lo && p.0 <= hi)
+                .collect();
+            if !inside.is_empty() {
+                let lx = inside.iter().map(|p| p.0.ln()).sum::<f64>() / inside.len() as f64;
+                let ly = inside.iter().map(|p| p.1.ln()).sum::<f64>() / inside.len() as f64;
+                let line = |x: f64| (ly + slope * (x.ln() - lx)).exp();
+                c.draw_series(LineSeries::new(
+                    [(lo, line(lo)), (hi, line(hi))],
+                    RED.stroke_width(2),
+                ))
+                .map_err(pe)?
+                .label(format!("slope {slope:.2}"))
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
+                c.configure_series_labels()
+                    .border_style(BLACK)
+                    .draw()
+                    .map_err(pe)?;
+            }
+        }
+        // (b) P(N/N_bub)
+        linear_panel(&panels[1], &self.p_n, "N / N_bub", "P(N / N_bub)")?;
+        // Fig. 4: ΔE/E_b vs N
+        let (sx_lo, sx_hi) = log_range(self.scatter.iter().map(|p| p.0));
+        let (sy_lo, sy_hi) = log_range(self.scatter.iter().map(|p| p.1));
+        let mut c = ChartBuilder::on(&panels[2])
+            .margin(10)
+            .x_label_area_size(40)
+            .y_label_area_size(60)
+            .build_cartesian_2d((sx_lo..sx_hi).log_scale(), (sy_lo..sy_hi).log_scale())
+            .map_err(pe)?;
+        c.configure_mesh()
+            .x_labels(6)
+            .x_label_formatter(&|x| format!("{x:.0}"))
+            .x_desc("N (bubbles changing neighbours)")
+            .y_desc("ΔE / E_b")
+            .draw()
+            .map_err(pe)?;
+        c.draw_series(
+            self.scatter
+                .iter()
+                .map(|&p| Circle::new(p, 3, BLACK.filled())),
+        )
+        .map_err(pe)?;
+        // Fig. 6: durations
+        linear_panel(
+            &panels[3],
+            &self.drop_durations,
+            "drop duration (strain)",
+            "P",
+        )?;
+        linear_panel(&panels[4], &self.t1_durations, "T1 duration (strain)", "P")?;
+        Ok(())
+    }
+}
+
+fn linear_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    pts: &[(f64, f64)],
+    x: &str,
+    y: &str,
+) -> Result<()> {
+    let (x_lo, x_hi) = range(pts.iter().map(|p| p.0).chain([0.0]));
+    let (_, y_hi) = range(pts.iter().map(|p| p.1).chain([0.0]));
+    let mut c = ChartBuilder::on(area)
+        .margin(10)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(x_lo..x_hi, 0.0..y_hi)
+        .map_err(pe)?;
+    c.configure_mesh().x_desc(x).y_desc(y).draw().map_err(pe)?;
+    c.draw_series(LineSeries::new(pts.iter().copied(), BLUE.stroke_width(2)))
+        .map_err(pe)?;
+    c.draw_series(pts.iter().map(|&p| Circle::new(p, 3, BLUE.filled())))
+        .map_err(pe)?;
+    Ok(())
+}
+
+/// Paper Figs. 7c-10c: S(ΔE) and S(T1) vs a swept parameter, with the spread across runs.
+pub struct Rates {
+    pub parameter: String,
+    /// `(x, S(ΔE) mean, std, S(T1) mean, std)`.
+    pub points: Vec<(f64, f64, f64, f64, f64)>,
+}
+
+impl Rates {
+    pub fn load(dirs: &[PathBuf], parameter: &str) -> Result<Rates> {
+        let mut points = Vec::new();
+        for d in dirs {
+            let path = d.join("analysis.json");
+            let v: serde_json::Value = serde_json::from_str(
+                &std::fs::read_to_string(&path)
+                    .with_context(|| format!("cannot read {}", path.display()))?,
+            )?;
+            let num = |a: &str, b: Option<&str>| -> Result<f64> {
+                let x = v.get(a).and_then(|x| match b {
+                    Some(b) => x.get(b),
+                    None => Some(x),
+                });
+                Ok(x.and_then(|x| x.as_f64()).unwrap_or(0.0))
+            };
+            let x = v
+                .get(parameter)
+                .and_then(|x| x.as_f64())
+                .with_context(|| format!("{}: no numeric `{parameter}`", path.display()))?;
+            points.push((
+                x,
+                num("rate_drops", Some("mean"))?,
+                num("rate_drops", Some("std"))?,
+                num("rate_t1", Some("mean"))?,
+                num("rate_t1", Some("std"))?,
+            ));
+        }
+        points.sort_by(|a, b| a.0.total_cmp(&b.0));
+        Ok(Rates {
+            parameter: parameter.to_string(),
+            points,
+        })
+    }
+}
+
+impl Figure for Rates {
+    fn size(&self) -> (u32, u32) {
+        (800, 600)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {
+        let label = match self.parameter.as_str() {
+            "rate" => "shear rate dγ/dt",
+            "phi" => "gas fraction φ",
+            "n_bubbles" => "N_bub",
+            p => p,
+        };
+        let (_, y_hi) = range(self.points.iter().flat_map(|p| [p.1 + p.2, p.3 + p.4, 0.0]));
+        let log_x = self.parameter == "rate";
+        if log_x {
+            let (lo, hi) = log_range(self.points.iter().map(|p| p.0));
+            let mut c = ChartBuilder::on(root)
+                .margin(15)
+                .x_label_area_size(40)
+                .y_label_area_size(60)
+                .build_cartesian_2d((lo..hi).log_scale(), 0.0..y_hi)
+                .map_err(pe)?;
+            c.configure_mesh()
+                .x_desc(label)
+                .y_desc("events / (N_bub strain)")
+                .draw()
+                .map_err(pe)?;
+            rate_series(&mut c, &self.points)
+        } else {
+            let (lo, hi) = range(self.points.iter().map(|p| p.0));
+            let mut c = ChartBuilder::on(root)
+                .margin(15)
+                .x_label_area_size(40)
+                .y_label_area_size(60)
+                .build_cartesian_2d(lo..hi, 0.0..y_hi)
+                .map_err(pe)?;
+            c.configure_mesh()
+                .x_desc(label)
+                .y_desc("events / (N_bub strain)")
+                .draw()
+                .map_err(pe)?;
+            rate_series(&mut c, &self.points)
+        }
+    }
+}
+
+/// The two rate series with error bars, on either kind of x axis.
+fn rate_series<'a, DB: DrawingBackend + 'a, X: Ranged<ValueType = f64>>(
+    c: &mut ChartContext<'a, DB, Cartesian2d<X, RangedCoordf64>>,
+    points: &[(f64, f64, f64, f64, f64)],
+) -> Result<()> {
+    for (k, color) in [(0usize, BLACK), (1, RED)] {
+        let pts: Vec<(f64, f64, f64)> = points
+            .iter()
+            .map(|p| {
+                if k == 0 {
+                    (p.0, p.1, p.2)
+                } else {
+                    (p.0, p.3, p.4)
+                }
+            })
+            .collect();
+        c.draw_series(
+            pts.iter()
+                .map(|&(x, y, e)| ErrorBar::new_vertical(x, y - e, y, y + e, color.filled(), 8)),
+        )
+        .map_err(pe)?
+        .label(if k == 0 { "S(ΔE)" } else { "S(T1)" })
+        .legend(move |(x, y)| Circle::new((x + 10, y), 4, color.filled()));
+        c.draw_series(LineSeries::new(pts.iter().map(|p| (p.0, p.1)), color))
+            .map_err(pe)?;
+    }
+    c.configure_series_labels()
+        .border_style(BLACK)
+        .draw()
+        .map_err(pe)?;
+    Ok(())
+}
