@@ -36,6 +36,22 @@ pub enum Command {
     /// Draw the paper's figures (PNG and SVG) from run and analysis folders.
     #[command(subcommand)]
     Plot(PlotCommand),
+    /// Draw configurations as disks: a run's start or final state, a drop (paper Figs. 2,
+    /// 3) or a T1 event (Fig. 5), re-simulated exactly from the run's start.csv.
+    Render(RenderArgs),
+    /// An animated GIF of a run from its trajectory.gsd (and MP4 when ffmpeg is on the PATH).
+    Movie {
+        run: PathBuf,
+        /// Folder for movie.gif (default: the run folder).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Use every STRIDE-th frame.
+        #[arg(long, default_value_t = 1)]
+        stride: u64,
+        /// Milliseconds per frame.
+        #[arg(long, default_value_t = 60)]
+        delay: u32,
+    },
     /// Measure throughput: right-hand-side evaluations and a short sheared run.
     Bench(crate::bench::BenchArgs),
 }
@@ -73,6 +89,24 @@ pub struct AnalyzeArgs {
     /// Range of Delta E / E_b over which the power-law slope is fitted, `LO,HI`.
     #[arg(long, value_delimiter = ',', num_args = 2, default_values_t = vec![1e-3f64, 1.0])]
     pub fit_range: Vec<f64>,
+}
+
+#[derive(Args)]
+pub struct RenderArgs {
+    /// A run folder written by `foam run`.
+    pub run: PathBuf,
+    /// A drop of drops.csv: largest, typical (closest to the mean ΔE/E_b) or a row index.
+    #[arg(long, conflicts_with_all = ["t1", "frame"])]
+    pub drop: Option<crate::render::Pick>,
+    /// A T1 event of t1.csv, by row index.
+    #[arg(long, conflicts_with = "frame")]
+    pub t1: Option<usize>,
+    /// start, final, or overlay (final over start).
+    #[arg(long)]
+    pub frame: Option<String>,
+    /// Folder for the pictures (default: the run folder).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
 }
 
 #[derive(Subcommand)]
@@ -251,6 +285,34 @@ pub fn main_with(cli: Cli) -> Result<()> {
                 }
             };
             for f in files {
+                println!("{}", f.display());
+            }
+            Ok(())
+        }
+        Command::Render(r) => {
+            let out = r.out.clone().unwrap_or_else(|| r.run.clone());
+            std::fs::create_dir_all(&out)?;
+            let files = if let Some(pick) = &r.drop {
+                crate::render::render_drop(&r.run, pick, &out)?
+            } else if let Some(k) = r.t1 {
+                crate::render::render_t1(&r.run, k, &out)?
+            } else {
+                crate::render::render_frame(&r.run, r.frame.as_deref().unwrap_or("final"), &out)?
+            };
+            for f in files {
+                println!("{}", f.display());
+            }
+            Ok(())
+        }
+        Command::Movie {
+            run,
+            out,
+            stride,
+            delay,
+        } => {
+            let out = out.unwrap_or_else(|| run.clone());
+            std::fs::create_dir_all(&out)?;
+            for f in crate::movie::movie(&run, &out, stride, delay)? {
                 println!("{}", f.display());
             }
             Ok(())

@@ -91,7 +91,7 @@ use std::fs::{File, OpenOptions};
 use std::io::{self, Read, Seek, SeekFrom, Write};
 use std::path::Path;
 
-use anyhow::{bail, ensure, Context, Result};
+use anyhow::{anyhow, bail, ensure, Context, Result};
 
 /// `GSD_MAGIC_ID`: the first 8 bytes of every GSD file.
 const GSD_MAGIC_ID: u64 = 0x65DF_65DF_65DF_65DF;
@@ -653,6 +653,124 @@ pub struct HoomdFrame<'a> {
     pub log: &'a [(&'a str, f64)],
 }
 
+/// A reader of GSD files as this module writes them (file layer 2.x, little-endian), for
+/// `foam movie`: the whole file is read into memory and its committed index entries
+/// (those with a non-zero location, GSD's own rule) are parsed. A chunk absent from a
+/// frame falls back to frame 0, as the HOOMD schema says.
+pub struct GsdReader {
+    bytes: Vec<u8>,
+    names: Vec<String>,
+    /// `(frame, name id, N, M, type, location)`.
+    entries: Vec<(u64, u16, u64, u32, u8, u64)>,
+}
+
+impl GsdReader {
+    pub fn open(path: &Path) -> Result<GsdReader> {
+        let bytes =
+            std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+        let bad = |what: &str| anyhow!("{}: not a readable GSD file ({what})", path.display());
+        let u64_at = |b: &[u8], at: usize| -> Option<u64> {
+            Some(u64::from_le_bytes(b.get(at..at + 8)?.try_into().ok()?))
+        };
+        if bytes.len() < HEADER_SIZE as usize || u64_at(&bytes, 0) != Some(GSD_MAGIC_ID) {
+            return Err(bad("no GSD header"));
+        }
+        let index_at = u64_at(&bytes, 8).ok_or_else(|| bad("header"))? as usize;
+        let index_len = u64_at(&bytes, 16).ok_or_else(|| bad("header"))? as usize;
+        let names_at = u64_at(&bytes, 24).ok_or_else(|| bad("header"))? as usize;
+        // namelist_allocated_entries counts 64-byte units
+        let names_len =
+            u64_at(&bytes, 32).ok_or_else(|| bad("header"))? as usize * NAME_SIZE as usize;
+        let name_block = bytes
+            .get(names_at..names_at.saturating_add(names_len))
+            .ok_or_else(|| bad("name list outside the file"))?;
+        let names = name_block
+            .split(|&b| b == 0)
+            .take_while(|n| !n.is_empty())
+            .map(|n| String::from_utf8_lossy(n).into_owned())
+            .collect();
+        let mut entries = Vec::new();
+        for k in 0..index_len {
+            let at = index_at + k * INDEX_ENTRY_SIZE as usize;
+            let e = bytes
+                .get(at..at + INDEX_ENTRY_SIZE as usize)
+                .ok_or_else(|| bad("index outside the file"))?;
+            let location = u64_at(e, 16).unwrap_or(0);
+            if location == 0 {
+                break;
+            }
+            entries.push((
+                u64_at(e, 0).unwrap_or(0),
+                u16::from_le_bytes([e[28], e[29]]),
+                u64_at(e, 8).unwrap_or(0),
+                u32::from_le_bytes([e[24], e[25], e[26], e[27]]),
+                e[30],
+                location,
+            ));
+        }
+        Ok(GsdReader {
+            bytes,
+            names,
+            entries,
+        })
+    }
+
+    /// Number of complete frames.
+    pub fn frames(&self) -> u64 {
+        self.entries.last().map_or(0, |e| e.0 + 1)
+    }
+
+    fn find(&self, frame: u64, name: &str) -> Option<&(u64, u16, u64, u32, u8, u64)> {
+        let id = self.names.iter().position(|n| n == name)? as u16;
+        let lookup = |f: u64| self.entries.iter().find(|e| e.0 == f && e.1 == id);
+        lookup(frame).or_else(|| lookup(0))
+    }
+
+    /// A float32 or float64 chunk of `frame`, as f64, row-major.
+    pub fn read_f64(&self, frame: u64, name: &str) -> Result<Vec<f64>> {
+        let &(_, _, n, m, ty, at) = self
+            .find(frame, name)
+            .ok_or_else(|| anyhow!("frame {frame} has no chunk {name}"))?;
+        let count = (n * m as u64) as usize;
+        let width = match ty {
+            9 => 4,
+            10 => 8,
+            _ => bail!("chunk {name} is not floating point (type {ty})"),
+        };
+        let data = self
+            .bytes
+            .get(at as usize..at as usize + count * width)
+            .ok_or_else(|| anyhow!("chunk {name} of frame {frame} lies outside the file"))?;
+        Ok(data
+            .chunks_exact(width)
+            .map(|c| {
+                if width == 4 {
+                    f32::from_le_bytes(c.try_into().expect("4 bytes")) as f64
+                } else {
+                    f64::from_le_bytes(c.try_into().expect("8 bytes"))
+                }
+            })
+            .collect())
+    }
+
+    /// A uint32 chunk of `frame`.
+    pub fn read_u32(&self, frame: u64, name: &str) -> Result<Vec<u32>> {
+        let &(_, _, n, m, ty, at) = self
+            .find(frame, name)
+            .ok_or_else(|| anyhow!("frame {frame} has no chunk {name}"))?;
+        ensure!(ty == 3, "chunk {name} is not uint32 (type {ty})");
+        let count = (n * m as u64) as usize;
+        let data = self
+            .bytes
+            .get(at as usize..at as usize + 4 * count)
+            .ok_or_else(|| anyhow!("chunk {name} of frame {frame} lies outside the file"))?;
+        Ok(data
+            .chunks_exact(4)
+            .map(|c| u32::from_le_bytes(c.try_into().expect("4 bytes")))
+            .collect())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1187,5 +1305,41 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn reader_reads_back_what_the_writer_wrote() {
+        let path = scratch("reader_round_trip");
+        let mut w = GsdWriter::create(&path, "test").unwrap();
+        for k in 0..3u64 {
+            let pos: Vec<[f32; 3]> = (0..5).map(|i| [i as f32 + k as f32, -1.5, 0.0]).collect();
+            w.write_hoomd_frame(&HoomdFrame {
+                step: k,
+                box_lx: 10.0,
+                box_ly: 8.0,
+                positions: &pos,
+                diameters: &[1.0, 2.0, 1.5, 0.5, 1.0],
+                typeid: &[0, 1, 2, 0, 0],
+                image: &[[0; 3]; 5],
+                types: &["interior", "bottom", "top"],
+                log: &[("foam/strain", 0.5 * k as f64)],
+            })
+            .unwrap();
+        }
+        let r = GsdReader::open(&path).unwrap();
+        assert_eq!(r.frames(), 3);
+        let p = r.read_f64(2, "particles/position").unwrap();
+        assert_eq!(&p[..3], &[2.0, -1.5, 0.0]);
+        assert_eq!(r.read_f64(1, "log/foam/strain").unwrap(), vec![0.5]);
+        assert_eq!(
+            r.read_u32(2, "particles/typeid").unwrap(),
+            vec![0, 1, 2, 0, 0]
+        );
+        assert_eq!(
+            r.read_f64(0, "configuration/box").unwrap()[..2],
+            [10.0, 8.0]
+        );
+        assert!(r.read_f64(0, "particles/nothing").is_err());
+        assert!(GsdReader::open(Path::new("/nonexistent.gsd")).is_err());
     }
 }

@@ -2,7 +2,6 @@
 //! positions, diameters, types, box, frame count and log scalars against the run's own
 //! CSV files, and a run killed with SIGKILL still leaves a readable trajectory.
 
-use std::path::Path;
 use std::process::{Command, Stdio};
 
 fn python(args: &[&str]) -> std::process::Output {
@@ -12,44 +11,13 @@ fn python(args: &[&str]) -> std::process::Output {
         .expect("python3 on the PATH (pip install gsd numpy)")
 }
 
-/// `i,x,y,radius,kind` rows of a configuration CSV, after its `# lx=.. ly=..` line.
-fn read_config(path: &Path) -> (f64, f64, Vec<(f64, f64, f64, String)>) {
-    let text = std::fs::read_to_string(path).unwrap();
-    let mut lines = text.lines();
-    let meta = lines.next().unwrap();
-    let get = |k: &str| -> f64 {
-        meta.split_whitespace()
-            .find_map(|kv| kv.strip_prefix(&format!("{k}=")))
-            .unwrap()
-            .parse()
-            .unwrap()
-    };
-    let (lx, ly) = (get("lx"), get("ly"));
-    lines.next();
-    let rows = lines
-        .map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            (
-                f[1].parse().unwrap(),
-                f[2].parse().unwrap(),
-                f[3].parse().unwrap(),
-                f[4].to_string(),
-            )
-        })
-        .collect();
-    (lx, ly, rows)
-}
-
-fn frame_json(
-    lx: f64,
-    ly: f64,
-    rows: &[(f64, f64, f64, String)],
-    strain: f64,
-) -> serde_json::Value {
+/// The expected frame of a configuration: centred positions, diameters, type ids, box.
+fn frame_json(foam: &foam::packing::Foam, strain: f64) -> serde_json::Value {
+    let (lx, ly) = (foam.bx.lx, foam.bx.ly);
     serde_json::json!({
-        "position": rows.iter().map(|r| vec![r.0 - 0.5 * lx, r.1 - 0.5 * ly, 0.0]).collect::<Vec<_>>(),
-        "diameter": rows.iter().map(|r| 2.0 * r.2).collect::<Vec<_>>(),
-        "typeid": rows.iter().map(|r| match r.3.as_str() { "interior" => 0, "bottom" => 1, _ => 2 }).collect::<Vec<_>>(),
+        "position": foam.pos.iter().map(|p| vec![foam.bx.wrap_x(p[0]) - 0.5 * lx, p[1] - 0.5 * ly, 0.0]).collect::<Vec<_>>(),
+        "diameter": foam.radii.iter().map(|r| 2.0 * r).collect::<Vec<_>>(),
+        "typeid": foam.kinds.iter().map(|k| foam::trajectory::typeid(*k)).collect::<Vec<_>>(),
         "box": [lx, ly, 0.0, 0.0, 0.0, 0.0],
         "log": { "foam/strain": strain },
     })
@@ -67,14 +35,14 @@ fn trajectory_round_trips_through_the_python_gsd_reader() {
         .status()
         .unwrap();
     assert!(status.success());
-    let (lx, ly, first) = read_config(&out.join("start.csv"));
-    let (_, _, last) = read_config(&out.join("final.csv"));
+    let first = foam::output::read_foam_csv(&out.join("start.csv")).unwrap();
+    let last = foam::output::read_foam_csv(&out.join("final.csv")).unwrap();
     let expected = serde_json::json!({
         "frames": 11,
         "N": 36,
         "types": ["interior", "bottom", "top"],
-        "first": frame_json(lx, ly, &first, 0.0),
-        "last": frame_json(lx, ly, &last, 0.5),
+        "first": frame_json(&first, 0.0),
+        "last": frame_json(&last, 0.5),
     });
     let exp_path = dir.path().join("expected.json");
     std::fs::write(&exp_path, expected.to_string()).unwrap();
