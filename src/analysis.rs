@@ -15,6 +15,7 @@ use std::str::FromStr;
 use anyhow::{anyhow, bail, ensure, Context, Result};
 use serde::{Deserialize, Serialize};
 
+use crate::output::write_atomic;
 use crate::stats::{self, PowerLawFit, Spread};
 
 /// Settings of `foam analyze`.
@@ -308,17 +309,6 @@ impl AnalysisReport {
     }
 }
 
-/// Writes `contents` to `name.tmp` beside `path`, then renames it over `path`, so a reader
-/// never sees a half-written file.
-fn write_atomic(path: &Path, contents: &str) -> Result<()> {
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".tmp");
-    let tmp = PathBuf::from(tmp);
-    fs::write(&tmp, contents).with_context(|| format!("cannot write {}", tmp.display()))?;
-    fs::rename(&tmp, path)
-        .with_context(|| format!("cannot rename {} to {}", tmp.display(), path.display()))
-}
-
 /// A distribution table `bin_lo,bin_hi,bin_center,density,count`; only the header when there
 /// are no bins (no values).
 fn distribution_csv(values: &[f64], bins: Option<(Vec<f64>, Vec<f64>)>) -> String {
@@ -507,7 +497,7 @@ pub fn analyze(
         ),
     ];
     for (name, contents) in &tables {
-        write_atomic(&out_dir.join(name), contents)?;
+        write_atomic(&out_dir.join(name), contents.as_bytes())?;
     }
     Ok(report)
 }

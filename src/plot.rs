@@ -5,6 +5,7 @@
 
 use crate::analysis::read_csv;
 use anyhow::{anyhow, Context, Result};
+use plotters::coord::ranged1d::AsRangedCoord;
 use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -39,6 +40,27 @@ pub fn save(fig: &impl Figure, stem: &Path) -> Result<[PathBuf; 2]> {
         root.present().map_err(pe)?;
     }
     Ok([png, svg])
+}
+
+/// The chart [`chart`] builds on ranges `X`, `Y`.
+type Chart<'a, DB, X, Y> = ChartContext<
+    'a,
+    DB,
+    Cartesian2d<<X as AsRangedCoord>::CoordDescType, <Y as AsRangedCoord>::CoordDescType>,
+>;
+
+/// A chart with the axis-label space every figure here uses.
+fn chart<'a, DB: DrawingBackend, X: AsRangedCoord, Y: AsRangedCoord>(
+    area: &'a DrawingArea<DB, Shift>,
+    x: X,
+    y: Y,
+) -> Result<Chart<'a, DB, X, Y>> {
+    ChartBuilder::on(area)
+        .margin(10)
+        .x_label_area_size(40)
+        .y_label_area_size(65)
+        .build_cartesian_2d(x, y)
+        .map_err(pe)
 }
 
 /// `(lo, hi)` padded by 5%, never empty.
@@ -140,12 +162,7 @@ impl Figure for Fig1 {
              xlab: &str|
              -> Result<()> {
                 let y_hi = points.iter().map(|p| p.1).fold(0.0, f64::max).max(1e-9) * 1.1;
-                let mut c = ChartBuilder::on(area)
-                    .margin(8)
-                    .x_label_area_size(35)
-                    .y_label_area_size(70)
-                    .build_cartesian_2d(0.0..x_hi, 0.0..y_hi)
-                    .map_err(pe)?;
+                let mut c = chart(area, 0.0..x_hi, 0.0..y_hi)?;
                 c.configure_mesh()
                     .x_desc(xlab)
                     .y_desc(label)
@@ -158,12 +175,7 @@ impl Figure for Fig1 {
                 Ok(())
             };
         let (e_lo, e_hi) = range(self.energy.iter().map(|p| p.1));
-        let mut c = ChartBuilder::on(&panels[0])
-            .margin(8)
-            .x_label_area_size(35)
-            .y_label_area_size(70)
-            .build_cartesian_2d(0.0..x_hi, e_lo..e_hi)
-            .map_err(pe)?;
+        let mut c = chart(&panels[0], 0.0..x_hi, e_lo..e_hi)?;
         c.configure_mesh()
             .x_desc("(a) strain γ")
             .y_desc("E  [F₀⟨R⟩]")
@@ -268,12 +280,11 @@ impl Figure for Distributions {
         // (a) P(ΔE/E_b), log-log, with the guide line of the fitted slope
         let (x_lo, x_hi) = log_range(self.p_delta_e.iter().map(|p| p.0));
         let (y_lo, y_hi) = log_range(self.p_delta_e.iter().map(|p| p.1));
-        let mut c = ChartBuilder::on(&panels[0])
-            .margin(10)
-            .x_label_area_size(40)
-            .y_label_area_size(60)
-            .build_cartesian_2d((x_lo..x_hi).log_scale(), (y_lo..y_hi).log_scale())
-            .map_err(pe)?;
+        let mut c = chart(
+            &panels[0],
+            (x_lo..x_hi).log_scale(),
+            (y_lo..y_hi).log_scale(),
+        )?;
         c.configure_mesh()
             .x_desc("ΔE / E_b")
             .y_desc("P(ΔE / E_b)")
@@ -314,12 +325,11 @@ impl Figure for Distributions {
         // Fig. 4: ΔE/E_b vs N
         let (sx_lo, sx_hi) = log_range(self.scatter.iter().map(|p| p.0));
         let (sy_lo, sy_hi) = log_range(self.scatter.iter().map(|p| p.1));
-        let mut c = ChartBuilder::on(&panels[2])
-            .margin(10)
-            .x_label_area_size(40)
-            .y_label_area_size(60)
-            .build_cartesian_2d((sx_lo..sx_hi).log_scale(), (sy_lo..sy_hi).log_scale())
-            .map_err(pe)?;
+        let mut c = chart(
+            &panels[2],
+            (sx_lo..sx_hi).log_scale(),
+            (sy_lo..sy_hi).log_scale(),
+        )?;
         c.configure_mesh()
             .x_labels(6)
             .x_label_formatter(&|x| format!("{x:.0}"))
@@ -353,12 +363,7 @@ fn linear_panel<DB: DrawingBackend>(
 ) -> Result<()> {
     let (x_lo, x_hi) = range(pts.iter().map(|p| p.0).chain([0.0]));
     let (_, y_hi) = range(pts.iter().map(|p| p.1).chain([0.0]));
-    let mut c = ChartBuilder::on(area)
-        .margin(10)
-        .x_label_area_size(40)
-        .y_label_area_size(60)
-        .build_cartesian_2d(x_lo..x_hi, 0.0..y_hi)
-        .map_err(pe)?;
+    let mut c = chart(area, x_lo..x_hi, 0.0..y_hi)?;
     c.configure_mesh().x_desc(x).y_desc(y).draw().map_err(pe)?;
     c.draw_series(LineSeries::new(pts.iter().copied(), BLUE.stroke_width(2)))
         .map_err(pe)?;
@@ -426,12 +431,7 @@ impl Figure for Rates {
         let log_x = self.parameter == "rate";
         if log_x {
             let (lo, hi) = log_range(self.points.iter().map(|p| p.0));
-            let mut c = ChartBuilder::on(root)
-                .margin(15)
-                .x_label_area_size(40)
-                .y_label_area_size(60)
-                .build_cartesian_2d((lo..hi).log_scale(), 0.0..y_hi)
-                .map_err(pe)?;
+            let mut c = chart(root, (lo..hi).log_scale(), 0.0..y_hi)?;
             c.configure_mesh()
                 .x_desc(label)
                 .y_desc("events / (N_bub strain)")
@@ -440,12 +440,7 @@ impl Figure for Rates {
             rate_series(&mut c, &self.points)
         } else {
             let (lo, hi) = range(self.points.iter().map(|p| p.0));
-            let mut c = ChartBuilder::on(root)
-                .margin(15)
-                .x_label_area_size(40)
-                .y_label_area_size(60)
-                .build_cartesian_2d(lo..hi, 0.0..y_hi)
-                .map_err(pe)?;
+            let mut c = chart(root, lo..hi, 0.0..y_hi)?;
             c.configure_mesh()
                 .x_desc(label)
                 .y_desc("events / (N_bub strain)")
