@@ -118,11 +118,13 @@ pub enum PlotCommand {
         #[arg(long)]
         out: Option<PathBuf>,
     },
-    /// Paper Figs. 4, 6 and 7-10 (a, b) from an analysis folder: P(ΔE/E_b) with the fitted
-    /// slope, P(N/N_bub), ΔE/E_b vs N, duration distributions.
+    /// Paper Figs. 4, 6 and 7-10 (a, b) from analysis folders: P(ΔE/E_b) with the fitted
+    /// slope, P(N/N_bub), ΔE/E_b vs N, duration distributions, one curve per folder.
     Dist {
-        analysis: PathBuf,
-        /// Folder for distributions.png and .svg (default: the analysis folder).
+        /// One or more analysis folders (`foam analyze`), drawn as one curve each.
+        #[arg(required = true)]
+        analyses: Vec<PathBuf>,
+        /// Folder for distributions.png and .svg (default: the first analysis folder).
         #[arg(long)]
         out: Option<PathBuf>,
     },
@@ -261,17 +263,21 @@ pub fn main_with(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Plot(p) => {
-            use crate::plot::{save, Distributions, Fig1, Rates};
+            use crate::plot::{save, Distributions, Fig1, Rates, Series};
             let files = match p {
                 PlotCommand::Fig1 { run, out } => {
                     let out = out.unwrap_or_else(|| run.clone());
                     std::fs::create_dir_all(&out)?;
                     save(&Fig1::load(&run)?, &out.join("fig1"))?
                 }
-                PlotCommand::Dist { analysis, out } => {
-                    let out = out.unwrap_or_else(|| analysis.clone());
+                PlotCommand::Dist { analyses, out } => {
+                    let out = out.unwrap_or_else(|| analyses[0].clone());
                     std::fs::create_dir_all(&out)?;
-                    save(&Distributions::load(&analysis)?, &out.join("distributions"))?
+                    let series = analyses
+                        .iter()
+                        .map(|a| Series::load(a))
+                        .collect::<Result<_>>()?;
+                    save(&Distributions(series), &out.join("distributions"))?
                 }
                 PlotCommand::Rates { analyses, by, out } => {
                     if !["rate", "phi", "n_bubbles"].contains(&by.as_str()) {

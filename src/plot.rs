@@ -63,6 +63,15 @@ fn chart<'a, DB: DrawingBackend, X: AsRangedCoord, Y: AsRangedCoord>(
         .map_err(pe)
 }
 
+/// Tick label of a logarithmic axis: plain between 0.01 and 1000, else `1e-5` style.
+fn log_label(v: &f64) -> String {
+    if (0.01..1000.0).contains(v) {
+        format!("{}", (v * 1e3).round() / 1e3)
+    } else {
+        format!("{v:.0e}")
+    }
+}
+
 /// `(lo, hi)` padded by 5%, never empty.
 fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     let (lo, hi) = values
@@ -218,12 +227,11 @@ fn density(path: &Path) -> Result<Vec<(f64, f64)>> {
     })
 }
 
-/// Paper Figs. 7-10 (a, b), 4 and 6 from one analysis folder: P(ΔE/E_b) on log-log axes
-/// with the fitted slope as a guide, P(N/N_bub), the scatter of ΔE/E_b vs N, and the
-/// duration distributions.
-pub struct Distributions {
-    pub title: String,
+/// The distributions of one analysis folder.
+pub struct Series {
+    pub label: String,
     pub p_delta_e: Vec<(f64, f64)>,
+    /// Fitted slope and its range `(slope, x_lo, x_hi)`.
     pub slope: Option<(f64, f64, f64)>,
     pub p_n: Vec<(f64, f64)>,
     pub scatter: Vec<(f64, f64)>,
@@ -231,8 +239,8 @@ pub struct Distributions {
     pub t1_durations: Vec<(f64, f64)>,
 }
 
-impl Distributions {
-    pub fn load(dir: &Path) -> Result<Distributions> {
+impl Series {
+    pub fn load(dir: &Path) -> Result<Series> {
         let json: serde_json::Value = serde_json::from_str(
             &std::fs::read_to_string(dir.join("analysis.json")).with_context(|| {
                 format!("{}: no analysis.json (run `foam analyze`)", dir.display())
@@ -246,9 +254,13 @@ impl Distributions {
             ))
         });
         let get = |k: &str| json.get(k).map(|v| v.to_string()).unwrap_or_default();
-        Ok(Distributions {
-            title: format!(
-                "N_bub = {}, φ = {}, shear rate dγ/dt = {}, {} ({} drops)",
+        Ok(Series {
+            label: format!(
+                "{}: N_bub {}, φ {}, rate {}, {} ({} drops)",
+                dir.file_name().map_or_else(
+                    || dir.display().to_string(),
+                    |n| n.to_string_lossy().into_owned()
+                ),
                 get("n_bubbles"),
                 get("phi"),
                 get("rate"),
@@ -269,36 +281,63 @@ impl Distributions {
     }
 }
 
+/// Paper Figs. 7-10 (a, b), 4 and 6: P(ΔE/E_b) on log-log axes with the first series'
+/// fitted slope as a guide, P(N/N_bub), ΔE/E_b vs N, and the duration distributions, one
+/// curve per analysis folder (e.g. one per system size, as in Fig. 7).
+pub struct Distributions(pub Vec<Series>);
+
+/// Colours of successive series.
+const PALETTE: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+    RGBColor(255, 127, 14),
+    RGBColor(23, 190, 207),
+];
+
+fn color(k: usize) -> RGBColor {
+    PALETTE[k % PALETTE.len()]
+}
+
 impl Figure for Distributions {
     fn size(&self) -> (u32, u32) {
         (1200, 800)
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {
-        let root = root.titled(&self.title, ("sans-serif", 18)).map_err(pe)?;
+        let title = match self.0.as_slice() {
+            [one] => one.label.clone(),
+            _ => "rearrangement statistics".to_string(),
+        };
+        let root = root.titled(&title, ("sans-serif", 18)).map_err(pe)?;
         let panels = root.split_evenly((2, 3));
-        // (a) P(ΔE/E_b), log-log, with the guide line of the fitted slope
-        let (x_lo, x_hi) = log_range(self.p_delta_e.iter().map(|p| p.0));
-        let (y_lo, y_hi) = log_range(self.p_delta_e.iter().map(|p| p.1));
+        // (a) P(ΔE/E_b), log-log
+        let all = || self.0.iter().flat_map(|s| s.p_delta_e.iter());
+        let (x_lo, x_hi) = log_range(all().map(|p| p.0));
+        let (y_lo, y_hi) = log_range(all().map(|p| p.1));
         let mut c = chart(
             &panels[0],
             (x_lo..x_hi).log_scale(),
             (y_lo..y_hi).log_scale(),
         )?;
         c.configure_mesh()
+            .x_label_formatter(&log_label)
+            .y_label_formatter(&log_label)
             .x_desc("ΔE / E_b")
             .y_desc("P(ΔE / E_b)")
             .draw()
             .map_err(pe)?;
-        c.draw_series(
-            self.p_delta_e
-                .iter()
-                .map(|&p| Circle::new(p, 4, BLUE.filled())),
-        )
-        .map_err(pe)?;
-        if let Some((slope, lo, hi)) = self.slope {
-            // through the geometric mean of the data inside the fit range
-            let inside: Vec<&(f64, f64)> = self
+        for (k, s) in self.0.iter().enumerate() {
+            let col = color(k);
+            c.draw_series(s.p_delta_e.iter().map(|&p| Circle::new(p, 4, col.filled())))
+                .map_err(pe)?
+                .label(s.label.clone())
+                .legend(move |(x, y)| Circle::new((x + 10, y), 4, col.filled()));
+        }
+        if let Some((slope, lo, hi)) = self.0.first().and_then(|s| s.slope) {
+            // through the geometric mean of the first series inside the fit range
+            let inside: Vec<&(f64, f64)> = self.0[0]
                 .p_delta_e
                 .iter()
                 .filter(|p| p.0 >= lo && p.0 <= hi)
@@ -309,22 +348,28 @@ impl Figure for Distributions {
                 let line = |x: f64| (ly + slope * (x.ln() - lx)).exp();
                 c.draw_series(LineSeries::new(
                     [(lo, line(lo)), (hi, line(hi))],
-                    RED.stroke_width(2),
+                    BLACK.stroke_width(2),
                 ))
                 .map_err(pe)?
-                .label(format!("slope {slope:.2}"))
-                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
-                c.configure_series_labels()
-                    .border_style(BLACK)
-                    .draw()
-                    .map_err(pe)?;
+                .label(format!("fitted slope {slope:.2}"))
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
             }
         }
-        // (b) P(N/N_bub)
-        linear_panel(&panels[1], &self.p_n, "N / N_bub", "P(N / N_bub)")?;
+        c.configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .border_style(BLACK)
+            .background_style(WHITE.mix(0.8))
+            .label_font(("sans-serif", 11))
+            .draw()
+            .map_err(pe)?;
+        let curves = |f: fn(&Series) -> &Vec<(f64, f64)>| -> Vec<&[(f64, f64)]> {
+            self.0.iter().map(|s| f(s).as_slice()).collect()
+        };
+        linear_panel(&panels[1], &curves(|s| &s.p_n), "N / N_bub", "P(N / N_bub)")?;
         // Fig. 4: ΔE/E_b vs N
-        let (sx_lo, sx_hi) = log_range(self.scatter.iter().map(|p| p.0));
-        let (sy_lo, sy_hi) = log_range(self.scatter.iter().map(|p| p.1));
+        let pts = || self.0.iter().flat_map(|s| s.scatter.iter());
+        let (sx_lo, sx_hi) = log_range(pts().map(|p| p.0));
+        let (sy_lo, sy_hi) = log_range(pts().map(|p| p.1));
         let mut c = chart(
             &panels[2],
             (sx_lo..sx_hi).log_scale(),
@@ -333,42 +378,55 @@ impl Figure for Distributions {
         c.configure_mesh()
             .x_labels(6)
             .x_label_formatter(&|x| format!("{x:.0}"))
+            .y_label_formatter(&log_label)
             .x_desc("N (bubbles changing neighbours)")
             .y_desc("ΔE / E_b")
             .draw()
             .map_err(pe)?;
-        c.draw_series(
-            self.scatter
-                .iter()
-                .map(|&p| Circle::new(p, 3, BLACK.filled())),
-        )
-        .map_err(pe)?;
+        for (k, s) in self.0.iter().enumerate() {
+            c.draw_series(
+                s.scatter
+                    .iter()
+                    .map(|&p| Circle::new(p, 3, color(k).filled())),
+            )
+            .map_err(pe)?;
+        }
         // Fig. 6: durations
         linear_panel(
             &panels[3],
-            &self.drop_durations,
+            &curves(|s| &s.drop_durations),
             "drop duration (strain)",
             "P",
         )?;
-        linear_panel(&panels[4], &self.t1_durations, "T1 duration (strain)", "P")?;
+        linear_panel(
+            &panels[4],
+            &curves(|s| &s.t1_durations),
+            "T1 duration (strain)",
+            "P",
+        )?;
         Ok(())
     }
 }
 
+/// One curve per series on linear axes.
 fn linear_panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
-    pts: &[(f64, f64)],
+    curves: &[&[(f64, f64)]],
     x: &str,
     y: &str,
 ) -> Result<()> {
-    let (x_lo, x_hi) = range(pts.iter().map(|p| p.0).chain([0.0]));
-    let (_, y_hi) = range(pts.iter().map(|p| p.1).chain([0.0]));
+    let all = || curves.iter().flat_map(|c| c.iter());
+    let (x_lo, x_hi) = range(all().map(|p| p.0).chain([0.0]));
+    let (_, y_hi) = range(all().map(|p| p.1).chain([0.0]));
     let mut c = chart(area, x_lo..x_hi, 0.0..y_hi)?;
     c.configure_mesh().x_desc(x).y_desc(y).draw().map_err(pe)?;
-    c.draw_series(LineSeries::new(pts.iter().copied(), BLUE.stroke_width(2)))
-        .map_err(pe)?;
-    c.draw_series(pts.iter().map(|&p| Circle::new(p, 3, BLUE.filled())))
-        .map_err(pe)?;
+    for (k, pts) in curves.iter().enumerate() {
+        let col = color(k);
+        c.draw_series(LineSeries::new(pts.iter().copied(), col.stroke_width(2)))
+            .map_err(pe)?;
+        c.draw_series(pts.iter().map(|&p| Circle::new(p, 3, col.filled())))
+            .map_err(pe)?;
+    }
     Ok(())
 }
 
