@@ -73,6 +73,10 @@ pub struct RunArgs {
     /// No progress output.
     #[arg(long, short)]
     pub quiet: bool,
+    /// Continue the killed run in this folder from its checkpoint.json (all other options
+    /// come from the folder).
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["config", "set", "out", "start"])]
+    pub resume: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -217,6 +221,21 @@ pub fn main_with(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Config => {
             print!("{}", commented_default());
+            Ok(())
+        }
+        Command::Run(a) if a.resume.is_some() => {
+            let dir = a.resume.expect("guarded");
+            let mut reporter = Reporter::new(a.quiet);
+            let s = crate::run::resume(&dir, &mut reporter)?;
+            drop(reporter);
+            if !a.quiet {
+                eprintln!(
+                    "{}: resumed to strain {}, {:.1} s in all",
+                    dir.display(),
+                    s.strain_measured,
+                    s.wall_seconds
+                );
+            }
             Ok(())
         }
         Command::Run(a) => {

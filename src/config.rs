@@ -133,6 +133,7 @@ pub struct Output {
     pub dir: String,
     pub interval: f64,
     pub trajectory_interval: f64,
+    pub checkpoint_interval: f64,
 }
 
 /// T1 proximity coefficient `a` of SPEC 7: a number `>= 1` or `auto` (= 1/phi).
@@ -258,6 +259,7 @@ impl Default for Output {
             dir: "runs/default".into(),
             interval: 0.01,
             trajectory_interval: 0.02,
+            checkpoint_interval: 1.0,
         }
     }
 }
@@ -375,6 +377,11 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
         "output",
         "trajectory_interval",
         "strain between frames of trajectory.gsd (0 = no trajectory), >= 0",
+    ),
+    (
+        "output",
+        "checkpoint_interval",
+        "strain between checkpoints for --resume (0 = none), >= 0",
     ),
     (
         "analysis",
@@ -551,6 +558,12 @@ impl Config {
         )?;
         finite_positive("integrator.skin", i.skin)?;
         finite_positive("output.interval", self.output.interval)?;
+        check(
+            self.output.checkpoint_interval.is_finite() && self.output.checkpoint_interval >= 0.0,
+            "output.checkpoint_interval",
+            self.output.checkpoint_interval,
+            "must be a finite number >= 0",
+        )?;
         check(
             self.output.trajectory_interval.is_finite() && self.output.trajectory_interval >= 0.0,
             "output.trajectory_interval",

@@ -62,6 +62,18 @@ impl NeighbourList {
         self.builds
     }
 
+    /// The positions of the last build (the list is a function of them).
+    pub fn reference(&self) -> &[[f64; 2]] {
+        &self.reference
+    }
+
+    /// Rebuilds the list a checkpoint saw: built from the same reference positions, with
+    /// the build count carried over.
+    pub fn restore(&mut self, reference: &[[f64; 2]], radii: &[f64], bx: &SimBox, builds: u64) {
+        self.build(reference, radii, bx);
+        self.builds = builds;
+    }
+
     /// Rebuilds the list if a bubble moved more than `skin / 2` since the last build.
     /// Returns whether it rebuilt.
     pub fn update(&mut self, pos: &[[f64; 2]], radii: &[f64], bx: &SimBox) -> bool {

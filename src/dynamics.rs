@@ -80,6 +80,14 @@ pub trait Dissipation {
         shear: Shear,
         vel: &mut [[f64; 2]],
     ) -> Result<(), DynamicsError>;
+
+    /// State carried from one evaluation to the next (an iterative solver's warm start),
+    /// saved in checkpoints so a resumed run is bit-identical.
+    fn carried_state(&self) -> Vec<[f64; 2]> {
+        Vec::new()
+    }
+
+    fn restore_carried_state(&mut self, _state: Vec<[f64; 2]>) {}
 }
 
 /// Mean-field drag (paper eq. 4, SPEC 4): `v_i = gamma_dot y_i x_hat + F_i / (b N_i)`, with
@@ -169,6 +177,14 @@ impl Model {
             cfg.proximity(),
             dissipation,
         )
+    }
+
+    pub fn dissipation(&self) -> &(dyn Dissipation + Send) {
+        self.dissipation.as_ref()
+    }
+
+    pub fn dissipation_mut(&mut self) -> &mut (dyn Dissipation + Send) {
+        self.dissipation.as_mut()
     }
 
     /// `vel = dr/dt` at `pos`.

@@ -66,7 +66,7 @@ fn is_sorted_pairs(pairs: &[Pair]) -> bool {
 }
 
 /// One energy drop (SPEC 7).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Drop {
     /// Strain of the local maximum where the drop starts.
     pub start_strain: f64,
@@ -97,7 +97,7 @@ impl Drop {
 }
 
 /// The state of one candidate extremum: where it was and which pairs overlapped there.
-#[derive(Debug, Default)]
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 struct Extremum {
     strain: f64,
     energy: f64,
@@ -115,7 +115,7 @@ impl Extremum {
 }
 
 /// The last strict change of the energy seen inside the measured part.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 enum Trend {
     /// No strict change yet.
     Flat,
@@ -144,7 +144,7 @@ enum Trend {
 /// `N` compares the overlap lists at the start and end frames only: a pair that touches and
 /// separates again inside the drop changes nobody's set. Drops with `N < MIN_COUNTED_N` are
 /// kept with `counted = false`.
-#[derive(Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct DropDetector {
     measure_from: f64,
     /// Scratch marks, one per bubble, all false between calls.
@@ -236,7 +236,7 @@ impl DropDetector {
 
 /// One T1 event (SPEC 7): neighbours `i`, `j` separated, then `k`, `l` (common neighbours of
 /// `i` and `j` when they separated) became neighbours.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct T1 {
     pub i: u32,
     pub j: u32,
@@ -263,7 +263,7 @@ impl T1 {
 }
 
 /// A separated pair waiting for one of its candidate pairs to connect.
-#[derive(Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 struct Pending {
     i: u32,
     j: u32,
@@ -290,7 +290,7 @@ struct Pending {
 /// - A pending event whose age reaches `max_duration` is discarded, not recorded: it could
 ///   never be counted, and dropping it keeps memory bounded. Every recorded event therefore
 ///   has `duration < max_duration`; `counted` says whether it began inside the measured part.
-#[derive(Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct T1Detector {
     max_duration: f64,
     measure_from: f64,

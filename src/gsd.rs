@@ -85,6 +85,48 @@
 //!
 //! The tests replay every prefix of the recorded write sequence, and the first
 //! half of every write, and check these properties.
+//!
+//! # Resuming
+//!
+//! [`GsdWriter::open_append`]`(path, k)` restores the file, and the writer,
+//! to their state when frame `k - 1`'s `end_frame` returned, so that writing
+//! the same frames `k, k + 1, ...` again gives the file a run never
+//! interrupted would have written, byte for byte. It relies on this:
+//!
+//! * The layout (where the index and the name list are, how full they are,
+//!   the file size) after any frame depends only on the frames' chunk sizes,
+//!   names and write order, all in the index: a frame's data is contiguous at
+//!   the end of the file, in write order; its new names take the next ids, in
+//!   write order; then the growth rules above. `open_append` replays them
+//!   over frames `0..k` and checks the file against the result.
+//! * After frame `k - 1`, the writer changes only bytes at or past that
+//!   layout's file size `F`, except: the header; the index the layout points
+//!   at, past its `k`-frame entries (zero until then); and the name list the
+//!   layout points at, past its names (zero until then). A relocated index or
+//!   name list is a copy at the end of the file (so past `F`); the block it
+//!   replaces stays in place, its committed part unchanged.
+//!
+//! So the old layout's blocks are still in the file even when the header now
+//! points at later copies, and the restore is: zero those two tails, rewrite
+//! the header, truncate the file to `F`. The writes are ordered so that a kill
+//! (or a torn write) anywhere leaves a valid file whose index holds all of the
+//! first `k` frames, possibly with some of the later ones, and running
+//! `open_append` again finishes the job:
+//!
+//! 1. if the index to restore is the one in use and has later entries: a copy
+//!    of its first `k` frames' entries, in a zeroed block of the same size,
+//!    is appended past the end of the file; a sync; the header is pointed at
+//!    it; a sync (zeroing entries in the index a reader uses could tear);
+//! 2. the tail of the index to restore is zeroed, no longer in use; a sync;
+//! 3. the header is pointed at that index; a sync;
+//! 4. the tail of the name list to restore is zeroed; a sync (no visible
+//!    entry uses those names; a torn zeroing ends the list early, after the
+//!    names still used);
+//! 5. the header is pointed at that name list; a sync;
+//! 6. the file is truncated to `F`; a sync.
+//!
+//! Each step is skipped when there is nothing to change, so resuming a file
+//! that ends with frame `k - 1` writes nothing.
 
 use std::collections::HashMap;
 use std::fs::{File, OpenOptions};
@@ -194,6 +236,10 @@ trait Storage: Send {
     fn read_at(&mut self, offset: u64, buf: &mut [u8]) -> io::Result<()>;
     /// Extends the file with zeros, like `ftruncate` in `gsd_expand_file_index`.
     fn extend_to(&mut self, len: u64) -> io::Result<()>;
+    /// Cuts the file to `len` bytes ([`GsdWriter::open_append`] only).
+    fn truncate(&mut self, len: u64) -> io::Result<()>;
+    /// The current length of the file.
+    fn size(&mut self) -> io::Result<u64>;
     /// `gsd_fsync`.
     fn sync(&mut self) -> io::Result<()>;
 }
@@ -213,6 +259,14 @@ impl Storage for File {
         self.set_len(len)
     }
 
+    fn truncate(&mut self, len: u64) -> io::Result<()> {
+        self.set_len(len)
+    }
+
+    fn size(&mut self) -> io::Result<u64> {
+        Ok(self.metadata()?.len())
+    }
+
     fn sync(&mut self) -> io::Result<()> {
         self.sync_all()
     }
@@ -220,6 +274,7 @@ impl Storage for File {
 
 /// The fields of `struct gsd_header` that change while writing, plus the
 /// application name.
+#[derive(Clone, Debug, PartialEq)]
 struct Header {
     index_location: u64,
     index_allocated_entries: u64,
@@ -258,6 +313,7 @@ impl Header {
 }
 
 /// `struct gsd_index_entry`.
+#[derive(Clone, Debug, PartialEq)]
 struct IndexEntry {
     frame: u64,
     n: u64,
@@ -279,6 +335,123 @@ impl IndexEntry {
         b[28..30].copy_from_slice(&self.id.to_le_bytes());
         b[30] = self.type_id;
         b
+    }
+
+    /// The inverse of [`Self::to_bytes`] (ignoring `flags`) for a 32-byte slice.
+    fn from_bytes(b: &[u8]) -> IndexEntry {
+        IndexEntry {
+            frame: le_u64(b, 0),
+            n: le_u64(b, 8),
+            location: le_u64(b, 16),
+            m: le_u32(b, 24),
+            id: u16::from_le_bytes([b[28], b[29]]),
+            type_id: b[30],
+        }
+    }
+}
+
+fn le_u64(b: &[u8], at: usize) -> u64 {
+    u64::from_le_bytes(b[at..at + 8].try_into().expect("8 bytes"))
+}
+
+fn le_u32(b: &[u8], at: usize) -> u32 {
+    u32::from_le_bytes(b[at..at + 4].try_into().expect("4 bytes"))
+}
+
+/// `gsd_sizeof_type` for the types this writer produces.
+fn type_width(type_id: u8) -> Option<u64> {
+    match type_id {
+        1 | 5 => Some(1),
+        3 | 7 | 9 => Some(4),
+        4 | 10 => Some(8),
+        _ => None,
+    }
+}
+
+/// The growth rule of `gsd_byte_buffer_append` for the name list: `None` when
+/// `used` bytes fit in `allocated`, else the doubled allocation; the strict
+/// `>=` leaves at least one NUL after the last name.
+fn grown_namelist(allocated: u64, used: u64) -> Option<u64> {
+    if used <= allocated {
+        return None;
+    }
+    let mut grown = allocated * 2;
+    while used >= grown {
+        grown *= 2;
+    }
+    Some(grown)
+}
+
+/// The growth rule of `gsd_expand_file_index`: `None` when `required`
+/// entries fit in `allocated`, else twice the size, doubled until larger than
+/// `required`.
+fn grown_index(allocated: u64, required: u64) -> Option<u64> {
+    if required <= allocated {
+        return None;
+    }
+    let mut grown = allocated * 2;
+    while grown <= required {
+        grown *= 2;
+    }
+    Some(grown)
+}
+
+/// Where the writer's blocks are, and how full they are, between frames. The
+/// layout of a file is a function of the sizes, names and write order of its
+/// frames' chunks alone, so [`GsdWriter::open_append`] recomputes it for any
+/// frame from the index with [`Self::end_frame`], which mirrors
+/// [`GsdWriter::end_frame`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Layout {
+    index_location: u64,
+    index_allocated_entries: u64,
+    namelist_location: u64,
+    namelist_allocated_entries: u64,
+    /// [`GsdWriter::file_size`].
+    file_size: u64,
+    /// [`GsdWriter::index_entries`].
+    index_entries: u64,
+    /// [`GsdWriter::namelist_used`].
+    namelist_used: u64,
+}
+
+impl Layout {
+    /// `gsd_initialize_file`: the 128-entry index and the 1024-byte name list
+    /// after the header.
+    const INITIAL: Layout = Layout {
+        index_location: HEADER_SIZE,
+        index_allocated_entries: INITIAL_INDEX_SIZE,
+        namelist_location: HEADER_SIZE + INITIAL_INDEX_SIZE * INDEX_ENTRY_SIZE,
+        namelist_allocated_entries: INITIAL_NAME_BUFFER_SIZE / NAME_SIZE,
+        file_size: HEADER_SIZE + INITIAL_INDEX_SIZE * INDEX_ENTRY_SIZE + INITIAL_NAME_BUFFER_SIZE,
+        index_entries: 0,
+        namelist_used: 0,
+    };
+
+    /// One frame of `chunks` chunks with `data` bytes of chunk data and
+    /// `new_names` bytes of new names (NULs included): the data is appended,
+    /// then the name list and the index relocated to the end of the file when
+    /// they do not fit, as [`GsdWriter::flush_names`] and
+    /// [`GsdWriter::reserve_index`] do.
+    fn end_frame(&mut self, data: u64, new_names: u64, chunks: u64) {
+        self.file_size += data;
+        if new_names > 0 {
+            let used = self.namelist_used + new_names;
+            let allocated = self.namelist_allocated_entries * NAME_SIZE;
+            if let Some(grown) = grown_namelist(allocated, used) {
+                self.namelist_location = self.file_size;
+                self.namelist_allocated_entries = grown / NAME_SIZE;
+                self.file_size += grown;
+            }
+            self.namelist_used = used;
+        }
+        let required = self.index_entries + chunks;
+        if let Some(grown) = grown_index(self.index_allocated_entries, required) {
+            self.index_location = self.file_size;
+            self.index_allocated_entries = grown;
+            self.file_size += grown * INDEX_ENTRY_SIZE;
+        }
+        self.index_entries = required;
     }
 }
 
@@ -335,14 +508,15 @@ impl GsdWriter {
     /// Initialises a new file on `storage`; `application` was checked by
     /// [`Self::create`].
     fn with_storage(mut storage: Box<dyn Storage>, application: &str) -> Result<GsdWriter> {
+        let initial = Layout::INITIAL;
         let header = Header {
-            index_location: HEADER_SIZE,
-            index_allocated_entries: INITIAL_INDEX_SIZE,
-            namelist_location: HEADER_SIZE + INITIAL_INDEX_SIZE * INDEX_ENTRY_SIZE,
-            namelist_allocated_entries: INITIAL_NAME_BUFFER_SIZE / NAME_SIZE,
+            index_location: initial.index_location,
+            index_allocated_entries: initial.index_allocated_entries,
+            namelist_location: initial.namelist_location,
+            namelist_allocated_entries: initial.namelist_allocated_entries,
             application: application.to_owned(),
         };
-        let file_size = header.namelist_location + INITIAL_NAME_BUFFER_SIZE;
+        let file_size = initial.file_size;
         // The zeroed index and name list exist before the header that points
         // at them, so no prefix of these writes is a GSD file with dangling
         // blocks.
@@ -360,6 +534,343 @@ impl GsdWriter {
             pending: Vec::new(),
             frames: 0,
             hoomd_log_names: Vec::new(),
+            poisoned: false,
+        })
+    }
+
+    /// Opens an existing file written by this writer for appending, keeping its first `keep`
+    /// frames and discarding any later (complete or partial) frames, so a resumed run
+    /// continues exactly where its checkpoint was taken.
+    ///
+    /// The file is put back into the state it had when frame `keep - 1`'s
+    /// [`Self::end_frame`] returned, byte for byte, and so is the writer: after
+    /// writing the same frames `keep, keep + 1, ...` the file is identical to
+    /// one written without interruption. `keep = 0` is allowed and gives the
+    /// file `create` made, with the application name of the file; a file that
+    /// is not (yet) a GSD file, which is what a kill inside `create` leaves,
+    /// is an error (create it again instead). The application name is kept
+    /// from the file (see [`Self::application`]).
+    ///
+    /// Errors, naming the path: the file cannot be opened, is not a GSD file,
+    /// is not laid out as this writer writes (another GSD version, schema or
+    /// writer), or has fewer than `keep` complete frames. A kill while it runs
+    /// leaves a valid GSD file holding at least the first `keep` frames (see
+    /// the module documentation, "Resuming"), and calling it again completes
+    /// the job.
+    pub fn open_append(path: &Path, keep: u64) -> Result<GsdWriter> {
+        let file = OpenOptions::new()
+            .read(true)
+            .write(true)
+            .open(path)
+            .with_context(|| format!("opening GSD file {} to append", path.display()))?;
+        Self::resume(Box::new(file), keep).with_context(|| {
+            format!(
+                "resuming GSD file {} after its first {keep} frames",
+                path.display()
+            )
+        })
+    }
+
+    /// The application name in the file's header.
+    pub fn application(&self) -> &str {
+        &self.header.application
+    }
+
+    /// [`Self::open_append`] on `storage`.
+    ///
+    /// Invariants relied on (all checked, except the first):
+    /// * The first `keep` frames are the same frames the writer wrote then,
+    ///   so the layout after each of them is [`Layout::end_frame`] replayed
+    ///   from [`Layout::INITIAL`] over the committed index entries: a frame's
+    ///   chunk data is contiguous at the layout's `file_size`, in write order;
+    ///   its new names have the next ids, in write order.
+    /// * Everything written after frame `keep - 1` lies at or past that
+    ///   layout's `file_size`, except three regions: the header, the zero tail
+    ///   (past `index_entries`) of the index the layout points at, and the
+    ///   zero tail (past `namelist_used`) of its name list. A block relocated
+    ///   later is a copy at the end of the file; the old one stays in place.
+    /// * So zeroing those two tails, rewriting the header and truncating to
+    ///   `file_size` restores the file exactly.
+    fn resume(mut storage: Box<dyn Storage>, keep: u64) -> Result<GsdWriter> {
+        let len = storage.size().context("reading the file length")?;
+        ensure!(
+            len >= HEADER_SIZE,
+            "not a GSD file ({len} bytes, shorter than a GSD header)"
+        );
+        let mut raw = [0u8; HEADER_SIZE as usize];
+        storage.read_at(0, &mut raw).context("reading the header")?;
+        ensure!(
+            le_u64(&raw, 0) == GSD_MAGIC_ID,
+            "not a GSD file (no GSD magic number)"
+        );
+        let version = le_u32(&raw, 44);
+        ensure!(
+            version == GSD_VERSION,
+            "GSD file layer version {}.{}, but this writer writes (and appends to) only 2.0",
+            version >> 16,
+            version & 0xFFFF
+        );
+        let c_string =
+            |field: &[u8]| -> Vec<u8> { field.iter().copied().take_while(|&b| b != 0).collect() };
+        let schema = String::from_utf8_lossy(&c_string(&raw[112..176])).into_owned();
+        let schema_version = le_u32(&raw, 40);
+        ensure!(
+            schema == "hoomd" && schema_version == HOOMD_SCHEMA_VERSION,
+            "GSD schema {schema:?} version {}.{}, not the hoomd 1.4 this writer writes",
+            schema_version >> 16,
+            schema_version & 0xFFFF
+        );
+        let application = String::from_utf8(c_string(&raw[48..112])).map_err(|_| {
+            anyhow!("GSD application name is not UTF-8: not written by this writer")
+        })?;
+        let mut header = Header {
+            index_location: le_u64(&raw, 8),
+            index_allocated_entries: le_u64(&raw, 16),
+            namelist_location: le_u64(&raw, 24),
+            namelist_allocated_entries: le_u64(&raw, 32),
+            application,
+        };
+        ensure!(
+            header.application.len() <= MAX_HEADER_STRING && header.to_bytes() == raw,
+            "GSD header (application {:?}) is not laid out as this writer writes it",
+            header.application
+        );
+
+        let index = read_block(
+            &mut *storage,
+            len,
+            header.index_location,
+            header.index_allocated_entries,
+            INDEX_ENTRY_SIZE,
+            "index",
+        )?;
+        let mut entries: Vec<IndexEntry> = Vec::new();
+        for raw_entry in index.chunks_exact(INDEX_ENTRY_SIZE as usize) {
+            let e = IndexEntry::from_bytes(raw_entry);
+            if e.location == 0 {
+                break;
+            }
+            ensure!(
+                e.to_bytes() == raw_entry,
+                "GSD index entry {} has flags set: not written by this writer",
+                entries.len()
+            );
+            let ordered = match entries.last() {
+                None => e.frame == 0,
+                Some(p) => (e.frame == p.frame && e.id > p.id) || e.frame == p.frame + 1,
+            };
+            ensure!(
+                ordered,
+                "GSD index entry {} (frame {}) is out of order",
+                entries.len(),
+                e.frame
+            );
+            entries.push(e);
+        }
+        let frames = entries.last().map_or(0, |e| e.frame + 1);
+        ensure!(
+            frames >= keep,
+            "the file has {frames} complete frames, fewer than the {keep} to keep"
+        );
+        let names_block = read_block(
+            &mut *storage,
+            len,
+            header.namelist_location,
+            header.namelist_allocated_entries,
+            NAME_SIZE,
+            "name list",
+        )?;
+        ensure!(
+            names_block.last() == Some(&0),
+            "GSD name list does not end in NUL"
+        );
+        let names: Vec<&[u8]> = names_block
+            .split(|&b| b == 0)
+            .take_while(|n| !n.is_empty())
+            .collect();
+
+        // Replay the layout over the kept frames, checking that the file is
+        // laid out as this writer lays it out.
+        let mut layout = Layout::INITIAL;
+        let mut name_ids = HashMap::new();
+        let mut hoomd_log_names = Vec::new();
+        let mut rest = &entries[..];
+        for frame in 0..keep {
+            let count = rest.iter().take_while(|e| e.frame == frame).count();
+            let (this, tail) = rest.split_at(count);
+            rest = tail;
+            let mut spans = Vec::with_capacity(count);
+            let mut new_names = 0;
+            for e in this {
+                let outside = || anyhow!("GSD frame {frame}: chunk {} lies outside the file", e.id);
+                let width = type_width(e.type_id).ok_or_else(|| {
+                    anyhow!(
+                        "GSD frame {frame}: chunk type {} is not one this writer writes",
+                        e.type_id
+                    )
+                })?;
+                let size =
+                    e.n.checked_mul(u64::from(e.m))
+                        .and_then(|s| s.checked_mul(width))
+                        .ok_or_else(outside)?;
+                ensure!(
+                    e.location.checked_add(size).is_some_and(|end| end <= len),
+                    outside()
+                );
+                spans.push((e.location, size));
+                let id = usize::from(e.id);
+                let name = names.get(id).ok_or_else(|| {
+                    anyhow!("GSD frame {frame}: chunk id {id} has no name in the name list")
+                })?;
+                let name = std::str::from_utf8(name).map_err(|_| {
+                    anyhow!("GSD chunk name {id} is not UTF-8: not written by this writer")
+                })?;
+                if id >= name_ids.len() {
+                    // Entries are sorted by id, so the new ids come in order.
+                    ensure!(
+                        id == name_ids.len(),
+                        "GSD frame {frame}: name id {id} skips ids, unlike this writer"
+                    );
+                    name_ids.insert(name.to_owned(), e.id);
+                    new_names += name.len() as u64 + 1;
+                }
+                if frame == 0 {
+                    if let Some(log) = name.strip_prefix("log/") {
+                        hoomd_log_names.push(log.to_owned());
+                    }
+                }
+            }
+            // Write order is location order; a zero-size chunk sits at the
+            // location of the chunk written after it, so it sorts first.
+            spans.sort_unstable();
+            let mut at = layout.file_size;
+            for (location, size) in spans {
+                ensure!(
+                    location == at,
+                    "GSD frame {frame}: chunk data at {location}, where this writer would have put it at {at}"
+                );
+                at += size;
+            }
+            layout.end_frame(at - layout.file_size, new_names, count as u64);
+        }
+        let s = layout;
+        let index_ok = if header.index_location == s.index_location {
+            header.index_allocated_entries == s.index_allocated_entries
+        } else {
+            header.index_location >= s.file_size
+                && header.index_allocated_entries >= s.index_allocated_entries
+        };
+        let names_ok = if header.namelist_location == s.namelist_location {
+            header.namelist_allocated_entries == s.namelist_allocated_entries
+        } else {
+            header.namelist_location >= s.file_size
+                && header.namelist_allocated_entries >= s.namelist_allocated_entries
+        };
+        ensure!(
+            index_ok && names_ok && s.file_size <= len,
+            "GSD file is not laid out as this writer lays out its first {keep} frames"
+        );
+
+        // The blocks as they were after frame keep - 1: their committed parts
+        // must still be intact, their tails may hold later frames' data.
+        let committed = (s.index_entries * INDEX_ENTRY_SIZE) as usize;
+        let kept_index = if header.index_location == s.index_location {
+            index.clone()
+        } else {
+            read_block(
+                &mut *storage,
+                len,
+                s.index_location,
+                s.index_allocated_entries,
+                INDEX_ENTRY_SIZE,
+                "index",
+            )?
+        };
+        let used = s.namelist_used as usize;
+        let kept_names = if header.namelist_location == s.namelist_location {
+            names_block.clone()
+        } else {
+            read_block(
+                &mut *storage,
+                len,
+                s.namelist_location,
+                s.namelist_allocated_entries,
+                NAME_SIZE,
+                "name list",
+            )?
+        };
+        ensure!(
+            kept_index[..committed] == index[..committed]
+                && kept_names[..used] == names_block[..used],
+            "GSD file's earlier index or name list does not hold the first {keep} frames"
+        );
+        let index_dirty = kept_index[committed..].iter().any(|&b| b != 0);
+        let names_dirty = kept_names[used..].iter().any(|&b| b != 0);
+
+        // Every state between these writes is a valid file with at least the
+        // first `keep` frames: a reader only ever sees an index holding all of
+        // them (possibly with later frames), and zeros go only into blocks the
+        // header does not point at, or into a name-list tail that no visible
+        // entry uses.
+        fn write_header(storage: &mut dyn Storage, header: &Header) -> io::Result<()> {
+            storage.write_at(0, &header.to_bytes())?;
+            storage.sync()
+        }
+        (|| -> io::Result<()> {
+            let index_bytes = s.index_allocated_entries * INDEX_ENTRY_SIZE;
+            if index_dirty && header.index_location == s.index_location {
+                // Zeroing the current index in place could tear; point the
+                // header at a copy of the kept entries past the end first.
+                storage.extend_to(len + index_bytes)?;
+                storage.write_at(len, &index[..committed])?;
+                storage.sync()?;
+                header.index_location = len;
+                header.index_allocated_entries = s.index_allocated_entries;
+                write_header(&mut *storage, &header)?;
+            }
+            if index_dirty {
+                let zeros = vec![0u8; kept_index.len() - committed];
+                storage.write_at(s.index_location + committed as u64, &zeros)?;
+                storage.sync()?;
+            }
+            if (header.index_location, header.index_allocated_entries)
+                != (s.index_location, s.index_allocated_entries)
+            {
+                header.index_location = s.index_location;
+                header.index_allocated_entries = s.index_allocated_entries;
+                write_header(&mut *storage, &header)?;
+            }
+            if names_dirty {
+                let zeros = vec![0u8; kept_names.len() - used];
+                storage.write_at(s.namelist_location + used as u64, &zeros)?;
+                storage.sync()?;
+            }
+            if (header.namelist_location, header.namelist_allocated_entries)
+                != (s.namelist_location, s.namelist_allocated_entries)
+            {
+                header.namelist_location = s.namelist_location;
+                header.namelist_allocated_entries = s.namelist_allocated_entries;
+                write_header(&mut *storage, &header)?;
+            }
+            if storage.size()? != s.file_size {
+                storage.truncate(s.file_size)?;
+                storage.sync()?;
+            }
+            Ok(())
+        })()
+        .context("discarding the frames after the kept ones")?;
+
+        Ok(GsdWriter {
+            storage,
+            header,
+            file_size: s.file_size,
+            index_entries: s.index_entries,
+            name_ids,
+            namelist_used: s.namelist_used,
+            new_names: Vec::new(),
+            pending: Vec::new(),
+            frames: keep,
+            hoomd_log_names,
             poisoned: false,
         })
     }
@@ -559,18 +1070,7 @@ impl GsdWriter {
         }
         let used = self.namelist_used + self.new_names.len() as u64;
         let allocated = self.header.namelist_allocated_entries * NAME_SIZE;
-        if used <= allocated {
-            // The tail is zero, so the list still ends with an empty name and
-            // the block's last byte stays NUL, as the reader requires.
-            let at = self.header.namelist_location + self.namelist_used;
-            self.storage.write_at(at, &self.new_names)?;
-        } else {
-            // Same growth rule as `gsd_byte_buffer_append`; the strict `>=`
-            // leaves at least one NUL after the last name.
-            let mut new_allocated = allocated * 2;
-            while used >= new_allocated {
-                new_allocated *= 2;
-            }
+        if let Some(new_allocated) = grown_namelist(allocated, used) {
             let mut block = vec![0u8; self.namelist_used as usize];
             self.storage
                 .read_at(self.header.namelist_location, &mut block)?;
@@ -583,6 +1083,11 @@ impl GsdWriter {
             self.header.namelist_location = at;
             self.header.namelist_allocated_entries = new_allocated / NAME_SIZE;
             self.storage.write_at(0, &self.header.to_bytes())?;
+        } else {
+            // The tail is zero, so the list still ends with an empty name and
+            // the block's last byte stays NUL, as the reader requires.
+            let at = self.header.namelist_location + self.namelist_used;
+            self.storage.write_at(at, &self.new_names)?;
         }
         self.namelist_used = used;
         self.new_names.clear();
@@ -594,14 +1099,9 @@ impl GsdWriter {
     /// at the end of the file, copies the committed entries into it, syncs, and
     /// rewrites the header's `index_location` and `index_allocated_entries`.
     fn reserve_index(&mut self, required: u64) -> io::Result<()> {
-        let allocated = self.header.index_allocated_entries;
-        if required <= allocated {
+        let Some(new_allocated) = grown_index(self.header.index_allocated_entries, required) else {
             return Ok(());
-        }
-        let mut new_allocated = allocated * 2;
-        while new_allocated <= required {
-            new_allocated *= 2;
-        }
+        };
         let mut committed = vec![0u8; (self.index_entries * INDEX_ENTRY_SIZE) as usize];
         self.storage
             .read_at(self.header.index_location, &mut committed)?;
@@ -616,6 +1116,29 @@ impl GsdWriter {
         self.storage.write_at(0, &self.header.to_bytes())?;
         self.storage.sync()
     }
+}
+
+/// Reads the `count * unit` bytes of a block at `at`, which must lie inside
+/// the file of `len` bytes.
+fn read_block(
+    storage: &mut dyn Storage,
+    len: u64,
+    at: u64,
+    count: u64,
+    unit: u64,
+    what: &str,
+) -> Result<Vec<u8>> {
+    let bytes = count
+        .checked_mul(unit)
+        .filter(|&b| at.checked_add(b).is_some_and(|end| end <= len) && at >= HEADER_SIZE)
+        .ok_or_else(|| {
+            anyhow!("GSD {what} at {at} ({count} x {unit} bytes) lies outside the file")
+        })?;
+    let mut block = vec![0u8; bytes as usize];
+    storage
+        .read_at(at, &mut block)
+        .with_context(|| format!("reading the GSD {what}"))?;
+    Ok(block)
 }
 
 /// The `particles/types` table: one row per type, each the UTF-8 name padded
@@ -795,16 +1318,6 @@ mod tests {
 
     fn u32_at(b: &[u8], at: usize) -> u32 {
         u32::from_le_bytes(b[at..at + 4].try_into().unwrap())
-    }
-
-    /// `gsd_sizeof_type` for the types this writer produces.
-    fn type_width(type_id: u8) -> Option<u64> {
-        match type_id {
-            1 | 5 => Some(1),
-            3 | 7 | 9 => Some(4),
-            4 | 10 => Some(8),
-            _ => None,
-        }
     }
 
     /// (frame, N, location, M, id, type) of a used index entry.
@@ -1097,6 +1610,14 @@ mod tests {
             self.file.extend_to(len)
         }
 
+        fn truncate(&mut self, len: u64) -> io::Result<()> {
+            Storage::truncate(&mut self.file, len)
+        }
+
+        fn size(&mut self) -> io::Result<u64> {
+            self.file.size()
+        }
+
         fn sync(&mut self) -> io::Result<()> {
             Ok(())
         }
@@ -1126,7 +1647,8 @@ mod tests {
 
     enum Op {
         Write(u64, Vec<u8>),
-        Extend(u64),
+        /// `set_len`: an extension with zeros, or a truncation.
+        SetLen(u64),
         Sync,
     }
 
@@ -1151,8 +1673,17 @@ mod tests {
         }
 
         fn extend_to(&mut self, len: u64) -> io::Result<()> {
-            self.ops.lock().unwrap().push(Op::Extend(len));
+            self.ops.lock().unwrap().push(Op::SetLen(len));
             self.file.extend_to(len)
+        }
+
+        fn truncate(&mut self, len: u64) -> io::Result<()> {
+            self.ops.lock().unwrap().push(Op::SetLen(len));
+            Storage::truncate(&mut self.file, len)
+        }
+
+        fn size(&mut self) -> io::Result<u64> {
+            self.file.size()
         }
 
         fn sync(&mut self) -> io::Result<()> {
@@ -1163,7 +1694,11 @@ mod tests {
 
     /// The file after `ops[..done]` and the first `torn` bytes of `ops[done]`.
     fn replay(ops: &[Op], done: usize, torn: usize) -> Vec<u8> {
-        let mut b = Vec::new();
+        replay_from(Vec::new(), ops, done, torn)
+    }
+
+    /// [`replay`] on a file that held `b` before `ops`.
+    fn replay_from(mut b: Vec<u8>, ops: &[Op], done: usize, torn: usize) -> Vec<u8> {
         let apply = |b: &mut Vec<u8>, op: &Op, limit: usize| match op {
             Op::Write(at, bytes) => {
                 let bytes = &bytes[..limit.min(bytes.len())];
@@ -1173,7 +1708,7 @@ mod tests {
                 }
                 b[*at as usize..end].copy_from_slice(bytes);
             }
-            Op::Extend(len) => b.resize(*len as usize, 0),
+            Op::SetLen(len) => b.resize(*len as usize, 0),
             Op::Sync => {}
         };
         for op in &ops[..done] {
@@ -1341,5 +1876,392 @@ mod tests {
         );
         assert!(r.read_f64(0, "particles/nothing").is_err());
         assert!(GsdReader::open(Path::new("/nonexistent.gsd")).is_err());
+    }
+
+    /// An in-memory file; records its operations when `ops` is set.
+    struct Mem {
+        bytes: Arc<Mutex<Vec<u8>>>,
+        ops: Option<Arc<Mutex<Vec<Op>>>>,
+    }
+
+    impl Mem {
+        fn record(&self, op: Op) {
+            if let Some(ops) = &self.ops {
+                ops.lock().unwrap().push(op);
+            }
+        }
+
+        fn set_len(&mut self, len: u64) -> io::Result<()> {
+            self.record(Op::SetLen(len));
+            self.bytes.lock().unwrap().resize(len as usize, 0);
+            Ok(())
+        }
+    }
+
+    impl Storage for Mem {
+        fn write_at(&mut self, offset: u64, bytes: &[u8]) -> io::Result<()> {
+            self.record(Op::Write(offset, bytes.to_vec()));
+            let mut b = self.bytes.lock().unwrap();
+            let end = offset as usize + bytes.len();
+            if b.len() < end {
+                b.resize(end, 0);
+            }
+            b[offset as usize..end].copy_from_slice(bytes);
+            Ok(())
+        }
+
+        fn read_at(&mut self, offset: u64, buf: &mut [u8]) -> io::Result<()> {
+            let b = self.bytes.lock().unwrap();
+            let src = b
+                .get(offset as usize..offset as usize + buf.len())
+                .ok_or_else(|| io::Error::from(io::ErrorKind::UnexpectedEof))?;
+            buf.copy_from_slice(src);
+            Ok(())
+        }
+
+        fn extend_to(&mut self, len: u64) -> io::Result<()> {
+            self.set_len(len)
+        }
+
+        fn truncate(&mut self, len: u64) -> io::Result<()> {
+            self.set_len(len)
+        }
+
+        fn size(&mut self) -> io::Result<u64> {
+            Ok(self.bytes.lock().unwrap().len() as u64)
+        }
+
+        fn sync(&mut self) -> io::Result<()> {
+            self.record(Op::Sync);
+            Ok(())
+        }
+    }
+
+    const RESUME_LOGS: [&str; 3] = ["energy", "pressure", "strain"];
+
+    /// Frame `k` of the resume tests' trajectory: 12 chunks in frame 0, 10 in
+    /// later even frames, and 11 in odd ones, whose extra chunk has a new
+    /// 100-byte name (ignored by `gsd.hoomd`). The 128 entries are full after
+    /// frame 11 and the 256 after frame 23, so the index grows in frames 12
+    /// and 24; frame 0's 196 bytes of names and 100 per odd frame outgrow the
+    /// 1024-byte name list in frame 17.
+    fn write_resume_frame(w: &mut GsdWriter, k: u64) -> Result<()> {
+        if k % 2 == 1 {
+            let name = format!("extra/{k:02}/{}", "y".repeat(90));
+            w.write_chunk(&name, 1, 1, ChunkData::U64(&[k]))?;
+        }
+        write_sample(w, k, 3, &RESUME_LOGS)
+    }
+
+    /// A run of the resume trajectory written in one go, in memory.
+    struct Run {
+        ops: Vec<Op>,
+        /// `ends[k]`: the number of ops once frames `0..k` are written
+        /// (`ends[0]`: once `create` returned).
+        ends: Vec<usize>,
+        /// Frames whose `end_frame` relocated the index.
+        index_growth: Vec<u64>,
+        /// Frames whose `end_frame` relocated the name list.
+        names_growth: Vec<u64>,
+    }
+
+    impl Run {
+        /// The file after its first `k` frames: a file of exactly `k` frames.
+        fn image(&self, k: u64) -> Vec<u8> {
+            replay(&self.ops, self.ends[k as usize], 0)
+        }
+
+        /// Frames whose index write is among the first `done` ops.
+        fn visible(&self, done: usize) -> u64 {
+            // Each `end_frame` ends with the write of the entries and a sync.
+            self.ends[1..].iter().filter(|&&e| e - 2 < done).count() as u64
+        }
+
+        /// `keep` values worth testing for a file showing `visible` frames:
+        /// 0, the last few, and both sides of every growth.
+        fn keeps(&self, visible: u64) -> Vec<u64> {
+            let mut keeps = vec![
+                0,
+                visible,
+                visible.saturating_sub(1),
+                visible.saturating_sub(3),
+            ];
+            for &g in self.index_growth.iter().chain(&self.names_growth) {
+                keeps.extend([g, g + 1]);
+            }
+            keeps.retain(|&k| k <= visible);
+            keeps.sort_unstable();
+            keeps.dedup();
+            keeps
+        }
+    }
+
+    fn uninterrupted(frames: u64) -> Run {
+        let ops = Arc::new(Mutex::new(Vec::new()));
+        let mem = Mem {
+            bytes: Arc::new(Mutex::new(Vec::new())),
+            ops: Some(Arc::clone(&ops)),
+        };
+        let mut w = GsdWriter::with_storage(Box::new(mem), "foam-test").unwrap();
+        let mut ends = vec![ops.lock().unwrap().len()];
+        let (mut index_growth, mut names_growth) = (Vec::new(), Vec::new());
+        for k in 0..frames {
+            let before = w.header.clone();
+            write_resume_frame(&mut w, k).unwrap();
+            if w.header.index_location != before.index_location {
+                index_growth.push(k);
+            }
+            if w.header.namelist_location != before.namelist_location {
+                names_growth.push(k);
+            }
+            ends.push(ops.lock().unwrap().len());
+        }
+        drop(w);
+        let ops = std::mem::take(&mut *ops.lock().unwrap());
+        Run {
+            ops,
+            ends,
+            index_growth,
+            names_growth,
+        }
+    }
+
+    /// Resumes `image` after `keep` frames (in memory) and writes the
+    /// trajectory's frames `keep..frames`; returns the file.
+    fn resume_and_finish(image: Vec<u8>, keep: u64, frames: u64) -> Result<Vec<u8>> {
+        let bytes = Arc::new(Mutex::new(image));
+        let mem = Mem {
+            bytes: Arc::clone(&bytes),
+            ops: None,
+        };
+        let mut w = GsdWriter::resume(Box::new(mem), keep)?;
+        assert_eq!((w.frames(), w.application()), (keep, "foam-test"));
+        for k in keep..frames {
+            write_resume_frame(&mut w, k)?;
+        }
+        drop(w);
+        let b = std::mem::take(&mut *bytes.lock().unwrap());
+        Ok(b)
+    }
+
+    #[test]
+    fn resume_trajectory_grows_the_index_and_the_name_list() {
+        let run = uninterrupted(30);
+        assert_eq!(run.index_growth, [12, 24]);
+        assert_eq!(run.names_growth, [17]);
+        let p = parse(&run.image(30)).unwrap();
+        assert_eq!((p.frames, p.index_allocated), (30, 512));
+    }
+
+    /// Through the file API: a run killed after its checkpoint at frame `k`
+    /// (with 0 to 3 further frames, the last possibly unfinished) and resumed
+    /// from it ends with the same file as a run never interrupted.
+    #[test]
+    fn open_append_continues_a_file_byte_for_byte() {
+        let frames = 26;
+        let run = uninterrupted(frames);
+        let a = scratch("resume-a.gsd");
+        let mut w = GsdWriter::create(&a, "foam-test").unwrap();
+        for k in 0..frames {
+            write_resume_frame(&mut w, k).unwrap();
+        }
+        drop(w);
+        let a_bytes = std::fs::read(&a).unwrap();
+        std::fs::remove_file(&a).unwrap();
+        assert!(
+            a_bytes == run.image(frames),
+            "file and memory writers agree"
+        );
+
+        let b = scratch("resume-b.gsd");
+        let mut keeps = vec![0, 1, frames];
+        for &g in run.index_growth.iter().chain(&run.names_growth) {
+            keeps.extend([g - 1, g, g + 1]);
+        }
+        for keep in keeps {
+            for (extra, unfinished) in [(0, false), (0, true), (3, true)] {
+                let mut w = GsdWriter::create(&b, "foam-test").unwrap();
+                for k in 0..keep + extra {
+                    write_resume_frame(&mut w, k).unwrap();
+                }
+                if unfinished {
+                    w.write_chunk("unfinished/frame", 1, 1, ChunkData::U8(&[1]))
+                        .unwrap();
+                    w.write_chunk("configuration/step", 1, 1, ChunkData::U64(&[7]))
+                        .unwrap();
+                }
+                drop(w);
+                let mut w = GsdWriter::open_append(&b, keep).unwrap();
+                assert_eq!(w.frames(), keep);
+                for k in keep..frames {
+                    write_resume_frame(&mut w, k).unwrap();
+                }
+                drop(w);
+                let b_bytes = std::fs::read(&b).unwrap();
+                assert!(
+                    b_bytes == a_bytes,
+                    "keep {keep}, {extra} extra frames, unfinished {unfinished}"
+                );
+            }
+        }
+        std::fs::remove_file(&b).unwrap();
+    }
+
+    /// A run killed anywhere after its checkpoint (every prefix of the
+    /// uninterrupted run's writes, and the first half of every write,
+    /// including those that relocate the index or the name list) and resumed
+    /// from any checkpoint it had passed ends with the uninterrupted file.
+    #[test]
+    fn open_append_resumes_from_every_crash_state() {
+        let frames = 26;
+        let run = uninterrupted(frames);
+        let full = run.image(frames);
+        let mut resumed = 0;
+        for done in run.ends[0]..=run.ops.len() {
+            let halves = match run.ops.get(done) {
+                Some(Op::Write(_, bytes)) if bytes.len() > 1 => vec![0, bytes.len() / 2],
+                _ => vec![0],
+            };
+            for torn in halves {
+                let image = replay(&run.ops, done, torn);
+                // A checkpoint is taken after `end_frame` returned, so a torn
+                // index write is never kept.
+                for keep in run.keeps(run.visible(done)) {
+                    let out = resume_and_finish(image.clone(), keep, frames)
+                        .unwrap_or_else(|e| panic!("op {done}+{torn}, keep {keep}: {e:#}"));
+                    assert!(out == full, "op {done}+{torn}, keep {keep}");
+                    resumed += 1;
+                }
+            }
+        }
+        assert!(resumed > 1000, "{resumed}");
+    }
+
+    /// Every prefix of `open_append`'s own writes, and the first half of
+    /// each, is a valid file holding at least the kept frames, intact; and
+    /// `open_append` on it gives the file of exactly the kept frames.
+    ///
+    /// With `FOAM_GSD_CRASH_DIR` set, every such image is also written there
+    /// (`resume-*.gsd`) with its expected content, for
+    /// `tests/python/check_gsd.py`.
+    #[test]
+    fn a_kill_inside_open_append_keeps_the_kept_frames() {
+        let frames = 26;
+        let run = uninterrupted(frames);
+        let dump = std::env::var_os("FOAM_GSD_CRASH_DIR").map(PathBuf::from);
+        // Files killed after their checkpoint: between any two writes of the
+        // frames that grow the index or the name list, and after the last.
+        let mut sources = vec![run.ops.len()];
+        for &g in run.index_growth.iter().chain(&run.names_growth) {
+            sources.extend(run.ends[g as usize]..run.ends[g as usize + 1]);
+        }
+        let mut checked = 0;
+        for done in sources {
+            let source = replay(&run.ops, done, 0);
+            let original = parse(&source).unwrap();
+            for keep in run.keeps(run.visible(done)) {
+                let target = run.image(keep);
+                let ops = Arc::new(Mutex::new(Vec::new()));
+                let bytes = Arc::new(Mutex::new(source.clone()));
+                let mem = Mem {
+                    bytes: Arc::clone(&bytes),
+                    ops: Some(Arc::clone(&ops)),
+                };
+                let w = GsdWriter::resume(Box::new(mem), keep).unwrap();
+                drop(w);
+                assert!(*bytes.lock().unwrap() == target, "op {done}, keep {keep}");
+                let ops = ops.lock().unwrap();
+                if source == target {
+                    assert!(ops.is_empty(), "an intact file is not written");
+                }
+                let kept = original.entries.iter().filter(|e| e.0 < keep).count();
+                for done2 in 0..=ops.len() {
+                    let halves = match ops.get(done2) {
+                        Some(Op::Write(_, bytes)) if bytes.len() > 1 => vec![0, bytes.len() / 2],
+                        _ => vec![0],
+                    };
+                    for torn in halves {
+                        let image = replay_from(source.clone(), &ops, done2, torn);
+                        let at = format!("op {done}, keep {keep}, op {done2}+{torn}");
+                        let p = parse(&image).unwrap_or_else(|e| panic!("{at}: {e}"));
+                        assert!(keep <= p.frames && p.frames <= original.frames, "{at}");
+                        assert_eq!(p.entries[..kept], original.entries[..kept], "{at}");
+                        for &(_, n, location, m, _, t) in &p.entries[..kept] {
+                            let span = location as usize
+                                ..(location + n * u64::from(m) * type_width(t).unwrap()) as usize;
+                            assert!(image[span.clone()] == source[span], "{at}");
+                        }
+                        if let Some(dir) = &dump {
+                            std::fs::create_dir_all(dir).unwrap();
+                            let name = format!("resume-{done:04}-{keep:02}-{done2:02}-{torn}");
+                            let stem = dir.join(name);
+                            std::fs::write(stem.with_extension("gsd"), &image).unwrap();
+                            let json = expected_json(p.frames, 3, &RESUME_LOGS);
+                            std::fs::write(stem.with_extension("json"), json).unwrap();
+                        }
+                        let again = resume_and_finish(image, keep, keep).unwrap();
+                        assert!(again == target, "{at}: resumed again");
+                        checked += 1;
+                    }
+                }
+            }
+        }
+        assert!(checked > 500, "{checked}");
+    }
+
+    #[test]
+    fn open_append_rejects_files_it_cannot_resume() {
+        let path = scratch("resume-bad.gsd");
+        let shown = path.display().to_string();
+        let expect_err = |keep: u64, what: &str| {
+            let before = std::fs::read(&path).ok();
+            let err = match GsdWriter::open_append(&path, keep) {
+                Ok(_) => panic!("{what}: opened"),
+                Err(e) => format!("{e:#}"),
+            };
+            assert!(err.contains(&shown) && err.contains(what), "{err}");
+            assert_eq!(std::fs::read(&path).ok(), before, "{what}: file changed");
+        };
+        expect_err(0, "No such file");
+        std::fs::write(&path, b"").unwrap();
+        expect_err(0, "not a GSD file (0 bytes");
+        std::fs::write(&path, [7u8; 6000]).unwrap();
+        expect_err(0, "not a GSD file (no GSD magic");
+
+        let mut w = GsdWriter::create(&path, "foam-test").unwrap();
+        for k in 0..3 {
+            write_resume_frame(&mut w, k).unwrap();
+        }
+        drop(w);
+        let good = std::fs::read(&path).unwrap();
+        expect_err(4, "has 3 complete frames, fewer than the 4 to keep");
+
+        let patched = |at: usize, bytes: &[u8]| {
+            let mut b = good.clone();
+            b[at..at + bytes.len()].copy_from_slice(bytes);
+            std::fs::write(&path, b).unwrap();
+        };
+        patched(112, b"hoomx");
+        expect_err(2, "GSD schema \"hoomx\" version 1.4, not the hoomd 1.4");
+        patched(40, &make_version(1, 3).to_le_bytes());
+        expect_err(2, "version 1.3, not the hoomd 1.4");
+        patched(44, &make_version(2, 1).to_le_bytes());
+        expect_err(2, "GSD file layer version 2.1");
+        patched(48 + 20, b"x");
+        expect_err(2, "header (application \"foam-test\") is not laid out");
+        // Entry 0 is frame 0's configuration/dimensions, the first chunk.
+        patched(256 + 16, &5377u64.to_le_bytes());
+        expect_err(
+            2,
+            "chunk data at 5377, where this writer would have put it at 5376",
+        );
+        patched(16, &64u64.to_le_bytes());
+        expect_err(2, "is not laid out as this writer lays out");
+        patched(32, &1000u64.to_le_bytes());
+        expect_err(
+            2,
+            "name list at 4352 (1000 x 64 bytes) lies outside the file",
+        );
+        std::fs::remove_file(&path).unwrap();
     }
 }

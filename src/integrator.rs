@@ -78,6 +78,15 @@ const E2: f64 = 1.0 / 12.0;
 const E3: f64 = 1.0 / 9.0;
 const E4: f64 = -1.0 / 8.0;
 
+/// What a checkpoint needs of the integrator (the stages are recomputed on resume).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct State {
+    pub h: f64,
+    pub last_h: f64,
+    pub rejected_last: bool,
+    pub counters: Counters,
+}
+
 /// The integrator's state: stage buffers sized once, the proposed step, the counters.
 pub struct Integrator {
     pub settings: Settings,
@@ -130,6 +139,22 @@ impl Integrator {
         };
         it.refresh(model, y)?;
         Ok(it)
+    }
+
+    pub fn state(&self) -> State {
+        State {
+            h: self.h,
+            last_h: self.last_h,
+            rejected_last: self.rejected_last,
+            counters: self.counters,
+        }
+    }
+
+    pub fn restore(&mut self, s: State) {
+        self.h = s.h;
+        self.last_h = s.last_h;
+        self.rejected_last = s.rejected_last;
+        self.counters = s.counters;
     }
 
     /// Re-evaluates the first stage at `y` (after `y` or the model changed outside).

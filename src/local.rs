@@ -235,6 +235,14 @@ fn dot(a: &[[f64; 2]], b: &[[f64; 2]]) -> [f64; 2] {
 }
 
 impl Dissipation for LocalDrag {
+    fn carried_state(&self) -> Vec<[f64; 2]> {
+        self.x.clone()
+    }
+
+    fn restore_carried_state(&mut self, state: Vec<[f64; 2]>) {
+        self.x = state;
+    }
+
     fn velocities(
         &mut self,
         pos: &[[f64; 2]],

@@ -27,7 +27,7 @@ pub trait Observer {
 
 /// `E_b`: the time average of E over the measured part (strain >= `from_strain`), by the
 /// trapezoid rule over accepted steps, divided by `N_bub`.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
 pub struct EnergyAverage {
     pub from_strain: f64,
     integral: f64,
@@ -80,6 +80,14 @@ impl<W: Write> TimeSeries<W> {
             out,
             contact_count: Vec::new(),
         })
+    }
+
+    /// Continues an existing file (its header already written).
+    pub fn append(out: W) -> Self {
+        TimeSeries {
+            out,
+            contact_count: Vec::new(),
+        }
     }
 
     pub fn flush(&mut self) -> Result<()> {
@@ -140,6 +148,18 @@ impl Events {
         Events {
             drops: DropDetector::new(n_bubbles, measure_from),
             t1: T1Detector::new(t1_max_duration, measure_from),
+            proximity,
+            neighbours: Vec::new(),
+        }
+    }
+}
+
+impl Events {
+    /// Events continuing from checkpointed detectors.
+    pub fn restore(drops: DropDetector, t1: T1Detector, proximity: f64) -> Self {
+        Events {
+            drops,
+            t1,
             proximity,
             neighbours: Vec::new(),
         }

@@ -33,8 +33,13 @@ pub struct Trajectory {
 
 impl Trajectory {
     pub fn create(path: &Path, interval: f64, radii: &[f64], kinds: &[Kind]) -> Result<Trajectory> {
-        Ok(Trajectory {
-            writer: GsdWriter::create(path, concat!("foam ", env!("CARGO_PKG_VERSION")))?,
+        let writer = GsdWriter::create(path, concat!("foam ", env!("CARGO_PKG_VERSION")))?;
+        Ok(Trajectory::with_writer(writer, interval, radii, kinds))
+    }
+
+    fn with_writer(writer: GsdWriter, interval: f64, radii: &[f64], kinds: &[Kind]) -> Trajectory {
+        Trajectory {
+            writer,
             interval,
             next: 0,
             positions: Vec::with_capacity(radii.len()),
@@ -42,12 +47,44 @@ impl Trajectory {
             diameters: radii.iter().map(|r| (2.0 * r) as f32).collect(),
             typeids: kinds.iter().map(|&k| typeid(k)).collect(),
             steps: 0,
-        })
+        }
     }
 
     pub fn frames(&self) -> u64 {
         self.writer.frames()
     }
+
+    /// What a checkpoint needs to continue the file.
+    pub fn state(&self) -> TrajectoryState {
+        TrajectoryState {
+            frames: self.writer.frames(),
+            next: self.next,
+            steps: self.steps,
+        }
+    }
+
+    /// Continues a trajectory from a checkpoint: frames after `state.frames` are dropped.
+    pub fn resume(
+        path: &Path,
+        interval: f64,
+        radii: &[f64],
+        kinds: &[Kind],
+        state: TrajectoryState,
+    ) -> Result<Trajectory> {
+        let writer = GsdWriter::open_append(path, state.frames)?;
+        Ok(Trajectory {
+            next: state.next,
+            steps: state.steps,
+            ..Trajectory::with_writer(writer, interval, radii, kinds)
+        })
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TrajectoryState {
+    pub frames: u64,
+    pub next: u64,
+    pub steps: u64,
 }
 
 impl Observer for Trajectory {

@@ -1,0 +1,159 @@
+//! Checkpoint and exact resume: a run killed with SIGKILL after its first checkpoint and
+//! resumed ends with every output file byte-identical to an uninterrupted run.
+
+use std::path::Path;
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+const FILES: [&str; 8] = [
+    "config.toml",
+    "start.csv",
+    "final.csv",
+    "timeseries.csv",
+    "drops.csv",
+    "t1.csv",
+    "trajectory.gsd",
+    "summary.json",
+];
+
+fn args(out: &Path) -> Vec<String> {
+    [
+        "run",
+        "-q",
+        "--out",
+        out.to_str().unwrap(),
+        "--set",
+        "system.n_bubbles=100",
+        "--set",
+        "dynamics.dissipation=local",
+        "--set",
+        "shear.strain=1.5",
+        "--set",
+        "shear.transient=0.25",
+        "--set",
+        "output.checkpoint_interval=0.25",
+        "--set",
+        "output.trajectory_interval=0.01",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect()
+}
+
+fn foam(args: &[String]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_foam"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn read(dir: &Path, name: &str) -> Vec<u8> {
+    let bytes = std::fs::read(dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+    if name == "config.toml" {
+        // the run folder is the one key that differs
+        let text = String::from_utf8(bytes).unwrap();
+        return text
+            .lines()
+            .filter(|l| !l.starts_with("dir = "))
+            .collect::<Vec<_>>()
+            .join("\n")
+            .into_bytes();
+    }
+    if name != "summary.json" {
+        return bytes;
+    }
+    let mut v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
+    v.as_object_mut().unwrap().remove("wall_seconds");
+    v.to_string().into_bytes()
+}
+
+#[test]
+fn killed_and_resumed_run_equals_an_uninterrupted_one() {
+    let d = tempfile::tempdir().unwrap();
+    let (a, b) = (d.path().join("a"), d.path().join("b"));
+    let o = foam(&args(&a));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        !a.join("checkpoint.json").exists(),
+        "a finished run keeps no checkpoint"
+    );
+
+    let mut child = Command::new(env!("CARGO_BIN_EXE_foam"))
+        .args(args(&b))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    while !b.join("checkpoint.json").exists() {
+        assert!(
+            t0.elapsed() < Duration::from_secs(120),
+            "no checkpoint appeared"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    // an arbitrary point after the first checkpoint
+    std::thread::sleep(Duration::from_millis(150));
+    child.kill().unwrap();
+    let status = child.wait().unwrap();
+    assert!(
+        !status.success(),
+        "the run finished before it could be killed"
+    );
+    let saved = std::fs::read(b.join("checkpoint.json")).unwrap();
+
+    let o = foam(&[
+        "run".into(),
+        "-q".into(),
+        "--resume".into(),
+        b.display().to_string(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in FILES {
+        assert!(read(&a, f) == read(&b, f), "{f} differs after resume");
+    }
+
+    // refusals: truncated, corrupted, foreign, mismatched
+    let cases: [(&str, Vec<u8>, &str); 3] = [
+        (
+            "truncated",
+            saved[..saved.len() / 2].to_vec(),
+            "corrupt or truncated",
+        ),
+        (
+            "corrupt",
+            {
+                let mut c = saved.clone();
+                let k = c.len() - 10;
+                c[k] ^= 0x04;
+                c
+            },
+            "corrupt or truncated",
+        ),
+        (
+            "foreign",
+            b"{\"hello\": 1}".to_vec(),
+            "not a foam checkpoint",
+        ),
+    ];
+    for (what, bytes, needle) in cases {
+        std::fs::write(b.join("checkpoint.json"), &bytes).unwrap();
+        let o = foam(&["run".into(), "--resume".into(), b.display().to_string()]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{what}: {err}");
+        assert!(err.contains(needle), "{what}: `{err}` lacks `{needle}`");
+    }
+    std::fs::write(b.join("checkpoint.json"), &saved).unwrap();
+    let cfg = std::fs::read_to_string(b.join("config.toml")).unwrap();
+    std::fs::write(b.join("config.toml"), cfg.replace("seed = 1", "seed = 2")).unwrap();
+    let o = foam(&["run".into(), "--resume".into(), b.display().to_string()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("another configuration"), "{err}");
+    let o = foam(&[
+        "run".into(),
+        "--resume".into(),
+        d.path().join("none").display().to_string(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+}
