@@ -52,6 +52,9 @@ pub enum Command {
         #[arg(long, default_value_t = 60)]
         delay: u32,
     },
+    /// Run a sweep (base config x lists/ranges of keys x seeds) in parallel, or as a Slurm
+    /// array; `foam sweep collect FILE` analyses every finished group.
+    Sweep(SweepArgs),
     /// Measure throughput: right-hand-side evaluations and a short sheared run.
     Bench(crate::bench::BenchArgs),
 }
@@ -93,6 +96,33 @@ pub struct AnalyzeArgs {
     /// Range of Delta E / E_b over which the power-law slope is fitted, `LO,HI`.
     #[arg(long, value_delimiter = ',', num_args = 2, default_values_t = vec![1e-3f64, 1.0])]
     pub fit_range: Vec<f64>,
+}
+
+#[derive(Args)]
+#[command(args_conflicts_with_subcommands = true)]
+pub struct SweepArgs {
+    #[command(subcommand)]
+    pub action: Option<SweepAction>,
+    /// The sweep file (see `foam::sweep` for its format).
+    pub file: Option<PathBuf>,
+    /// Points run at once (default: all cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Write <dir>/sweep.sbatch, a Slurm array script with one task per point, and stop.
+    #[arg(long, conflicts_with = "point")]
+    pub slurm: bool,
+    /// Run only point K (0-based; what each Slurm array task does).
+    #[arg(long, value_name = "K")]
+    pub point: Option<usize>,
+    /// List the points and their folders, run nothing.
+    #[arg(long)]
+    pub list: bool,
+}
+
+#[derive(Subcommand)]
+pub enum SweepAction {
+    /// Analyse every group of finished runs into <dir>/analysis and write sweep.csv.
+    Collect { file: PathBuf },
 }
 
 #[derive(Args)]
@@ -342,6 +372,91 @@ pub fn main_with(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
+        Command::Sweep(a) => sweep_command(a),
         Command::Bench(b) => crate::bench::run(&b),
     }
+}
+
+fn sweep_command(a: SweepArgs) -> Result<()> {
+    use crate::sweep::{collect, run_all, slurm_script, Sweep};
+    if let Some(SweepAction::Collect { file }) = a.action {
+        let sweep = Sweep::load(&file)?;
+        let n = collect(&sweep)?;
+        println!(
+            "{n} groups analysed: {}",
+            sweep.dir.join("analysis/sweep.csv").display()
+        );
+        return Ok(());
+    }
+    let file = a
+        .file
+        .ok_or_else(|| anyhow::anyhow!("foam sweep: give a sweep file (or `collect FILE`)"))?;
+    let sweep = Sweep::load(&file)?;
+    if a.list {
+        for (k, p) in sweep.points.iter().enumerate() {
+            println!("{k}\t{}\t{}", p.dir.display(), p.overrides.join(" "));
+        }
+        return Ok(());
+    }
+    if a.slurm {
+        std::fs::create_dir_all(&sweep.dir)?;
+        let path = sweep.dir.join("sweep.sbatch");
+        let exe = std::env::current_exe()?;
+        crate::output::write_atomic(&path, slurm_script(&sweep, &exe)?.as_bytes())?;
+        println!(
+            "{} ({} array tasks): sbatch {}",
+            path.display(),
+            sweep.points.len(),
+            path.display()
+        );
+        return Ok(());
+    }
+    if let Some(k) = a.point {
+        let p = sweep.points.get(k).ok_or_else(|| {
+            anyhow::anyhow!(
+                "--point {k}: the sweep has {} points (0..{})",
+                sweep.points.len(),
+                sweep.points.len()
+            )
+        })?;
+        let what = p.run(&sweep.base)?;
+        println!("{}: {what}", p.dir.display());
+        return Ok(());
+    }
+    let jobs = a
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    if jobs == 0 {
+        anyhow::bail!("--jobs 0: must be >= 1");
+    }
+    let bar = if std::io::stderr().is_terminal() {
+        ProgressBar::new(sweep.points.len() as u64)
+    } else {
+        ProgressBar::hidden()
+    };
+    bar.set_style(
+        ProgressStyle::with_template("sweep [{bar:40}] {pos}/{len} points  ETA {eta}")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
+    let report = |p: &crate::sweep::Point, r: &Result<&'static str>| {
+        let line = match r {
+            Ok(what) => format!("{}: {what}", p.dir.display()),
+            Err(e) => format!("{}: FAILED: {e:#}", p.dir.display()),
+        };
+        bar.println(&line);
+        if bar.is_hidden() {
+            eprintln!("{line}");
+        }
+        bar.inc(1);
+    };
+    let failures = run_all(&sweep, jobs, &report)?;
+    bar.finish_and_clear();
+    if failures > 0 {
+        anyhow::bail!(
+            "{failures} of {} points failed (see above; their folders say why)",
+            sweep.points.len()
+        );
+    }
+    Ok(())
 }

@@ -30,4 +30,5 @@ pub mod plot;
 pub mod render;
 pub mod run;
 pub mod stats;
+pub mod sweep;
 pub mod trajectory;

@@ -1,0 +1,123 @@
+//! `foam sweep`: a 2 x 2 x 2-seed sweep runs, a second invocation does nothing, deleting one
+//! point's outputs makes only that point run again, a killed point resumes, and the Slurm
+//! script is valid bash that runs one point.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn foam(dir: &Path, args: &[&str]) -> Output {
+    let o = Command::new(env!("CARGO_BIN_EXE_foam"))
+        .current_dir(dir)
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    o
+}
+
+fn lines_with(o: &Output, word: &str) -> usize {
+    let text = String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr);
+    text.lines().filter(|l| l.ends_with(word)).count()
+}
+
+const SWEEP: &str = r#"
+dir = "out"
+seeds = 2
+[base]
+system.n_bubbles = 36
+shear.strain = 0.3
+shear.transient = 0.1
+[vary]
+"shear.rate" = { log = [1e-2, 3e-2], n = 2 }
+"system.phi" = [1.0, 0.9]
+"#;
+
+#[test]
+fn sweep_runs_skips_reruns_and_writes_a_slurm_array() {
+    let d = tempfile::tempdir().unwrap();
+    std::fs::write(d.path().join("s.toml"), SWEEP).unwrap();
+    let o = foam(d.path(), &["sweep", "s.toml", "--jobs", "2"]);
+    assert_eq!(lines_with(&o, ": ran"), 8);
+    let point = d.path().join("out/rate=0.01_phi=0.9/seed=2");
+    let summary = std::fs::read_to_string(point.join("summary.json")).unwrap();
+    assert!(summary.contains("\"seed\": 2") && summary.contains("\"phi\": 0.9"));
+
+    let o = foam(d.path(), &["sweep", "s.toml"]);
+    assert_eq!(lines_with(&o, ": done already"), 8);
+    assert_eq!(
+        std::fs::read_to_string(point.join("summary.json")).unwrap(),
+        summary
+    );
+
+    std::fs::remove_dir_all(&point).unwrap();
+    let o = foam(d.path(), &["sweep", "s.toml"]);
+    assert_eq!(
+        (lines_with(&o, ": ran"), lines_with(&o, ": done already")),
+        (1, 7)
+    );
+    // the same seed and parameters give the same numbers again
+    let again = std::fs::read_to_string(point.join("summary.json")).unwrap();
+    let strip = |s: &str| {
+        s.lines()
+            .filter(|l| !l.contains("wall_seconds"))
+            .collect::<String>()
+    };
+    assert_eq!(strip(&again), strip(&summary));
+
+    let o = foam(d.path(), &["sweep", "collect", "s.toml"]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("4 groups"));
+    let table = std::fs::read_to_string(d.path().join("out/analysis/sweep.csv")).unwrap();
+    assert_eq!(table.lines().count(), 5, "{table}");
+
+    foam(d.path(), &["sweep", "s.toml", "--slurm"]);
+    let script = d.path().join("out/sweep.sbatch");
+    let text = std::fs::read_to_string(&script).unwrap();
+    assert!(text.contains("#SBATCH --array=0-7"), "{text}");
+    let check = Command::new("bash")
+        .arg("-n")
+        .arg(&script)
+        .status()
+        .unwrap();
+    assert!(check.success(), "bash -n failed");
+    let first = d.path().join("out/rate=0.01_phi=1/seed=1");
+    std::fs::remove_dir_all(&first).unwrap();
+    let o = Command::new("bash")
+        .arg(&script)
+        .env("SLURM_ARRAY_TASK_ID", "0")
+        .env("FOAM", env!("CARGO_BIN_EXE_foam"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("ran"));
+    assert!(first.join("summary.json").is_file());
+}
+
+#[test]
+fn bad_sweep_files_are_refused_with_the_reason() {
+    let d = tempfile::tempdir().unwrap();
+    for (text, needle) in [
+        ("seeds = 0\n", "seeds = 0"),
+        ("[vary]\n\"shear.rate\" = []\n", "vary.shear.rate"),
+        (
+            "[vary]\n\"shear.rate\" = { log = [0.0, 1.0], n = 2 }\n",
+            "must be > 0",
+        ),
+        ("[vary]\n\"shear.rat\" = [1e-3]\n", "unknown field `rat`"),
+        ("[vary]\n\"system.phi\" = [0.0]\n", "system.phi = 0"),
+        ("speed = 1\n", "unknown key `speed`"),
+    ] {
+        std::fs::write(d.path().join("bad.toml"), text).unwrap();
+        let o = Command::new(env!("CARGO_BIN_EXE_foam"))
+            .current_dir(d.path())
+            .args(["sweep", "bad.toml"])
+            .output()
+            .unwrap();
+        let err = format!("{:#}", String::from_utf8_lossy(&o.stderr));
+        assert_eq!(o.status.code(), Some(2), "{text}: {err}");
+        assert!(err.contains(needle), "{text}: `{err}` lacks `{needle}`");
+    }
+}
