@@ -235,6 +235,8 @@ pub struct AnalysisReport {
     /// Means over the pooled counted drops.
     pub mean_delta_e_over_eb: Option<f64>,
     pub mean_n_over_nbub: Option<f64>,
+    /// The largest counted drop's `N / N_bub`.
+    pub max_n_over_nbub: Option<f64>,
     /// `[x_lo, x_hi]` of both fits, stated even when there was too little data to fit.
     pub fit_range: (f64, f64),
     /// Least-squares slope of `log10 P(Delta E / E_b)` vs `log10 (Delta E / E_b)` over the
@@ -467,6 +469,7 @@ pub fn analyze(
         t1_counted: t1_durations.len(),
         mean_delta_e_over_eb: stats::mean(&delta_e),
         mean_n_over_nbub: stats::mean(&n_frac),
+        max_n_over_nbub: n_frac.iter().cloned().reduce(f64::max),
         fit_range: opts.fit_range,
         slope_fit,
         slope_mle: stats::power_law_mle(&delta_e, x_lo, x_hi),

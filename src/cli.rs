@@ -55,6 +55,25 @@ pub enum Command {
     /// Run a sweep (base config x lists/ranges of keys x seeds) in parallel, or as a Slurm
     /// array; `foam sweep collect FILE` analyses every finished group.
     Sweep(SweepArgs),
+    /// Run the sweeps behind the paper's Figs. 1-10, analyse them, draw the figures and
+    /// write a report with the paper's numbers beside ours.
+    Reproduce {
+        /// Short strains: about ten minutes on 2 cores (the default).
+        #[arg(long, conflicts_with = "paper")]
+        quick: bool,
+        /// The paper's sizes and strains (hours).
+        #[arg(long)]
+        paper: bool,
+        /// Only these figures, e.g. `--figures 1,7`.
+        #[arg(long, value_delimiter = ',', default_values_t = vec![1u32, 2, 3, 4, 5, 6, 7, 8, 9, 10])]
+        figures: Vec<u32>,
+        /// Output folder (default: reproduce-quick or reproduce-paper).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Runs at once (default: all cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+    },
     /// Measure throughput: right-hand-side evaluations and a short sheared run.
     Bench(crate::bench::BenchArgs),
 }
@@ -373,6 +392,29 @@ pub fn main_with(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Sweep(a) => sweep_command(a),
+        Command::Reproduce {
+            quick: _,
+            paper,
+            figures,
+            out,
+            jobs,
+        } => {
+            use crate::reproduce::{reproduce, Mode};
+            let mode = if paper { Mode::Paper } else { Mode::Quick };
+            let out = out.unwrap_or_else(|| {
+                PathBuf::from(if paper {
+                    "reproduce-paper"
+                } else {
+                    "reproduce-quick"
+                })
+            });
+            let jobs = jobs
+                .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+                .max(1);
+            let path = reproduce(mode, &figures, &out, jobs, &|line| eprintln!("{line}"))?;
+            println!("{}", path.display());
+            Ok(())
+        }
         Command::Bench(b) => crate::bench::run(&b),
     }
 }
@@ -381,7 +423,7 @@ fn sweep_command(a: SweepArgs) -> Result<()> {
     use crate::sweep::{collect, run_all, slurm_script, Sweep};
     if let Some(SweepAction::Collect { file }) = a.action {
         let sweep = Sweep::load(&file)?;
-        let n = collect(&sweep)?;
+        let n = collect(&sweep)?.len();
         println!(
             "{n} groups analysed: {}",
             sweep.dir.join("analysis/sweep.csv").display()

@@ -28,6 +28,7 @@ pub mod output;
 pub mod packing;
 pub mod plot;
 pub mod render;
+pub mod reproduce;
 pub mod run;
 pub mod stats;
 pub mod sweep;

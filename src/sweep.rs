@@ -304,13 +304,20 @@ fn shell_quote(s: &str) -> String {
     format!("'{}'", s.replace('\'', "'\\''"))
 }
 
+/// One analysed group of a sweep.
+pub struct Group {
+    pub name: String,
+    pub analysis_dir: PathBuf,
+    pub report: crate::analysis::AnalysisReport,
+}
+
 /// Analyses every group with finished runs into `<dir>/analysis/<group>` and writes
-/// `<dir>/analysis/sweep.csv` (one row per group). Returns the number of groups analysed.
-pub fn collect(sweep: &Sweep) -> Result<usize> {
+/// `<dir>/analysis/sweep.csv` (one row per group).
+pub fn collect(sweep: &Sweep) -> Result<Vec<Group>> {
     let root = sweep.dir.join("analysis");
     std::fs::create_dir_all(&root)?;
     let mut table = String::from("group,runs,drops_counted,t1_counted,rate_drops,rate_drops_std,rate_t1,rate_t1_std,e_b,e_b_std,mean_delta_e_over_eb,slope,slope_err\n");
-    let mut n = 0;
+    let mut groups = Vec::new();
     for (group, dirs) in sweep.groups() {
         let done: Vec<PathBuf> = dirs
             .into_iter()
@@ -338,8 +345,12 @@ pub fn collect(sweep: &Sweep) -> Result<usize> {
             opt(r.slope_fit.as_ref().map(|f| f.slope)),
             opt(r.slope_fit.as_ref().map(|f| f.slope_err)),
         ));
-        n += 1;
+        groups.push(Group {
+            name: group,
+            analysis_dir: out,
+            report: r,
+        });
     }
     write_atomic(&root.join("sweep.csv"), table.as_bytes())?;
-    Ok(n)
+    Ok(groups)
 }
