@@ -330,14 +330,21 @@ fn pm(s: &crate::stats::Spread) -> String {
 /// The Markdown report: per figure a table of the groups, then paper vs measured.
 fn report(mode: Mode, done: &[Done], seconds: f64) -> String {
     let mut r = String::new();
+    // the runs' own time, also when this invocation found them finished
+    let run_seconds: f64 = done
+        .iter()
+        .flat_map(|d| d.groups.iter().flat_map(|(_, g)| g.report.runs.iter()))
+        .filter_map(|run| std::fs::read_to_string(Path::new(&run.run).join("summary.json")).ok())
+        .filter_map(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .filter_map(|v| v["wall_seconds"].as_f64())
+        .sum();
     let _ = writeln!(
         r,
-        "# Reproduction of Tewari et al., PRE 60, 4385 (1999)\n\n`foam reproduce --{}`, {:.0} s wall on this machine, {}.\n\
-         Every number is from `foam analyze` over 3 seeds (± = sample standard deviation across seeds).\n\
-         Figures are in `figures/`; every sweep's file is in `fig*/`.\n",
+        "# Reproduction of Tewari et al., PRE 60, 4385 (1999)\n\n`foam reproduce --{}`: {}.\nThe runs took {:.0} s of single-core time in all ({:.0} s wall for this invocation,\nwhich skips runs already finished). Every number is from `foam analyze` over 3 seeds\n(± = sample standard deviation across seeds). Figures are in `figures/`; every\nsweep's file is in `fig*/`.\n",
         if mode == Mode::Quick { "quick" } else { "paper" },
+        if mode == Mode::Quick { "short strains (not the paper's)" } else { "the paper's sizes and strains" },
+        run_seconds,
         seconds,
-        if mode == Mode::Quick { "short strains (not the paper's)" } else { "the paper's sizes and strains" }
     );
     let get = |fig: u32| done.iter().find(|d| d.figure == fig);
     for d in done {
@@ -414,11 +421,15 @@ fn report(mode: Mode, done: &[Done], seconds: f64) -> String {
                 .collect::<Vec<_>>()
                 .join(" → ")
         };
+        // "slightly" and "saturates": within a factor 2 overall, the last two within 25%
+        let slight = s.len() >= 2
+            && s[0] <= 2.0 * s[s.len() - 1]
+            && (s[s.len() - 2] - s[s.len() - 1]).abs() <= 0.25 * s[s.len() - 2];
         let _ = writeln!(
             r,
             "| S(ΔE) vs N (36 → 900) | falls slightly, saturates | {} | {} |",
             list(&s),
-            yes(s.first() >= s.last())
+            yes(slight)
         );
         let _ = writeln!(
             r,
@@ -433,14 +444,25 @@ fn report(mode: Mode, done: &[Done], seconds: f64) -> String {
             .iter()
             .map(|a| format!("{:e}: {}", a.rate, f(a.rate_drops.mean)))
             .collect();
-        let first = f8.first().and_then(|a| a.rate_drops.mean);
-        let last = f8.last().and_then(|a| a.rate_drops.mean);
+        let falls = f8
+            .windows(2)
+            .all(|w| w[0].rate_drops.mean >= w[1].rate_drops.mean);
         let _ = writeln!(
             r,
-            "| S(ΔE) vs shear rate | falls with rate; quasistatic below 1e-3 | {} | {} |",
+            "| S(ΔE) vs shear rate | falls with rate | {} | {} |",
             s.join(", "),
-            yes(first > last)
+            yes(falls)
         );
+        let at = |rate: f64| f8.iter().find(|a| (a.rate / rate - 1.0).abs() < 1e-6);
+        if let (Some(lo), Some(mid)) = (at(1e-4), at(1e-3)) {
+            let close = |a: Option<f64>, b: Option<f64>| matches!((a, b), (Some(a), Some(b)) if (a - b).abs() <= 0.25 * b);
+            let _ = writeln!(
+                r,
+                "| quasistatic limit: rates at 1e-4 equal those at 1e-3 | yes | S(ΔE) {} vs {}, S(T1) {} vs {} | {} |",
+                f(lo.rate_drops.mean), f(mid.rate_drops.mean), f(lo.rate_t1.mean), f(mid.rate_t1.mean),
+                yes(close(lo.rate_drops.mean, mid.rate_drops.mean) && close(lo.rate_t1.mean, mid.rate_t1.mean))
+            );
+        }
     }
     let f9 = get(9);
     if let Some(d) = f9 {
@@ -471,18 +493,38 @@ fn report(mode: Mode, done: &[Done], seconds: f64) -> String {
             cells.join("; "),
             yes(agree)
         );
-        let n_frac: Vec<String> = [1.0, 0.95, 0.9, 0.85]
+        let cells: Vec<String> = [1.0, 0.95, 0.9, 0.85]
             .iter()
             .filter_map(|&p| by("mean-field", p))
-            .map(|a| format!("{}: {}", a.phi, f(a.mean_n_over_nbub)))
+            .map(|a| {
+                format!(
+                    "{}: {} / {}",
+                    a.phi,
+                    f(a.mean_delta_e_over_eb),
+                    f(a.mean_n_over_nbub)
+                )
+            })
             .collect();
-        let grows = by("mean-field", 0.85).and_then(|a| a.mean_n_over_nbub)
-            > by("mean-field", 1.0).and_then(|a| a.mean_n_over_nbub);
+        type Get = fn(&crate::analysis::AnalysisReport) -> Option<f64>;
+        let grow = |get: Get| {
+            matches!(
+                (by("mean-field", 0.85).and_then(get), by("mean-field", 1.0).and_then(get)),
+                (Some(a), Some(b)) if a > 1.1 * b
+            )
+        };
+        let verdict = match (
+            grow(|a| a.mean_delta_e_over_eb),
+            grow(|a| a.mean_n_over_nbub),
+        ) {
+            (true, true) => "yes",
+            (true, false) => "in ΔE/E_b yes; in N/N_bub **no**",
+            (false, true) => "in N/N_bub yes; in ΔE/E_b **no**",
+            _ => "**no**",
+        };
         let _ = writeln!(
             r,
-            "| events grow as φ → 0.84 (mean N/N_bub) | grow | {} | {} |",
-            n_frac.join(", "),
-            yes(grows)
+            "| events grow as φ → 0.84 (mean ΔE/E_b / mean N/N_bub) | grow | {} | {verdict} |",
+            cells.join(", ")
         );
     }
     let f10 = rows_of(10);
