@@ -5,6 +5,7 @@
 
 use crate::analysis::read_csv;
 use anyhow::{anyhow, Context, Result};
+use plotters::coord::combinators::LogCoord;
 use plotters::coord::ranged1d::AsRangedCoord;
 use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
@@ -61,6 +62,19 @@ fn chart<'a, DB: DrawingBackend, X: AsRangedCoord, Y: AsRangedCoord>(
         .y_label_area_size(65)
         .build_cartesian_2d(x, y)
         .map_err(pe)
+}
+
+/// A chart with logarithmic axes in x and y.
+type LogLog<'a, DB> = ChartContext<'a, DB, Cartesian2d<LogCoord<f64>, LogCoord<f64>>>;
+
+/// A log-log chart spanning `points`.
+fn log_log<'a, 'p, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    points: impl Iterator<Item = &'p (f64, f64)> + Clone,
+) -> Result<LogLog<'a, DB>> {
+    let (x_lo, x_hi) = log_range(points.clone().map(|p| p.0));
+    let (y_lo, y_hi) = log_range(points.map(|p| p.1));
+    chart(area, (x_lo..x_hi).log_scale(), (y_lo..y_hi).log_scale())
 }
 
 /// Tick label of a logarithmic axis: plain between 0.01 and 1000, else `1e-5` style.
@@ -313,14 +327,7 @@ impl Figure for Distributions {
         let root = root.titled(&title, ("sans-serif", 18)).map_err(pe)?;
         let panels = root.split_evenly((2, 3));
         // (a) P(ΔE/E_b), log-log
-        let all = || self.0.iter().flat_map(|s| s.p_delta_e.iter());
-        let (x_lo, x_hi) = log_range(all().map(|p| p.0));
-        let (y_lo, y_hi) = log_range(all().map(|p| p.1));
-        let mut c = chart(
-            &panels[0],
-            (x_lo..x_hi).log_scale(),
-            (y_lo..y_hi).log_scale(),
-        )?;
+        let mut c = log_log(&panels[0], self.0.iter().flat_map(|s| s.p_delta_e.iter()))?;
         c.configure_mesh()
             .x_label_formatter(&log_label)
             .y_label_formatter(&log_label)
@@ -367,14 +374,7 @@ impl Figure for Distributions {
         };
         linear_panel(&panels[1], &curves(|s| &s.p_n), "N / N_bub", "P(N / N_bub)")?;
         // Fig. 4: ΔE/E_b vs N
-        let pts = || self.0.iter().flat_map(|s| s.scatter.iter());
-        let (sx_lo, sx_hi) = log_range(pts().map(|p| p.0));
-        let (sy_lo, sy_hi) = log_range(pts().map(|p| p.1));
-        let mut c = chart(
-            &panels[2],
-            (sx_lo..sx_hi).log_scale(),
-            (sy_lo..sy_hi).log_scale(),
-        )?;
+        let mut c = log_log(&panels[2], self.0.iter().flat_map(|s| s.scatter.iter()))?;
         c.configure_mesh()
             .x_labels(6)
             .x_label_formatter(&|x| format!("{x:.0}"))
