@@ -161,14 +161,14 @@ impl<'de> Deserialize<'de> for Proximity {
             Int(i64),
             Text(String),
         }
-        match Raw::deserialize(d).map_err(|_| {
-            serde::de::Error::custom("analysis.proximity must be a number >= 1 or \"auto\"")
-        })? {
+        match Raw::deserialize(d)
+            .map_err(|_| serde::de::Error::custom("must be a number >= 1 or \"auto\""))?
+        {
             Raw::Num(v) => Ok(Proximity::Value(v)),
             Raw::Int(v) => Ok(Proximity::Value(v as f64)),
             Raw::Text(t) if t == "auto" => Ok(Proximity::Auto),
             Raw::Text(t) => Err(serde::de::Error::custom(format!(
-                "analysis.proximity = \"{t}\": must be a number >= 1 or \"auto\""
+                "\"{t}\" is not a number >= 1 or \"auto\""
             ))),
         }
     }
@@ -446,7 +446,16 @@ impl Config {
         for o in overrides {
             apply_override(&mut table, o)?;
         }
-        let cfg: Config = Config::deserialize(table).map_err(|e| ConfigError(clean_de_error(e)))?;
+        let cfg: Config = serde_path_to_error::deserialize(table).map_err(|e| {
+            let path = e.path().to_string();
+            let msg = clean_de_error(e.into_inner());
+            // name the key, unless the message already does (unknown fields)
+            ConfigError(if path == "." {
+                msg
+            } else {
+                format!("{path}: {msg}")
+            })
+        })?;
         cfg.validate()?;
         Ok(cfg)
     }
