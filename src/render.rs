@@ -81,18 +81,17 @@ impl Panel {
     fn draw<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>) -> Result<()> {
         let h = area.dim_in_pixel().1;
         let s = self.scale();
-        #[allow(non_snake_case)]
-        let MARGIN = self.margin();
+        let m = self.margin() as i32;
         let shift = (self.bx.lx * s).round() as i32;
         // a disk crossing the seam is drawn at both ends
         let images = |p: [f64; 2], r: f64| {
             let (x, y) = self.pixel(p, h);
             let rp = r * s;
             let mut v = vec![(x, y)];
-            if (x - MARGIN as i32) as f64 <= rp {
+            if (x - m) as f64 <= rp {
                 v.push((x + shift, y));
             }
-            if ((MARGIN as i32 + shift) - x) as f64 <= rp {
+            if ((m + shift) - x) as f64 <= rp {
                 v.push((x - shift, y));
             }
             v
@@ -136,8 +135,8 @@ impl Panel {
             }
         }
         // the plates, and the periodic seams as thin lines
-        let (l, r) = (MARGIN as i32, MARGIN as i32 + shift);
-        let (top, bottom) = (MARGIN as i32, (h - MARGIN) as i32);
+        let (l, r) = (m, m + shift);
+        let (top, bottom) = (m, h as i32 - m);
         for y in [top, bottom] {
             area.draw(&PathElement::new(
                 vec![(l, y), (r, y)],
