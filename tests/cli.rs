@@ -278,3 +278,41 @@ fn analyze_aggregates_runs() {
         assert!(out.join(f).is_file(), "{f}");
     }
 }
+
+#[test]
+fn a_blow_up_stops_with_a_diagnosis_and_keeps_the_files() {
+    let d = tmp();
+    // two bubbles almost on top of each other: a runaway overlap at the first evaluation
+    let start = d.path().join("start.csv");
+    std::fs::write(
+        &start,
+        "# lx=30 ly=30\ni,x,y,radius,kind\n0,10,15,1,interior\n1,10.05,15,1,interior\n2,20,0.5,1,bottom\n3,20,29.5,1,top\n",
+    )
+    .unwrap();
+    let dir = d.path().join("run");
+    let out = foam(&[
+        "run",
+        "-q",
+        "--out",
+        dir.to_str().unwrap(),
+        "--start",
+        start.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("runaway overlap"), "{err}");
+    let s: serde_json::Value = serde_json::from_str(&read(&dir, "summary.json")).unwrap();
+    assert_eq!(s["status"], "failed");
+    assert!(s["error"].as_str().unwrap().contains("runaway overlap"));
+    for f in [
+        "config.toml",
+        "start.csv",
+        "final.csv",
+        "timeseries.csv",
+        "drops.csv",
+        "t1.csv",
+    ] {
+        assert!(dir.join(f).is_file(), "{f} missing after the failure");
+    }
+    assert!(!read(&dir, "timeseries.csv").contains("NaN"));
+}
