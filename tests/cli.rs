@@ -1,23 +1,10 @@
 //! End-to-end tests of the `foam` binary on small, short runs.
 
+mod common;
+
+use common::{comparable, foam, ok};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn foam(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_foam"))
-        .args(args)
-        .output()
-        .unwrap()
-}
-
-fn ok(out: &Output) {
-    assert!(
-        out.status.success(),
-        "exit {:?}\nstderr: {}",
-        out.status,
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
+use std::process::Output;
 
 /// A 36-bubble run, strain 0.3 after a 0.1 transient at rate 1e-2.
 fn small_run(dir: &Path, extra: &[&str]) -> Output {
@@ -50,22 +37,7 @@ const FILES: [&str; 7] = [
 ];
 
 fn read(dir: &Path, name: &str) -> String {
-    let s = std::fs::read_to_string(dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
-    match name {
-        // wall time is the one field that may differ
-        "summary.json" => {
-            let mut v: serde_json::Value = serde_json::from_str(&s).unwrap();
-            v.as_object_mut().unwrap().remove("wall_seconds");
-            v.to_string()
-        }
-        // the run folder is the one key that differs
-        "config.toml" => s
-            .lines()
-            .filter(|l| !l.starts_with("dir = "))
-            .collect::<Vec<_>>()
-            .join("\n"),
-        _ => s,
-    }
+    String::from_utf8(comparable(dir, name)).unwrap()
 }
 
 fn tmp() -> tempfile::TempDir {

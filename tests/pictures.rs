@@ -3,19 +3,12 @@
 use foam::geometry::{Kind, SimBox};
 use foam::packing::Foam;
 use foam::render::{Panel, BOTTOM, INTERIOR, TOP};
+mod common;
+
 use std::path::Path;
-use std::process::Command;
 
 fn foam(args: &[&str]) {
-    let o = Command::new(env!("CARGO_BIN_EXE_foam"))
-        .args(args)
-        .output()
-        .unwrap();
-    assert!(
-        o.status.success(),
-        "{args:?}: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    common::ok(&common::foam(args));
 }
 
 fn small_run(dir: &Path, seed: u32, rate: &str) {

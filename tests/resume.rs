@@ -2,7 +2,10 @@
 //! resumed ends with every output file byte-identical to an uninterrupted run.
 
 use std::path::Path;
-use std::process::{Command, Output, Stdio};
+mod common;
+
+use common::{comparable as read, foam};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 const FILES: [&str; 8] = [
@@ -38,33 +41,6 @@ fn args(out: &Path) -> Vec<String> {
     .iter()
     .map(|s| s.to_string())
     .collect()
-}
-
-fn foam(args: &[String]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_foam"))
-        .args(args)
-        .output()
-        .unwrap()
-}
-
-fn read(dir: &Path, name: &str) -> Vec<u8> {
-    let bytes = std::fs::read(dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
-    if name == "config.toml" {
-        // the run folder is the one key that differs
-        let text = String::from_utf8(bytes).unwrap();
-        return text
-            .lines()
-            .filter(|l| !l.starts_with("dir = "))
-            .collect::<Vec<_>>()
-            .join("\n")
-            .into_bytes();
-    }
-    if name != "summary.json" {
-        return bytes;
-    }
-    let mut v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
-    v.as_object_mut().unwrap().remove("wall_seconds");
-    v.to_string().into_bytes()
 }
 
 #[test]

@@ -3,19 +3,13 @@
 //! script is valid bash that runs one point.
 
 use std::path::Path;
+mod common;
+
 use std::process::{Command, Output};
 
 fn foam(dir: &Path, args: &[&str]) -> Output {
-    let o = Command::new(env!("CARGO_BIN_EXE_foam"))
-        .current_dir(dir)
-        .args(args)
-        .output()
-        .unwrap();
-    assert!(
-        o.status.success(),
-        "{args:?}: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    let o = common::foam_in(Some(dir), args);
+    common::ok(&o);
     o
 }
 

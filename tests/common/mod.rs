@@ -1,0 +1,53 @@
+//! Helpers shared by the end-to-end tests: running the binary, and reading run-folder files
+//! in the form two runs of the same configuration must agree on.
+
+// each test crate uses its own subset
+#![allow(dead_code)]
+
+use std::ffi::OsStr;
+use std::path::Path;
+use std::process::{Command, Output};
+
+/// Runs `foam` with `args` in `dir` (the current folder when `None`).
+pub fn foam_in<S: AsRef<OsStr>>(dir: Option<&Path>, args: &[S]) -> Output {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_foam"));
+    if let Some(d) = dir {
+        cmd.current_dir(d);
+    }
+    cmd.args(args).output().unwrap()
+}
+
+pub fn foam<S: AsRef<OsStr>>(args: &[S]) -> Output {
+    foam_in(None, args)
+}
+
+/// Panics with the command's stderr unless it succeeded.
+pub fn ok(out: &Output) {
+    assert!(
+        out.status.success(),
+        "exit {:?}\nstderr: {}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// A run-folder file as two runs of one configuration must agree on it: `summary.json`
+/// without its wall time, `config.toml` without the run folder, others byte for byte.
+pub fn comparable(dir: &Path, name: &str) -> Vec<u8> {
+    let bytes = std::fs::read(dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+    match name {
+        "summary.json" => {
+            let mut v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
+            v.as_object_mut().unwrap().remove("wall_seconds");
+            v.to_string().into_bytes()
+        }
+        "config.toml" => String::from_utf8(bytes)
+            .unwrap()
+            .lines()
+            .filter(|l| !l.starts_with("dir = "))
+            .collect::<Vec<_>>()
+            .join("\n")
+            .into_bytes(),
+        _ => bytes,
+    }
+}
