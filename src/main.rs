@@ -1,8 +1,8 @@
 use clap::Parser;
 
 fn main() -> std::process::ExitCode {
-    let cli = foam::cli::Cli::parse();
-    match foam::cli::main_with(cli) {
+    let cli = foam::app::cli::Cli::parse();
+    match foam::app::cli::main_with(cli) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");

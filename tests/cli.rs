@@ -122,7 +122,7 @@ fn run_folder_has_the_contracted_files_and_columns() {
     let last_strain: f64 = rows[40].split(',').nth(1).unwrap().parse().unwrap();
     assert_eq!(last_strain, 0.4);
     // the resolved config is complete and loads back
-    let cfg = foam::config::Config::load(Some(&dir.join("config.toml")), &[]).unwrap();
+    let cfg = foam::io::config::Config::load(Some(&dir.join("config.toml")), &[]).unwrap();
     assert_eq!(cfg.system.n_bubbles, 36);
 }
 
@@ -198,7 +198,7 @@ fn bad_input_exits_nonzero_with_a_message_and_no_panic() {
                 "--start".into(),
                 bad.display().to_string(),
             ],
-            "line 4: y = `oops`",
+            "line 4: column `y` = `oops`",
         ),
     ];
     for (args, needle) in cases {
@@ -216,8 +216,8 @@ fn config_command_prints_the_documented_defaults() {
     let out = foam(&["config"]);
     ok(&out);
     let text = String::from_utf8(out.stdout).unwrap();
-    let cfg = foam::config::Config::from_toml_str(&text, &[]).unwrap();
-    assert_eq!(cfg, foam::config::Config::default());
+    let cfg = foam::io::config::Config::from_toml_str(&text, &[]).unwrap();
+    assert_eq!(cfg, foam::io::config::Config::default());
     assert!(text
         .lines()
         .filter(|l| l.contains(" = "))

@@ -1,7 +1,7 @@
 //! Every file in `configs/good` loads; every file in `configs/bad` fails with the error its
 //! first line states (`# error: <text the message must contain>`).
 
-use foam::config::Config;
+use foam::io::config::Config;
 use std::path::Path;
 
 fn files(dir: &str) -> Vec<std::path::PathBuf> {

@@ -1,8 +1,29 @@
 //! `trajectory.gsd` read back by the `gsd` Python package (installed by `.ci/run`):
 //! positions, diameters, types, box, frame count and log scalars against the run's own
 //! CSV files, and a run killed with SIGKILL still leaves a readable trajectory.
+//!
+//! Without Python's `gsd` these tests skip with a message on stderr, unless
+//! `FOAM_REQUIRE_PYTHON_GSD=1` (set by `.ci/run`) makes them mandatory.
 
 use std::process::{Command, Stdio};
+
+/// Whether the Python reader is there; panics if it is required but missing.
+fn reader_available(test: &str) -> bool {
+    let ok = Command::new("python3")
+        .args(["-c", "import gsd.hoomd, numpy"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !ok {
+        if std::env::var_os("FOAM_REQUIRE_PYTHON_GSD").is_some_and(|v| v == "1") {
+            panic!("{test}: FOAM_REQUIRE_PYTHON_GSD=1 but python3 cannot import gsd and numpy");
+        }
+        eprintln!(
+            "SKIPPED {test}: python3 cannot import gsd and numpy (pip install gsd numpy; \
+             FOAM_REQUIRE_PYTHON_GSD=1 makes this a failure)"
+        );
+    }
+    ok
+}
 
 fn python(args: &[&str]) -> std::process::Output {
     Command::new("python3")
@@ -12,12 +33,12 @@ fn python(args: &[&str]) -> std::process::Output {
 }
 
 /// The expected frame of a configuration: centred positions, diameters, type ids, box.
-fn frame_json(foam: &foam::packing::Foam, strain: f64) -> serde_json::Value {
+fn frame_json(foam: &foam::model::Foam, strain: f64) -> serde_json::Value {
     let (lx, ly) = (foam.bx.lx, foam.bx.ly);
     serde_json::json!({
         "position": foam.pos.iter().map(|p| vec![foam.bx.wrap_x(p[0]) - 0.5 * lx, p[1] - 0.5 * ly, 0.0]).collect::<Vec<_>>(),
         "diameter": foam.radii.iter().map(|r| 2.0 * r).collect::<Vec<_>>(),
-        "typeid": foam.kinds.iter().map(|k| foam::trajectory::typeid(*k)).collect::<Vec<_>>(),
+        "typeid": foam.kinds.iter().map(|k| foam::simulation::outputs::typeid(*k)).collect::<Vec<_>>(),
         "box": [lx, ly, 0.0, 0.0, 0.0, 0.0],
         "log": { "foam/strain": strain },
     })
@@ -25,6 +46,9 @@ fn frame_json(foam: &foam::packing::Foam, strain: f64) -> serde_json::Value {
 
 #[test]
 fn trajectory_round_trips_through_the_python_gsd_reader() {
+    if !reader_available("trajectory_round_trips_through_the_python_gsd_reader") {
+        return;
+    }
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
     let status = Command::new(env!("CARGO_BIN_EXE_foam"))
@@ -35,8 +59,8 @@ fn trajectory_round_trips_through_the_python_gsd_reader() {
         .status()
         .unwrap();
     assert!(status.success());
-    let first = foam::output::read_foam_csv(&out.join("start.csv")).unwrap();
-    let last = foam::output::read_foam_csv(&out.join("final.csv")).unwrap();
+    let first = foam::io::files::read_foam_csv(&out.join("start.csv")).unwrap();
+    let last = foam::io::files::read_foam_csv(&out.join("final.csv")).unwrap();
     let expected = serde_json::json!({
         "frames": 11,
         "N": 36,
@@ -62,6 +86,9 @@ fn trajectory_round_trips_through_the_python_gsd_reader() {
 
 #[test]
 fn a_killed_run_leaves_a_readable_trajectory() {
+    if !reader_available("a_killed_run_leaves_a_readable_trajectory") {
+        return;
+    }
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
     let traj = out.join("trajectory.gsd");

@@ -1,36 +1,32 @@
-//! The sheared 144-bubble foam under local dissipation (issue: local dissipation).
+//! The sheared 144-bubble foam under local dissipation, through the library API.
 
-use foam::config::{Config, DissipationForm};
-use foam::run::{run, Silent};
+use foam::dynamics::DissipationForm;
+use foam::io::config::Config;
+use foam::model::packing;
+use foam::simulation::Simulation;
 
 #[test]
 fn local_dissipation_shears_144_bubbles_to_strain_2() {
     let mut cfg = Config::default();
     cfg.dynamics.dissipation = DissipationForm::Local;
     cfg.shear.transient = 0.5;
-    cfg.shear.strain = 1.5;
-    let dir = tempfile::tempdir().unwrap();
-    let s = run(&cfg, None, dir.path(), &mut Silent).unwrap();
-    assert_eq!(s.status, "completed");
-    let text = std::fs::read_to_string(dir.path().join("timeseries.csv")).unwrap();
-    let e: Vec<f64> = text
-        .lines()
-        .skip(1)
-        .map(|l| l.split(',').nth(2).unwrap().parse().unwrap())
-        .collect();
-    assert_eq!(e.len(), 201);
+    let (foam, _) = packing::generate(&cfg.packing_spec(), &mut |_, _, _| {}).unwrap();
+    let mut sim = Simulation::new(&foam, &cfg).unwrap();
+    let mut e = Vec::new();
+    for k in 0..=200 {
+        sim.run_until(0.01 * k as f64).unwrap();
+        e.push(sim.model.inter.energy);
+    }
     assert!(e.iter().all(|x| x.is_finite() && *x > 0.0));
     // saw-tooth: E rises most of the time, and falls in drops of several E_b
     let rises = e.windows(2).filter(|w| w[1] > w[0]).count();
     assert!(rises > e.len() / 2, "{rises} rises");
-    let drops = std::fs::read_to_string(dir.path().join("drops.csv")).unwrap();
+    let e_b = sim.e_b();
+    let drops = sim.measurements.drops.drops();
     let largest = drops
-        .lines()
-        .skip(1)
-        .map(|l| l.split(',').nth(4).unwrap().parse::<f64>().unwrap())
+        .iter()
+        .filter(|d| d.counted)
+        .map(|d| d.delta_e_over_eb(e_b))
         .fold(0.0, f64::max);
-    assert!(
-        s.drops_counted >= 1 && largest > 2.0,
-        "largest drop {largest} E_b"
-    );
+    assert!(largest > 2.0, "largest drop {largest} E_b");
 }

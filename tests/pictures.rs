@@ -1,8 +1,9 @@
 //! `foam plot`, `foam render` and `foam movie` on small runs made here.
 
-use foam::geometry::{Kind, SimBox};
-use foam::packing::Foam;
-use foam::render::{Panel, BOTTOM, INTERIOR, TOP};
+use foam::model::geometry::SimBox;
+use foam::model::Foam;
+use foam::model::Kind;
+use foam::pictures::render::{Panel, BOTTOM, INTERIOR, TOP};
 mod common;
 
 use std::path::Path;
@@ -110,13 +111,16 @@ fn rendered_disks_sit_where_the_bubbles_are() {
     let d = tempfile::tempdir().unwrap();
     std::fs::write(
         d.path().join("start.csv"),
-        foam::output::foam_csv(&foam_cfg),
+        foam::io::files::foam_csv(&foam_cfg).unwrap(),
     )
     .unwrap();
     foam(&["render", d.path().to_str().unwrap(), "--frame", "start"]);
     let (w, h, px, ch) = decode(&d.path().join("config_start.png"));
     let panel = Panel::of(&foam_cfg, String::new());
-    assert_eq!((w, h), (foam::render::PANEL_WIDTH, panel.height()));
+    assert_eq!(
+        (w, h),
+        (foam::pictures::render::PANEL_WIDTH, panel.height())
+    );
     let color = |(x, y): (i32, i32)| {
         let i = (y as usize * w as usize + x as usize) * ch;
         [px[i], px[i + 1], px[i + 2]]

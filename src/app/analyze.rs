@@ -1,0 +1,545 @@
+//! `foam analyze RUN_DIR...`: pools the events of independent runs with the same parameters
+//! into the distributions and rates of SPEC 7, and writes them as tables.
+//!
+//! Each run folder must hold `summary.json`, `drops.csv` and `t1.csv` (SPEC 9). Only counted
+//! events enter the statistics. Distributions pool the counted events of all runs (each drop
+//! normalised by its own run's `E_b`, as in the paper's Fig. 7); rates and `E_b` are reported
+//! per run and as mean and spread across runs.
+
+use std::fs;
+use std::path::{Path, PathBuf};
+
+use anyhow::{ensure, Context, Result};
+
+use crate::io::analysis::{AnalysisReport, BinRow, RunRates, ScatterRow};
+use crate::io::files::write_atomic;
+use crate::io::summary::{self, Summary};
+use crate::io::tables::{read_table, to_csv, DropRow, T1Row};
+use crate::measure::stats::{self, PowerLawFit, Spread};
+use std::fmt::Write as _;
+
+/// Settings of `foam analyze`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AnalyzeOptions {
+    /// Logarithmic bins per decade for `P(Delta E / E_b)`.
+    pub bins_per_decade: usize,
+    /// Linear bins for `P(N / N_bub)` and the duration distributions.
+    pub linear_bins: usize,
+    /// `[x_lo, x_hi]` in `Delta E / E_b` over which the power-law slope is fitted.
+    pub fit_range: (f64, f64),
+}
+
+impl Default for AnalyzeOptions {
+    /// 5 bins per decade, 20 linear bins, and a fit over `[1e-3, 1]`: below the cutoff the
+    /// paper finds near 2-3 `E_b` (its Fig. 7).
+    fn default() -> Self {
+        Self {
+            bins_per_decade: 5,
+            linear_bins: 20,
+            fit_range: (1e-3, 1.0),
+        }
+    }
+}
+
+/// One run folder, reduced to its counted events.
+#[derive(Debug)]
+struct Run {
+    label: String,
+    summary: Summary,
+    drops: Vec<DropRow>,
+    t1_durations: Vec<f64>,
+}
+
+impl Run {
+    fn load(dir: &Path) -> Result<Self> {
+        let label = dir.display().to_string();
+        let summary = summary::read(dir)?;
+        let drops: Vec<DropRow> = read_table::<DropRow>(&dir.join("drops.csv"))?
+            .into_iter()
+            .filter(|d| d.counted)
+            .collect();
+        let t1_durations: Vec<f64> = read_table::<T1Row>(&dir.join("t1.csv"))?
+            .into_iter()
+            .filter(|t| t.counted)
+            .map(|t| t.duration)
+            .collect();
+        let s = &summary;
+        for (what, rows, key, count, rate) in [
+            (
+                "drops.csv",
+                drops.len(),
+                "drops",
+                s.drops_counted,
+                s.rate_drops,
+            ),
+            ("t1.csv", t1_durations.len(), "t1", s.t1_counted, s.rate_t1),
+        ] {
+            ensure!(
+                rows == count,
+                "{label}: {what} has {rows} counted rows but summary.json has {key}_counted = {count}"
+            );
+            let expected = stats::event_rate(count, s.n_bubbles, s.strain_measured);
+            ensure!(
+                (rate - expected).abs() <= 1e-9 * rate.abs().max(expected.abs()),
+                "{label}: summary.json has rate_{key} = {rate}, but {key}_counted / (n_bubbles * \
+                 strain_measured) = {expected}"
+            );
+        }
+        Ok(Self {
+            label,
+            summary,
+            drops,
+            t1_durations,
+        })
+    }
+}
+
+/// `x` with four significant figures, or `-` when missing.
+fn num(x: Option<f64>) -> String {
+    match x {
+        None => "-".into(),
+        Some(x) if x == 0.0 || (1e-3..1e4).contains(&x.abs()) => format!("{x:.4}"),
+        Some(x) => format!("{x:.3e}"),
+    }
+}
+
+impl AnalysisReport {
+    /// A short human-readable summary for the terminal.
+    pub fn table(&self) -> String {
+        let mut t = String::new();
+        let _ = writeln!(
+            t,
+            "{} runs: N_bub = {}, phi = {}, rate = {}, {} dissipation",
+            self.runs.len(),
+            self.n_bubbles,
+            self.phi,
+            self.rate,
+            self.dissipation
+        );
+        let _ = writeln!(t, "{:<12}{:>12}{:>12}{:>12}", "", "mean", "std", "std err");
+        for (name, s) in [
+            ("S(Delta E)", &self.rate_drops),
+            ("S(T1)", &self.rate_t1),
+            ("E_b", &self.e_b),
+        ] {
+            let _ = writeln!(
+                t,
+                "{name:<12}{:>12}{:>12}{:>12}",
+                num(s.mean),
+                num(s.std),
+                num(s.std_error)
+            );
+        }
+        let _ = writeln!(
+            t,
+            "counted: {} drops, {} T1; <Delta E/E_b> = {}, <N/N_bub> = {}",
+            self.drops_counted,
+            self.t1_counted,
+            num(self.mean_delta_e_over_eb),
+            num(self.mean_n_over_nbub)
+        );
+        let slope = |f: &Option<PowerLawFit>, unit: &str| match f {
+            Some(f) => format!(
+                "{} +- {} ({} {unit})",
+                num(Some(f.slope)),
+                num(Some(f.slope_err)),
+                f.n
+            ),
+            None => "too few data".into(),
+        };
+        let _ = writeln!(
+            t,
+            "slope of P(Delta E/E_b) on [{}, {}]: least squares {}, max. likelihood {}",
+            self.fit_range.0,
+            self.fit_range.1,
+            slope(&self.slope_fit, "bins"),
+            slope(&self.slope_mle, "drops")
+        );
+        t
+    }
+}
+
+/// A distribution table `bin_lo,bin_hi,bin_center,density,count`; only the header when there
+/// are no bins (no values).
+fn distribution_csv(values: &[f64], bins: Option<(Vec<f64>, Vec<f64>)>) -> Result<Vec<u8>> {
+    let mut rows = Vec::new();
+    if let Some((edges, centers)) = bins {
+        let counts = stats::histogram(values, &edges);
+        let density = stats::density_from_counts(&counts, &edges);
+        for (k, w) in edges.windows(2).enumerate() {
+            rows.push(BinRow {
+                bin_lo: w[0],
+                bin_hi: w[1],
+                bin_center: centers[k],
+                density: density[k],
+                count: counts[k],
+            });
+        }
+    }
+    to_csv(&rows)
+}
+
+/// Log bins spanning the positive `values` between whole decades, with geometric centres.
+fn log_binning(values: &[f64], bins_per_decade: usize) -> Option<(Vec<f64>, Vec<f64>)> {
+    let positive = values.iter().filter(|v| **v > 0.0 && v.is_finite());
+    let lo = positive.clone().copied().reduce(f64::min)?.log10().floor();
+    let hi = positive
+        .copied()
+        .reduce(f64::max)?
+        .log10()
+        .ceil()
+        .max(lo + 1.0);
+    let edges = stats::log_bins(10f64.powf(lo), 10f64.powf(hi), bins_per_decade);
+    let centers = stats::geometric_centers(&edges);
+    Some((edges, centers))
+}
+
+/// Linear bins on `[0, hi]`, with arithmetic centres.
+fn linear_binning(hi: f64, n: usize) -> (Vec<f64>, Vec<f64>) {
+    let edges = stats::linear_bins(0.0, hi, n);
+    let centers = stats::arithmetic_centers(&edges);
+    (edges, centers)
+}
+
+/// Linear bins from 0 to the longest duration (to 1 if all are 0); `None` without values.
+fn duration_binning(durations: &[f64], n: usize) -> Option<(Vec<f64>, Vec<f64>)> {
+    let longest = durations.iter().copied().reduce(f64::max)?;
+    Some(linear_binning(if longest > 0.0 { longest } else { 1.0 }, n))
+}
+
+/// Analyses the run folders `run_dirs` together and writes the tables into `out_dir`
+/// (created if missing): `p_delta_e.csv`, `p_n.csv`, `drop_durations.csv`,
+/// `t1_durations.csv`, `scatter.csv`, `rates.csv` and `analysis.json`, each atomically.
+///
+/// Fails, naming the run and the key, if the runs differ in `n_bubbles`, `phi`, `rate` or
+/// `dissipation`, or if a run's counted rows or rates disagree with its `summary.json`;
+/// malformed files are reported with their path and line.
+pub fn analyze(
+    run_dirs: &[PathBuf],
+    out_dir: &Path,
+    opts: &AnalyzeOptions,
+) -> Result<AnalysisReport> {
+    ensure!(!run_dirs.is_empty(), "no run folders given");
+    let runs = run_dirs
+        .iter()
+        .map(|d| Run::load(d))
+        .collect::<Result<Vec<_>>>()?;
+    let first = &runs[0];
+    for run in &runs[1..] {
+        for ((key, want), (_, got)) in first
+            .summary
+            .parameters()
+            .iter()
+            .zip(run.summary.parameters())
+        {
+            ensure!(
+                *want == got,
+                "{}: summary.json has {key} = {got}, but {} has {key} = {want}; only runs with \
+                 the same parameters can be pooled",
+                run.label,
+                first.label
+            );
+        }
+    }
+    let n_bub = first.summary.n_bubbles as f64;
+
+    let mut scatter = Vec::new();
+    let (mut delta_e, mut n_frac, mut drop_durations, mut t1_durations) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for run in &runs {
+        for d in &run.drops {
+            let frac = d.n_changed as f64 / n_bub;
+            scatter.push(ScatterRow {
+                delta_e_over_eb: d.delta_e_over_eb,
+                n_changed: d.n_changed,
+                n_over_nbub: frac,
+                run: run.label.clone(),
+            });
+            delta_e.push(d.delta_e_over_eb);
+            n_frac.push(frac);
+            drop_durations.push(d.duration);
+        }
+        t1_durations.extend_from_slice(&run.t1_durations);
+    }
+
+    let rates: Vec<RunRates> = runs
+        .iter()
+        .map(|r| RunRates {
+            run: r.label.clone(),
+            seed: r.summary.seed,
+            strain_measured: r.summary.strain_measured,
+            e_b: r.summary.e_b,
+            drops_counted: r.summary.drops_counted,
+            t1_counted: r.summary.t1_counted,
+            rate_drops: r.summary.rate_drops,
+            rate_t1: r.summary.rate_t1,
+        })
+        .collect();
+    let rates_csv = to_csv(&rates)?;
+
+    let (x_lo, x_hi) = opts.fit_range;
+    let log_bins = log_binning(&delta_e, opts.bins_per_decade);
+    let slope_fit = log_bins.as_ref().and_then(|(edges, _)| {
+        stats::fit_power_law(edges, &stats::density(&delta_e, edges), x_lo, x_hi)
+    });
+    let per_run = |f: fn(&RunRates) -> f64| rates.iter().map(f).collect::<Vec<f64>>();
+    let report = AnalysisReport {
+        n_bubbles: first.summary.n_bubbles,
+        phi: first.summary.phi,
+        rate: first.summary.rate,
+        dissipation: first.summary.dissipation.clone(),
+        protocol: first.summary.protocol.clone(),
+        rate_drops: Spread::of(&per_run(|r| r.rate_drops)),
+        rate_t1: Spread::of(&per_run(|r| r.rate_t1)),
+        e_b: Spread::of(&per_run(|r| r.e_b)),
+        drops_counted: delta_e.len(),
+        t1_counted: t1_durations.len(),
+        mean_delta_e_over_eb: stats::mean(&delta_e),
+        mean_n_over_nbub: stats::mean(&n_frac),
+        max_n_over_nbub: n_frac.iter().cloned().reduce(f64::max),
+        fit_range: opts.fit_range,
+        slope_fit,
+        slope_mle: stats::power_law_mle(&delta_e, x_lo, x_hi),
+        runs: rates,
+    };
+
+    fs::create_dir_all(out_dir).with_context(|| format!("cannot create {}", out_dir.display()))?;
+    let n_bins = opts.linear_bins;
+    let tables = [
+        ("p_delta_e.csv", distribution_csv(&delta_e, log_bins)?),
+        (
+            "p_n.csv",
+            distribution_csv(&n_frac, Some(linear_binning(1.0, n_bins)))?,
+        ),
+        (
+            "drop_durations.csv",
+            distribution_csv(&drop_durations, duration_binning(&drop_durations, n_bins))?,
+        ),
+        (
+            "t1_durations.csv",
+            distribution_csv(&t1_durations, duration_binning(&t1_durations, n_bins))?,
+        ),
+        ("scatter.csv", to_csv(&scatter)?),
+        ("rates.csv", rates_csv),
+        (
+            crate::io::analysis::FILE,
+            (serde_json::to_string_pretty(&report)? + "\n").into_bytes(),
+        ),
+    ];
+    for (name, contents) in &tables {
+        write_atomic(&out_dir.join(name), contents)?;
+    }
+    Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::measure::events::{Drop, MIN_COUNTED_N, T1};
+
+    fn drops_csv(drops: &[Drop], e_b: f64) -> Vec<u8> {
+        let rows: Vec<DropRow> = drops.iter().map(|d| DropRow::new(d, e_b)).collect();
+        to_csv(&rows).unwrap()
+    }
+
+    fn t1_csv(t1s: &[T1]) -> Vec<u8> {
+        let rows: Vec<T1Row> = t1s.iter().map(T1Row::from).collect();
+        to_csv(&rows).unwrap()
+    }
+
+    fn drop(delta_e: f64, n_changed: usize, duration: f64) -> Drop {
+        Drop {
+            start_strain: 1.0,
+            end_strain: 1.0 + duration,
+            e_start: 10.0,
+            e_end: 10.0 - delta_e,
+            delta_e,
+            n_changed,
+            counted: n_changed >= MIN_COUNTED_N,
+        }
+    }
+
+    fn t1(duration: f64, counted: bool) -> T1 {
+        T1 {
+            i: 0,
+            j: 1,
+            k: 2,
+            l: 3,
+            begin_strain: 1.0,
+            end_strain: 1.0 + duration,
+            counted,
+        }
+    }
+
+    /// A run folder of 10 bubbles measured over strain 2, with rates matching its events.
+    fn write_run(dir: &Path, seed: u64, e_b: f64, drops: &[Drop], t1s: &[T1]) {
+        fs::create_dir_all(dir).unwrap();
+        let drops_counted = drops.iter().filter(|d| d.counted).count();
+        let t1_counted = t1s.iter().filter(|t| t.counted).count();
+        let summary = Summary {
+            n_bubbles: 10,
+            phi: 1.0,
+            rate: 1e-3,
+            dissipation: "mean-field".into(),
+            protocol: "rate".into(),
+            seed,
+            strain_measured: 2.0,
+            e_b,
+            drops_counted,
+            t1_counted,
+            rate_drops: drops_counted as f64 / 20.0,
+            rate_t1: t1_counted as f64 / 20.0,
+            steps_accepted: 100,
+            version: "test".into(),
+            ..Summary::default()
+        };
+        summary::write(dir, &summary).unwrap();
+        fs::write(dir.join("drops.csv"), drops_csv(drops, e_b)).unwrap();
+        fs::write(dir.join("t1.csv"), t1_csv(t1s)).unwrap();
+    }
+
+    fn two_runs(root: &Path) -> Vec<PathBuf> {
+        let (a, b) = (root.join("run_a"), root.join("run_b"));
+        // Delta E / E_b: 0.02, 0.2, 2 in a; 0.5, 4 in b. The N = 2 drop and the T1 flagged as
+        // not counted must stay out.
+        write_run(
+            &a,
+            1,
+            0.5,
+            &[
+                drop(0.01, 3, 0.1),
+                drop(0.1, 5, 0.2),
+                drop(1.0, 8, 0.4),
+                drop(0.3, 2, 0.1),
+            ],
+            &[t1(0.1, true), t1(0.5, true), t1(1.5, false)],
+        );
+        write_run(
+            &b,
+            2,
+            1.0,
+            &[drop(0.5, 4, 0.2), drop(4.0, 10, 0.8)],
+            &[t1(1.0, true)],
+        );
+        vec![a, b]
+    }
+
+    fn rows(path: &Path) -> Vec<Vec<String>> {
+        fs::read_to_string(path)
+            .unwrap()
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').map(String::from).collect())
+            .collect()
+    }
+
+    #[test]
+    fn analyzes_two_synthetic_runs_end_to_end() {
+        let tmp = tempfile::tempdir().unwrap();
+        let out = tmp.path().join("out");
+        let report = analyze(&two_runs(tmp.path()), &out, &AnalyzeOptions::default()).unwrap();
+
+        assert_eq!((report.drops_counted, report.t1_counted), (5, 3));
+        assert_eq!(report.rate_drops.mean, Some(0.125));
+        assert!((report.rate_drops.std.unwrap() - 0.00125f64.sqrt()).abs() < 1e-12);
+        assert!((report.rate_t1.mean.unwrap() - 0.075).abs() < 1e-12);
+        assert_eq!(report.e_b.mean, Some(0.75));
+        assert!((report.mean_delta_e_over_eb.unwrap() - 6.72 / 5.0).abs() < 1e-12);
+        assert!((report.mean_n_over_nbub.unwrap() - 0.6).abs() < 1e-12);
+
+        // Log bins from 1e-2 to 1e1, 5 per decade, integrating to one over all 5 drops.
+        let p = rows(&out.join("p_delta_e.csv"));
+        assert_eq!(p.len(), 15);
+        let (mut integral, mut count) = (0.0, 0);
+        for r in &p {
+            let f = |k: usize| r[k].parse::<f64>().unwrap();
+            integral += f(3) * (f(1) - f(0));
+            count += r[4].parse::<usize>().unwrap();
+        }
+        assert!((integral - 1.0).abs() < 1e-12 && count == 5);
+        assert_eq!(rows(&out.join("p_n.csv")).len(), 20);
+        let t1_counts: usize = rows(&out.join("t1_durations.csv"))
+            .iter()
+            .map(|r| r[4].parse::<usize>().unwrap())
+            .sum();
+        assert_eq!(t1_counts, 3);
+
+        let scatter = rows(&out.join("scatter.csv"));
+        assert_eq!(scatter.len(), 5);
+        assert_eq!(scatter[2][..3], ["2.0", "8", "0.8"]);
+        let rates = rows(&out.join("rates.csv"));
+        assert_eq!(rates.len(), 2);
+        assert_eq!(rates[1][1..], ["2", "2.0", "1.0", "2", "1", "0.1", "0.05"]);
+
+        let json: serde_json::Value =
+            serde_json::from_str(&fs::read_to_string(out.join("analysis.json")).unwrap()).unwrap();
+        assert_eq!(json["rate_drops"]["mean"], 0.125);
+        assert_eq!(json["fit_range"], serde_json::json!([1e-3, 1.0]));
+        assert!(fs::read_dir(&out).unwrap().all(|e| !e
+            .unwrap()
+            .file_name()
+            .to_string_lossy()
+            .ends_with(".tmp")));
+        assert!(report.table().contains("S(Delta E)"));
+    }
+
+    #[test]
+    fn runs_with_different_parameters_are_refused() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dirs = two_runs(tmp.path());
+        let mut s = summary::read(&dirs[1]).unwrap();
+        s.phi = 0.9;
+        summary::write(&dirs[1], &s).unwrap();
+        let err = analyze(&dirs, &tmp.path().join("out"), &AnalyzeOptions::default())
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("run_b") && err.contains("phi = 0.9"), "{err}");
+    }
+
+    #[test]
+    fn malformed_files_are_named_with_their_line() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dirs = two_runs(tmp.path());
+        let out = tmp.path().join("out");
+        let opts = AnalyzeOptions::default();
+        let drops = dirs[0].join("drops.csv");
+        let text = fs::read_to_string(&drops).unwrap();
+        let bad: Vec<&str> = text.lines().collect();
+        fs::write(
+            &drops,
+            format!("{}\n{}\n0.1,0.2,0.1,x,y,3,true\n", bad[0], bad[1]),
+        )
+        .unwrap();
+        let err = analyze(&dirs, &out, &opts).unwrap_err().to_string();
+        assert!(
+            err.contains("drops.csv:3") && err.contains("column `delta_e`"),
+            "{err}"
+        );
+
+        fs::write(&drops, "start_strain,counted\n").unwrap();
+        let err = analyze(&dirs, &out, &opts).unwrap_err().to_string();
+        assert!(err.contains("drops.csv:1: missing column"), "{err}");
+
+        fs::write(dirs[0].join("summary.json"), "{\"n_bubbles\": 10}").unwrap();
+        let err = analyze(&dirs, &out, &opts).unwrap_err().to_string();
+        assert!(
+            err.contains("summary.json") && err.contains("missing field"),
+            "{err}"
+        );
+        assert!(analyze(&[], &out, &opts).is_err());
+    }
+
+    #[test]
+    fn counts_must_match_the_summary() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dirs = two_runs(tmp.path());
+        fs::write(dirs[1].join("t1.csv"), t1_csv(&[])).unwrap();
+        let err = analyze(&dirs, &tmp.path().join("out"), &AnalyzeOptions::default())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("run_b") && err.contains("t1_counted = 1"),
+            "{err}"
+        );
+    }
+}

@@ -1,0 +1,147 @@
+//! `foam bench`: throughput of the right-hand side and of whole sheared runs.
+//! Figures go to stdout as Markdown tables, for `BENCHMARKS.md`.
+
+use crate::dynamics::{DissipationForm, LocalSolver};
+use crate::io::config::Config;
+use crate::model::packing;
+use crate::simulation::{build, Simulation};
+use anyhow::{anyhow, Result};
+use clap::Args;
+use std::time::Instant;
+
+#[derive(Args, Clone)]
+pub struct BenchArgs {
+    /// Bubble counts for the right-hand-side benchmark.
+    #[arg(long, value_delimiter = ',', default_values_t = vec![900usize, 10000])]
+    pub sizes: Vec<usize>,
+    /// Gas fractions for the right-hand-side benchmark.
+    #[arg(long, value_delimiter = ',', default_values_t = vec![1.0f64, 0.85])]
+    pub phis: Vec<f64>,
+    /// Dissipation forms to benchmark: mean-field, local (= local-cholesky), local-cg.
+    #[arg(long, value_delimiter = ',', default_values = ["mean-field"])]
+    pub dissipation: Vec<String>,
+    /// Strain of the sheared-run benchmark (144 bubbles, rate 1e-3); 0 skips it.
+    #[arg(long, default_value_t = 2.0)]
+    pub strain: f64,
+    /// Bubble counts of the sheared-run benchmark.
+    #[arg(long, value_delimiter = ',', default_values_t = vec![144usize])]
+    pub run_sizes: Vec<usize>,
+    /// Drag ramps of the sheared-run benchmark.
+    #[arg(long, value_delimiter = ',', default_values_t = vec![1e-3f64, 0.0])]
+    pub ramps: Vec<f64>,
+    /// Seconds to spend per right-hand-side measurement.
+    #[arg(long, default_value_t = 2.0)]
+    pub seconds: f64,
+}
+
+/// Sets the dissipation form (and local solver) named `name` in `cfg`.
+fn set_form(cfg: &mut Config, name: &str) -> Result<()> {
+    let (form, solver) = match name {
+        "mean-field" => (DissipationForm::MeanField, cfg.dynamics.local_solver),
+        "local" | "local-cholesky" => (DissipationForm::Local, LocalSolver::Cholesky),
+        "local-cg" => (DissipationForm::Local, LocalSolver::Cg),
+        _ => {
+            return Err(anyhow!(
+                "--dissipation {name}: must be mean-field, local, local-cholesky or local-cg"
+            ))
+        }
+    };
+    cfg.dynamics.dissipation = form;
+    cfg.dynamics.local_solver = solver;
+    Ok(())
+}
+
+/// Nanoseconds per bubble of one right-hand-side evaluation (contacts, forces, velocities)
+/// on an equilibrated, boundary-assigned packing.
+pub fn rhs_ns_per_bubble(cfg: &Config, seconds: f64) -> Result<RhsBench> {
+    let (foam, _) =
+        packing::generate(&cfg.packing_spec(), &mut |_, _, _| {}).map_err(|e| anyhow!(e))?;
+    let mut model = build::model(&foam, cfg);
+    let mut vel = vec![[0.0; 2]; foam.len()];
+    let mut pos = foam.pos.clone();
+    model.eval(&pos, &mut vel)?;
+    let mut evals = 0u64;
+    let clock = Instant::now();
+    while clock.elapsed().as_secs_f64() < seconds {
+        for _ in 0..20 {
+            // a tiny move keeps the work honest without rebuilding the list
+            pos[0][0] += 1e-9;
+            model.eval(&pos, &mut vel)?;
+        }
+        evals += 20;
+    }
+    let n = foam.len() as f64;
+    Ok(RhsBench {
+        ns_per_bubble: clock.elapsed().as_secs_f64() * 1e9 / (evals as f64 * n),
+        candidates_per_bubble: model.nlist.pairs().len() as f64 / n,
+        contacts_per_bubble: model.inter.contacts() as f64 / n,
+    })
+}
+
+/// Cost of one right-hand-side evaluation and the work behind it.
+pub struct RhsBench {
+    pub ns_per_bubble: f64,
+    pub candidates_per_bubble: f64,
+    pub contacts_per_bubble: f64,
+}
+
+pub fn run(args: &BenchArgs) -> Result<()> {
+    println!("| N | phi | dissipation | ns / bubble / RHS | bubble-RHS / s | candidate pairs / bubble | contacts / bubble |");
+    println!("|---|---|---|---|---|---|---|");
+    for d in &args.dissipation {
+        for &n in &args.sizes {
+            for &phi in &args.phis {
+                let mut cfg = Config::default();
+                cfg.system.n_bubbles = n;
+                cfg.system.phi = phi;
+                cfg.packing.force_tol = 1e-4;
+                set_form(&mut cfg, d)?;
+                let b = rhs_ns_per_bubble(&cfg, args.seconds)?;
+                println!(
+                    "| {n} | {phi} | {d} | {:.1} | {:.3e} | {:.2} | {:.2} |",
+                    b.ns_per_bubble,
+                    1e9 / b.ns_per_bubble,
+                    b.candidates_per_bubble,
+                    b.contacts_per_bubble
+                );
+            }
+        }
+    }
+    if args.strain > 0.0 {
+        println!();
+        println!("| N | phi | rate | dissipation | drag_ramp | strain | steps/strain | rejected | RHS/strain | strain/s | bubble-steps/s |");
+        println!("|---|---|---|---|---|---|---|---|---|---|---|");
+        for d in &args.dissipation {
+            for &n in &args.run_sizes {
+                for &ramp in &args.ramps {
+                    let mut cfg = Config::default();
+                    cfg.system.n_bubbles = n;
+                    cfg.shear.transient = 0.0;
+                    cfg.shear.strain = args.strain;
+                    cfg.dynamics.drag_ramp = ramp;
+                    set_form(&mut cfg, d)?;
+                    // time the shear only: the packing is made once, outside the clock
+                    let (foam, _) = packing::generate(&cfg.packing_spec(), &mut |_, _, _| {})
+                        .map_err(|e| anyhow!(e))?;
+                    let mut sim = Simulation::new(&foam, &cfg)?;
+                    let clock = Instant::now();
+                    sim.run_until(args.strain)?;
+                    let wall = clock.elapsed().as_secs_f64();
+                    let c = sim.counters();
+                    println!(
+                        "| {n} | {} | {} | {d} | {ramp} | {} | {:.0} | {} | {:.0} | {:.3} | {:.3e} |",
+                        cfg.system.phi,
+                        cfg.shear.rate,
+                        args.strain,
+                        c.accepted as f64 / args.strain,
+                        c.rejected,
+                        c.rhs_evaluations as f64 / args.strain,
+                        args.strain / wall,
+                        c.accepted as f64 * n as f64 / wall
+                    );
+                }
+            }
+        }
+    }
+    Ok(())
+}

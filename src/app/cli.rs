@@ -1,0 +1,508 @@
+//! The command line: `foam run`, `foam config`, `foam bench`.
+
+use crate::app::run::{run, Progress};
+use crate::io::config::{commented_default, Config};
+use crate::io::files::read_foam_csv;
+use anyhow::Result;
+use clap::{Args, Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::time::Instant;
+
+#[derive(Parser)]
+#[command(
+    name = "foam",
+    version,
+    about = "Sheared 2D wet foams in Durian's bubble model, and their rearrangements",
+    long_about = "Simulates a two-dimensional wet foam (Durian's bubble model) sheared between \
+                  plates, after Tewari et al., Phys. Rev. E 60, 4385 (1999), and measures its \
+                  energy drops and T1 events. Start with `foam run` (144 bubbles, phi = 1, \
+                  rate 1e-3, strain 5) and `foam config` for every setting."
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand)]
+pub enum Command {
+    /// Shear one foam and write its run folder.
+    Run(RunArgs),
+    /// Print the default configuration, every key with its comment.
+    Config,
+    /// Aggregate runs of the same parameters (different seeds): distributions, rates, fit.
+    Analyze(AnalyzeArgs),
+    /// Draw the paper's figures (PNG and SVG) from run and analysis folders.
+    #[command(subcommand)]
+    Plot(PlotCommand),
+    /// Draw configurations as disks: a run's start or final state, a drop (paper Figs. 2,
+    /// 3) or a T1 event (Fig. 5), re-simulated exactly from the run's start.csv.
+    Render(RenderArgs),
+    /// An animated GIF of a run from its trajectory.gsd (and MP4 when ffmpeg is on the PATH).
+    Movie {
+        run: PathBuf,
+        /// Folder for movie.gif (default: the run folder).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Use every STRIDE-th frame.
+        #[arg(long, default_value_t = 1)]
+        stride: u64,
+        /// Milliseconds per frame.
+        #[arg(long, default_value_t = 60)]
+        delay: u32,
+    },
+    /// Run a sweep (base config x lists/ranges of keys x seeds) in parallel, or as a Slurm
+    /// array; `foam sweep collect FILE` analyses every finished group.
+    Sweep(SweepArgs),
+    /// Run the sweeps behind the paper's Figs. 1-10, analyse them, draw the figures and
+    /// write a report with the paper's numbers beside ours.
+    Reproduce {
+        /// Short strains: about ten minutes on 2 cores (the default).
+        #[arg(long, conflicts_with = "paper")]
+        quick: bool,
+        /// The paper's sizes and strains (hours).
+        #[arg(long)]
+        paper: bool,
+        /// Only these figures, e.g. `--figures 1,7`.
+        #[arg(long, value_delimiter = ',', default_values_t = vec![1u32, 2, 3, 4, 5, 6, 7, 8, 9, 10])]
+        figures: Vec<u32>,
+        /// Output folder (default: reproduce-quick or reproduce-paper).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Runs at once (default: all cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+    },
+    /// Measure throughput: right-hand-side evaluations and a short sheared run.
+    Bench(crate::app::bench::BenchArgs),
+}
+
+#[derive(Args)]
+pub struct RunArgs {
+    /// TOML configuration file (defaults for every missing key).
+    #[arg(long, short)]
+    pub config: Option<PathBuf>,
+    /// Override a key: `--set shear.rate=1e-2` (repeatable).
+    #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Run folder (default: output.dir of the configuration).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Shear this configuration (a start.csv or final.csv) instead of a new packing.
+    #[arg(long, value_name = "FILE")]
+    pub start: Option<PathBuf>,
+    /// No progress output.
+    #[arg(long, short)]
+    pub quiet: bool,
+    /// Continue the killed run in this folder from its checkpoint.json (all other options
+    /// come from the folder).
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["config", "set", "out", "start"])]
+    pub resume: Option<PathBuf>,
+}
+
+#[derive(Args)]
+pub struct AnalyzeArgs {
+    /// Run folders written by `foam run`.
+    #[arg(required = true)]
+    pub runs: Vec<PathBuf>,
+    /// Folder for the tables and analysis.json.
+    #[arg(long, default_value = "analysis")]
+    pub out: PathBuf,
+    /// Logarithmic bins per decade of P(Delta E / E_b).
+    #[arg(long, default_value_t = 5)]
+    pub bins_per_decade: usize,
+    /// Range of Delta E / E_b over which the power-law slope is fitted, `LO,HI`.
+    #[arg(long, value_delimiter = ',', num_args = 2, default_values_t = vec![1e-3f64, 1.0])]
+    pub fit_range: Vec<f64>,
+}
+
+#[derive(Args)]
+#[command(args_conflicts_with_subcommands = true)]
+pub struct SweepArgs {
+    #[command(subcommand)]
+    pub action: Option<SweepAction>,
+    /// The sweep file (see `foam::sweep` for its format).
+    pub file: Option<PathBuf>,
+    /// Points run at once (default: all cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Write <dir>/sweep.sbatch, a Slurm array script with one task per point, and stop.
+    #[arg(long, conflicts_with = "point")]
+    pub slurm: bool,
+    /// Run only point K (0-based; what each Slurm array task does).
+    #[arg(long, value_name = "K")]
+    pub point: Option<usize>,
+    /// List the points and their folders, run nothing.
+    #[arg(long)]
+    pub list: bool,
+}
+
+#[derive(Subcommand)]
+pub enum SweepAction {
+    /// Analyse every group of finished runs into <dir>/analysis and write sweep.csv.
+    Collect { file: PathBuf },
+}
+
+#[derive(Args)]
+pub struct RenderArgs {
+    /// A run folder written by `foam run`.
+    pub run: PathBuf,
+    /// A drop of drops.csv: largest, typical (closest to the mean ΔE/E_b) or a row index.
+    #[arg(long, conflicts_with_all = ["t1", "frame"])]
+    pub drop: Option<crate::pictures::render::Pick>,
+    /// A T1 event of t1.csv, by row index.
+    #[arg(long, conflicts_with = "frame")]
+    pub t1: Option<usize>,
+    /// start, final, or overlay (final over start).
+    #[arg(long)]
+    pub frame: Option<String>,
+    /// Folder for the pictures (default: the run folder).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+#[derive(Subcommand)]
+pub enum PlotCommand {
+    /// Paper Fig. 1 from a run folder: E, ΔE/E_b, N/N_bub and T1s against strain.
+    Fig1 {
+        run: PathBuf,
+        /// Folder for fig1.png and fig1.svg (default: the run folder).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Paper Figs. 4, 6 and 7-10 (a, b) from analysis folders: P(ΔE/E_b) with the fitted
+    /// slope, P(N/N_bub), ΔE/E_b vs N, duration distributions, one curve per folder.
+    Dist {
+        /// One or more analysis folders (`foam analyze`), drawn as one curve each.
+        #[arg(required = true)]
+        analyses: Vec<PathBuf>,
+        /// Folder for distributions.png and .svg (default: the first analysis folder).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Paper Figs. 7c-10c: S(ΔE) and S(T1) against a swept parameter, one analysis folder
+    /// per value.
+    Rates {
+        #[arg(required = true)]
+        analyses: Vec<PathBuf>,
+        /// The swept parameter: rate, phi or n_bubbles.
+        #[arg(long, default_value = "rate")]
+        by: String,
+        /// Folder for rates_<by>.png and .svg.
+        #[arg(long, default_value = ".")]
+        out: PathBuf,
+    },
+}
+
+/// A bar on a terminal, a line per 10% of strain otherwise, nothing with `--quiet`.
+struct Reporter {
+    bar: Option<ProgressBar>,
+    plain: bool,
+    next_tenth: u32,
+    started: Instant,
+}
+
+impl Reporter {
+    fn new(quiet: bool) -> Reporter {
+        let tty = std::io::stderr().is_terminal();
+        Reporter {
+            bar: None,
+            plain: !quiet && !tty,
+            next_tenth: 1,
+            started: Instant::now(),
+        }
+        .with_bar(!quiet && tty)
+    }
+
+    fn with_bar(mut self, on: bool) -> Reporter {
+        if on {
+            let bar = ProgressBar::new(1_000_000);
+            bar.set_style(
+                ProgressStyle::with_template(
+                    "{spinner} {msg:28} [{bar:40}] {percent:>3}%  ETA {eta}",
+                )
+                .expect("valid template")
+                .progress_chars("=> "),
+            );
+            bar.set_message("equilibrating");
+            self.bar = Some(bar);
+        }
+        self
+    }
+}
+
+impl Progress for Reporter {
+    fn packing(&mut self, iteration: u64, _energy: f64, max_force: f64) {
+        if let Some(bar) = &self.bar {
+            if iteration.is_multiple_of(1000) {
+                bar.set_message(format!("equilibrating |F| {max_force:.1e}"));
+                bar.tick();
+            }
+        }
+    }
+
+    fn shear(&mut self, strain: f64, total: f64) {
+        let frac = (strain / total).clamp(0.0, 1.0);
+        if let Some(bar) = &self.bar {
+            bar.set_message(format!("strain {strain:.3} / {total}"));
+            bar.set_position((frac * 1e6) as u64);
+        } else if self.plain && frac * 10.0 >= self.next_tenth as f64 - 1e-9 {
+            eprintln!(
+                "strain {strain:.3} / {total} ({:.0}%), {:.1} s",
+                100.0 * frac,
+                self.started.elapsed().as_secs_f64()
+            );
+            self.next_tenth += 1;
+        }
+    }
+}
+
+impl Drop for Reporter {
+    fn drop(&mut self) {
+        if let Some(bar) = &self.bar {
+            bar.finish_and_clear();
+        }
+    }
+}
+
+pub fn main_with(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Config => {
+            print!("{}", commented_default());
+            Ok(())
+        }
+        Command::Run(a) if a.resume.is_some() => {
+            let dir = a.resume.expect("guarded");
+            let mut reporter = Reporter::new(a.quiet);
+            let s = crate::app::run::resume(&dir, &mut reporter)?;
+            drop(reporter);
+            if !a.quiet {
+                eprintln!(
+                    "{}: resumed to strain {}, {:.1} s in all",
+                    dir.display(),
+                    s.strain_measured,
+                    s.wall_seconds
+                );
+            }
+            Ok(())
+        }
+        Command::Run(a) => {
+            let mut cfg = Config::load(a.config.as_deref(), &a.set)?;
+            if let Some(out) = &a.out {
+                cfg.output.dir = out.display().to_string();
+            }
+            let start = a.start.as_deref().map(read_foam_csv).transpose()?;
+            let out = PathBuf::from(&cfg.output.dir);
+            let mut reporter = Reporter::new(a.quiet);
+            let s = run(&cfg, start, &out, &mut reporter)?;
+            drop(reporter);
+            if !a.quiet {
+                eprintln!(
+                    "{}: {} bubbles, strain {} at rate {}: E_b = {:.4e}, {} steps ({} rejected), {:.1} s",
+                    out.display(),
+                    s.n_bubbles,
+                    s.strain_measured,
+                    s.rate,
+                    s.e_b,
+                    s.steps_accepted,
+                    s.steps_rejected,
+                    s.wall_seconds
+                );
+            }
+            Ok(())
+        }
+        Command::Analyze(a) => {
+            let (lo, hi) = (a.fit_range[0], a.fit_range[1]);
+            if !(lo > 0.0 && hi > lo) {
+                anyhow::bail!("--fit-range {lo},{hi}: need 0 < LO < HI");
+            }
+            if a.bins_per_decade == 0 {
+                anyhow::bail!("--bins-per-decade 0: must be >= 1");
+            }
+            let opts = crate::app::analyze::AnalyzeOptions {
+                bins_per_decade: a.bins_per_decade,
+                fit_range: (lo, hi),
+                ..Default::default()
+            };
+            std::fs::create_dir_all(&a.out)?;
+            let report = crate::app::analyze::analyze(&a.runs, &a.out, &opts)?;
+            print!("{}", report.table());
+            Ok(())
+        }
+        Command::Plot(p) => {
+            use crate::pictures::plot::{save, Distributions, Fig1, Rates, Series};
+            let files = match p {
+                PlotCommand::Fig1 { run, out } => {
+                    let out = out.unwrap_or_else(|| run.clone());
+                    std::fs::create_dir_all(&out)?;
+                    save(&Fig1::load(&run)?, &out.join("fig1"))?
+                }
+                PlotCommand::Dist { analyses, out } => {
+                    let out = out.unwrap_or_else(|| analyses[0].clone());
+                    std::fs::create_dir_all(&out)?;
+                    let series = analyses
+                        .iter()
+                        .map(|a| Series::load(a))
+                        .collect::<Result<_>>()?;
+                    save(&Distributions(series), &out.join("distributions"))?
+                }
+                PlotCommand::Rates { analyses, by, out } => {
+                    if !["rate", "phi", "n_bubbles"].contains(&by.as_str()) {
+                        anyhow::bail!("--by {by}: must be rate, phi or n_bubbles");
+                    }
+                    std::fs::create_dir_all(&out)?;
+                    save(
+                        &Rates::load(&analyses, &by)?,
+                        &out.join(format!("rates_{by}")),
+                    )?
+                }
+            };
+            for f in files {
+                println!("{}", f.display());
+            }
+            Ok(())
+        }
+        Command::Render(r) => {
+            let out = r.out.clone().unwrap_or_else(|| r.run.clone());
+            std::fs::create_dir_all(&out)?;
+            let files = if let Some(pick) = &r.drop {
+                crate::pictures::render::render_drop(&r.run, pick, &out)?
+            } else if let Some(k) = r.t1 {
+                crate::pictures::render::render_t1(&r.run, k, &out)?
+            } else {
+                crate::pictures::render::render_frame(
+                    &r.run,
+                    r.frame.as_deref().unwrap_or("final"),
+                    &out,
+                )?
+            };
+            for f in files {
+                println!("{}", f.display());
+            }
+            Ok(())
+        }
+        Command::Movie {
+            run,
+            out,
+            stride,
+            delay,
+        } => {
+            let out = out.unwrap_or_else(|| run.clone());
+            std::fs::create_dir_all(&out)?;
+            for f in crate::pictures::movie::movie(&run, &out, stride, delay)? {
+                println!("{}", f.display());
+            }
+            Ok(())
+        }
+        Command::Sweep(a) => sweep_command(a),
+        Command::Reproduce {
+            quick: _,
+            paper,
+            figures,
+            out,
+            jobs,
+        } => {
+            use crate::app::reproduce::{reproduce, Mode};
+            let mode = if paper { Mode::Paper } else { Mode::Quick };
+            let out = out.unwrap_or_else(|| {
+                PathBuf::from(if paper {
+                    "reproduce-paper"
+                } else {
+                    "reproduce-quick"
+                })
+            });
+            let jobs = jobs
+                .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+                .max(1);
+            let path = reproduce(mode, &figures, &out, jobs, &|line| eprintln!("{line}"))?;
+            println!("{}", path.display());
+            Ok(())
+        }
+        Command::Bench(b) => crate::app::bench::run(&b),
+    }
+}
+
+fn sweep_command(a: SweepArgs) -> Result<()> {
+    use crate::app::sweep::{collect, run_all, slurm_script, Sweep};
+    if let Some(SweepAction::Collect { file }) = a.action {
+        let sweep = Sweep::load(&file)?;
+        let n = collect(&sweep)?.len();
+        println!(
+            "{n} groups analysed: {}",
+            sweep.dir.join("analysis/sweep.csv").display()
+        );
+        return Ok(());
+    }
+    let file = a
+        .file
+        .ok_or_else(|| anyhow::anyhow!("foam sweep: give a sweep file (or `collect FILE`)"))?;
+    let sweep = Sweep::load(&file)?;
+    if a.list {
+        for (k, p) in sweep.points.iter().enumerate() {
+            println!("{k}\t{}\t{}", p.dir.display(), p.overrides.join(" "));
+        }
+        return Ok(());
+    }
+    if a.slurm {
+        std::fs::create_dir_all(&sweep.dir)?;
+        let path = sweep.dir.join("sweep.sbatch");
+        let exe = std::env::current_exe()?;
+        crate::io::files::write_atomic(&path, slurm_script(&sweep, &exe)?.as_bytes())?;
+        println!(
+            "{} ({} array tasks): sbatch {}",
+            path.display(),
+            sweep.points.len(),
+            path.display()
+        );
+        return Ok(());
+    }
+    if let Some(k) = a.point {
+        let p = sweep.points.get(k).ok_or_else(|| {
+            anyhow::anyhow!(
+                "--point {k}: the sweep has {} points (0..{})",
+                sweep.points.len(),
+                sweep.points.len()
+            )
+        })?;
+        let what = p.run(&sweep.base)?;
+        println!("{}: {what}", p.dir.display());
+        return Ok(());
+    }
+    let jobs = a
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    if jobs == 0 {
+        anyhow::bail!("--jobs 0: must be >= 1");
+    }
+    let bar = if std::io::stderr().is_terminal() {
+        ProgressBar::new(sweep.points.len() as u64)
+    } else {
+        ProgressBar::hidden()
+    };
+    bar.set_style(
+        ProgressStyle::with_template("sweep [{bar:40}] {pos}/{len} points  ETA {eta}")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
+    let report = |p: &crate::app::sweep::Point, r: &Result<&'static str>| {
+        let line = match r {
+            Ok(what) => format!("{}: {what}", p.dir.display()),
+            Err(e) => format!("{}: FAILED: {e:#}", p.dir.display()),
+        };
+        bar.println(&line);
+        if bar.is_hidden() {
+            eprintln!("{line}");
+        }
+        bar.inc(1);
+    };
+    let failures = run_all(&sweep, jobs, &report)?;
+    bar.finish_and_clear();
+    if failures > 0 {
+        anyhow::bail!(
+            "{failures} of {} points failed (see above; their folders say why)",
+            sweep.points.len()
+        );
+    }
+    Ok(())
+}

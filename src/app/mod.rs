@@ -1,0 +1,10 @@
+//! The application: the command line ([`cli`]), run folders ([`run`]), `foam analyze`
+//! ([`analyze`]), sweeps ([`sweep`]), the paper's reproduction ([`reproduce`]) and
+//! benchmarks ([`bench`]). Uses every other layer.
+
+pub mod analyze;
+pub mod bench;
+pub mod cli;
+pub mod reproduce;
+pub mod run;
+pub mod sweep;

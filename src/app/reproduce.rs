@@ -1,0 +1,582 @@
+//! `foam reproduce`: the sweeps behind the paper's Figs. 1-10, their analysis, the figures
+//! and a Markdown report with the paper's numbers (SPEC 8) beside ours.
+//!
+//! Every sweep is written as a sweep file (`<out>/<figure>/<name>.toml`) and run with
+//! [`crate::sweep`], so any part can be re-run, resumed or sent to a cluster on its own.
+
+use crate::app::sweep::{collect, run_all, Group, Sweep};
+use crate::pictures::plot::{save, Distributions, Fig1, Rates, Series};
+use crate::pictures::render::{render_drop, render_t1, Pick};
+use anyhow::{Context, Result};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// `--quick` (about ten minutes on 2 cores) or `--paper` (the paper's sizes and strains).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    Quick,
+    Paper,
+}
+
+/// One sweep: a name, fixed keys, varied keys, strain.
+struct Spec {
+    name: String,
+    base: Vec<(&'static str, String)>,
+    vary: Vec<(&'static str, String)>,
+    seeds: u32,
+}
+
+impl Spec {
+    fn toml(&self, dir: &Path) -> String {
+        let mut t = format!(
+            "dir = \"{}\"\nseeds = {}\n[base]\n",
+            dir.display(),
+            self.seeds
+        );
+        for (k, v) in &self.base {
+            let _ = writeln!(t, "{k} = {v}");
+        }
+        t.push_str("[vary]\n");
+        for (k, v) in &self.vary {
+            let _ = writeln!(t, "\"{k}\" = {v}");
+        }
+        t
+    }
+}
+
+fn sizes_strains(mode: Mode, quick: &[(usize, f64)], paper: &[(usize, f64)]) -> Vec<(usize, f64)> {
+    match mode {
+        Mode::Quick => quick.to_vec(),
+        Mode::Paper => paper.to_vec(),
+    }
+}
+
+/// The sweeps of one figure.
+fn specs(figure: u32, mode: Mode) -> Vec<Spec> {
+    let q = mode == Mode::Quick;
+    let fixed = |n: usize, strain: f64, phi: f64| {
+        vec![
+            ("system.n_bubbles", n.to_string()),
+            ("system.phi", format!("{phi:?}")),
+            ("shear.strain", format!("{strain:?}")),
+            ("output.trajectory_interval", "0.0".into()),
+        ]
+    };
+    match figure {
+        1 => vec![Spec {
+            name: "run".into(),
+            base: {
+                let mut b = fixed(144, if q { 10.0 } else { 80.0 }, 1.0);
+                b[3].1 = "0.02".into();
+                b
+            },
+            vary: vec![],
+            seeds: 1,
+        }],
+        7 | 10 => {
+            let (phi, list) = if figure == 7 {
+                (
+                    1.0,
+                    sizes_strains(
+                        mode,
+                        &[(36, 20.0), (144, 20.0), (324, 8.0), (900, 3.0)],
+                        &[(36, 80.0), (144, 80.0), (324, 31.0), (900, 10.0)],
+                    ),
+                )
+            } else {
+                (
+                    0.85,
+                    sizes_strains(
+                        mode,
+                        &[(144, 10.0), (324, 5.0), (900, 2.0)],
+                        &[(144, 80.0), (324, 31.0), (900, 10.0)],
+                    ),
+                )
+            };
+            list.iter()
+                .map(|&(n, strain)| Spec {
+                    name: format!("n{n}"),
+                    base: fixed(n, strain, phi),
+                    vary: vec![],
+                    seeds: 3,
+                })
+                .collect()
+        }
+        8 => {
+            let rates: &[(f64, f64)] = if q {
+                &[
+                    (1e-5, 2.0),
+                    (1e-4, 5.0),
+                    (1e-3, 10.0),
+                    (1e-2, 10.0),
+                    (1e-1, 10.0),
+                ]
+            } else {
+                &[
+                    (1e-5, 20.0),
+                    (1e-4, 80.0),
+                    (1e-3, 80.0),
+                    (1e-2, 80.0),
+                    (1e-1, 80.0),
+                ]
+            };
+            rates
+                .iter()
+                .map(|&(rate, strain)| {
+                    let mut base = fixed(144, strain, 1.0);
+                    base.push(("shear.rate", format!("{rate:e}")));
+                    Spec {
+                        name: format!("rate{rate:e}"),
+                        base,
+                        vary: vec![],
+                        seeds: 3,
+                    }
+                })
+                .collect()
+        }
+        9 => ["mean-field", "local"]
+            .iter()
+            .map(|form| {
+                let mut base = fixed(144, if q { 5.0 } else { 80.0 }, 1.0);
+                base.retain(|(k, _)| *k != "system.phi");
+                base.push(("dynamics.dissipation", format!("\"{form}\"")));
+                Spec {
+                    name: form.to_string(),
+                    base,
+                    vary: vec![("system.phi", "[1.0, 0.95, 0.9, 0.85]".into())],
+                    seeds: 3,
+                }
+            })
+            .collect(),
+        _ => Vec::new(),
+    }
+}
+
+/// What one figure's sweeps gave.
+struct Done {
+    figure: u32,
+    groups: Vec<(String, Group)>,
+}
+
+/// Runs the figures' sweeps into `out`, analyses them, draws the figures into
+/// `out/figures` and writes `out/report.md`; returns the report's path.
+pub fn reproduce(
+    mode: Mode,
+    figures: &[u32],
+    out: &Path,
+    jobs: usize,
+    log: &(dyn Fn(&str) + Sync),
+) -> Result<PathBuf> {
+    let clock = std::time::Instant::now();
+    let figs_dir = out.join("figures");
+    std::fs::create_dir_all(&figs_dir)?;
+    // figures 2-6 come from the runs of 1 and 7
+    let mut wanted: Vec<u32> = Vec::new();
+    for &f in figures {
+        let need: &[u32] = match f {
+            1 | 2 | 3 | 5 => &[1],
+            4 | 6 | 7 => &[7],
+            8 => &[8],
+            9 => &[9],
+            10 => &[10],
+            _ => anyhow::bail!("--figures {f}: the paper has figures 1 to 10"),
+        };
+        for n in need {
+            if !wanted.contains(n) {
+                wanted.push(*n);
+            }
+        }
+    }
+    wanted.sort();
+    let mut done = Vec::new();
+    for fig in wanted {
+        let mut groups = Vec::new();
+        for spec in specs(fig, mode) {
+            let dir = out.join(format!("fig{fig}")).join(&spec.name);
+            std::fs::create_dir_all(&dir)?;
+            let file = out
+                .join(format!("fig{fig}"))
+                .join(format!("{}.toml", spec.name));
+            std::fs::write(&file, spec.toml(&dir))?;
+            let sweep = Sweep::load(&file)?;
+            let report = |p: &crate::app::sweep::Point, r: &Result<&'static str>| match r {
+                Ok(what) => log(&format!("{}: {what}", p.dir.display())),
+                Err(e) => log(&format!("{}: FAILED: {e:#}", p.dir.display())),
+            };
+            let failures = run_all(&sweep, jobs, &report)?;
+            if failures > 0 {
+                anyhow::bail!("{failures} runs of {} failed", file.display());
+            }
+            for g in collect(&sweep)? {
+                groups.push((spec.name.clone(), g));
+            }
+        }
+        draw(fig, &groups, out, &figs_dir)?;
+        done.push(Done {
+            figure: fig,
+            groups,
+        });
+        log(&format!(
+            "figure {fig} done ({:.0} s so far)",
+            clock.elapsed().as_secs_f64()
+        ));
+    }
+    let report = report(mode, &done, clock.elapsed().as_secs_f64());
+    let path = out.join("report.md");
+    crate::io::files::write_atomic(&path, report.as_bytes())?;
+    Ok(path)
+}
+
+fn draw(fig: u32, groups: &[(String, Group)], out: &Path, figs: &Path) -> Result<()> {
+    let series = |sel: &dyn Fn(&(String, Group)) -> bool| -> Result<Vec<Series>> {
+        groups
+            .iter()
+            .filter(|g| sel(g))
+            .map(|(_, g)| Series::load(&g.analysis_dir))
+            .collect()
+    };
+    let dirs = |sel: &dyn Fn(&(String, Group)) -> bool| -> Vec<PathBuf> {
+        groups
+            .iter()
+            .filter(|g| sel(g))
+            .map(|(_, g)| g.analysis_dir.clone())
+            .collect()
+    };
+    match fig {
+        1 => {
+            let run = out.join("fig1/run/base/seed=1");
+            save(&Fig1::load(&run)?, &figs.join("fig1"))?;
+            let [png, _] = render_drop(&run, &Pick::Largest, figs)?;
+            std::fs::rename(&png, figs.join("fig3_largest_drop.png"))?;
+            let [png, _] = render_drop(&run, &Pick::Typical, figs)?;
+            std::fs::rename(&png, figs.join("fig2_typical_drop.png"))?;
+            if std::fs::read_to_string(run.join("t1.csv"))?.lines().count() > 1 {
+                let [png, _] = render_t1(&run, 0, figs)?;
+                std::fs::rename(&png, figs.join("fig5_t1.png"))?;
+            }
+            // keep one file per figure: the SVGs of the renders stay in the run folder
+            for e in std::fs::read_dir(figs)? {
+                let p = e?.path();
+                let name = p
+                    .file_name()
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .unwrap_or_default();
+                if (name.starts_with("drop_") || name.starts_with("t1_")) && name.ends_with(".svg")
+                {
+                    std::fs::remove_file(&p)?;
+                }
+            }
+        }
+        7 | 10 => {
+            let all = |_: &(String, Group)| true;
+            save(
+                &Distributions(series(&all)?),
+                &figs.join(format!("fig{fig}ab_distributions")),
+            )?;
+            save(
+                &Rates::load(&dirs(&all), "n_bubbles")?,
+                &figs.join(format!("fig{fig}c_rates")),
+            )?;
+            if fig == 7 {
+                // Figs. 4 and 6 (scatter, durations) are in the distributions of the largest size
+                let largest = groups.last().context("no group")?;
+                save(
+                    &Distributions(vec![Series::load(&largest.1.analysis_dir)?]),
+                    &figs.join("fig4_fig6_largest_size"),
+                )?;
+            }
+        }
+        8 => {
+            let all = |_: &(String, Group)| true;
+            save(
+                &Distributions(series(&all)?),
+                &figs.join("fig8ab_distributions"),
+            )?;
+            save(
+                &Rates::load(&dirs(&all), "rate")?,
+                &figs.join("fig8c_rates"),
+            )?;
+        }
+        9 => {
+            for form in ["mean-field", "local"] {
+                let sel = |g: &(String, Group)| g.0 == form;
+                save(
+                    &Distributions(series(&sel)?),
+                    &figs.join(format!("fig9ab_{form}")),
+                )?;
+                save(
+                    &Rates::load(&dirs(&sel), "phi")?,
+                    &figs.join(format!("fig9c_rates_{form}")),
+                )?;
+            }
+        }
+        _ => {}
+    }
+    Ok(())
+}
+
+fn f(x: Option<f64>) -> String {
+    x.map_or("-".into(), |v| format!("{v:.3}"))
+}
+
+fn pm(s: &crate::measure::stats::Spread) -> String {
+    match (s.mean, s.std) {
+        (Some(m), Some(e)) => format!("{m:.4} ± {e:.4}"),
+        (Some(m), None) => format!("{m:.4}"),
+        _ => "-".into(),
+    }
+}
+
+/// The Markdown report: per figure a table of the groups, then paper vs measured.
+fn report(mode: Mode, done: &[Done], seconds: f64) -> String {
+    let mut r = String::new();
+    // the runs' own time, also when this invocation found them finished
+    let run_seconds: f64 = done
+        .iter()
+        .flat_map(|d| d.groups.iter().flat_map(|(_, g)| g.report.runs.iter()))
+        .filter_map(|run| std::fs::read_to_string(Path::new(&run.run).join("summary.json")).ok())
+        .filter_map(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .filter_map(|v| v["wall_seconds"].as_f64())
+        .sum();
+    let _ = writeln!(
+        r,
+        "# Reproduction of Tewari et al., PRE 60, 4385 (1999)\n\n`foam reproduce --{}`: {}.\nThe runs took {:.0} s of single-core time in all ({:.0} s wall for this invocation,\nwhich skips runs already finished). Every number is from `foam analyze` over 3 seeds\n(± = sample standard deviation across seeds). Figures are in `figures/`; every\nsweep's file is in `fig*/`.\n",
+        if mode == Mode::Quick { "quick" } else { "paper" },
+        if mode == Mode::Quick { "short strains (not the paper's)" } else { "the paper's sizes and strains" },
+        run_seconds,
+        seconds,
+    );
+    let get = |fig: u32| done.iter().find(|d| d.figure == fig);
+    for d in done {
+        let _ = writeln!(r, "## Figure {}\n", d.figure);
+        let _ = writeln!(r, "| group | N_bub | phi | rate | dissipation | strain / run | drops | S(ΔE) | S(T1) | E_b | ⟨ΔE/E_b⟩ | ⟨N/N_bub⟩ | max N/N_bub | slope (LS) |");
+        let _ = writeln!(
+            r,
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+        );
+        for (name, g) in &d.groups {
+            let a = &g.report;
+            let strain = a.runs.first().map_or(0.0, |x| x.strain_measured);
+            let _ = writeln!(
+                r,
+                "| {name}/{} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                g.name,
+                a.n_bubbles,
+                a.phi,
+                a.rate,
+                a.dissipation,
+                strain,
+                a.drops_counted,
+                pm(&a.rate_drops),
+                pm(&a.rate_t1),
+                pm(&a.e_b),
+                f(a.mean_delta_e_over_eb),
+                f(a.mean_n_over_nbub),
+                f(a.max_n_over_nbub),
+                a.slope_fit.as_ref().map_or("-".into(), |s| format!(
+                    "{:.2} ± {:.2}",
+                    s.slope, s.slope_err
+                ))
+            );
+        }
+        r.push('\n');
+    }
+    let _ = writeln!(r, "## Paper (SPEC 8) and measured\n\n| claim | paper | measured here | agrees |\n|---|---|---|---|");
+    let rows_of = |fig: u32| {
+        get(fig)
+            .map(|d| d.groups.iter().map(|(_, g)| &g.report).collect::<Vec<_>>())
+            .unwrap_or_default()
+    };
+    let yes = |b: bool| if b { "yes" } else { "**no**" };
+    let f7 = rows_of(7);
+    if let Some(a) = f7.iter().find(|a| a.n_bubbles == 144) {
+        let slope = a.slope_fit.as_ref().map(|s| s.slope);
+        let _ = writeln!(
+            r,
+            "| small-event slope of P(ΔE/E_b), N = 144 | about -0.7 | {} | {} |",
+            f(slope),
+            yes(slope.is_some_and(|s| (s + 0.7).abs() < 0.15))
+        );
+        let m = a.mean_delta_e_over_eb;
+        let _ = writeln!(
+            r,
+            "| mean ΔE/E_b | between 2 and 3 | {} | {} |",
+            f(m),
+            yes(m.is_some_and(|m| (2.0..=3.0).contains(&m)))
+        );
+        let t1 = a.rate_t1.mean;
+        let _ = writeln!(
+            r,
+            "| S(T1) | of order one | {} | {} |",
+            f(t1),
+            yes(t1.is_some_and(|t| (0.2..5.0).contains(&t)))
+        );
+    }
+    if f7.len() >= 2 {
+        let s: Vec<f64> = f7.iter().filter_map(|a| a.rate_drops.mean).collect();
+        let t: Vec<f64> = f7.iter().filter_map(|a| a.rate_t1.mean).collect();
+        let list = |v: &[f64]| {
+            v.iter()
+                .map(|x| format!("{x:.3}"))
+                .collect::<Vec<_>>()
+                .join(" → ")
+        };
+        // "slightly" and "saturates": within a factor 2 overall, the last two within 25%
+        let slight = s.len() >= 2
+            && s[0] <= 2.0 * s[s.len() - 1]
+            && (s[s.len() - 2] - s[s.len() - 1]).abs() <= 0.25 * s[s.len() - 2];
+        let _ = writeln!(
+            r,
+            "| S(ΔE) vs N (36 → 900) | falls slightly, saturates | {} | {} |",
+            list(&s),
+            yes(slight)
+        );
+        let _ = writeln!(
+            r,
+            "| S(T1) vs N | rises slightly | {} | {} |",
+            list(&t),
+            yes(t.first() <= t.last())
+        );
+    }
+    let f8 = rows_of(8);
+    if f8.len() >= 2 {
+        let s: Vec<String> = f8
+            .iter()
+            .map(|a| format!("{:e}: {}", a.rate, f(a.rate_drops.mean)))
+            .collect();
+        let falls = f8
+            .windows(2)
+            .all(|w| w[0].rate_drops.mean >= w[1].rate_drops.mean);
+        let _ = writeln!(
+            r,
+            "| S(ΔE) vs shear rate | falls with rate | {} | {} |",
+            s.join(", "),
+            yes(falls)
+        );
+        let at = |rate: f64| f8.iter().find(|a| (a.rate / rate - 1.0).abs() < 1e-6);
+        if let (Some(lo), Some(mid)) = (at(1e-4), at(1e-3)) {
+            let close = |a: Option<f64>, b: Option<f64>| matches!((a, b), (Some(a), Some(b)) if (a - b).abs() <= 0.25 * b);
+            let _ = writeln!(
+                r,
+                "| quasistatic limit: rates at 1e-4 equal those at 1e-3 | yes | S(ΔE) {} vs {}, S(T1) {} vs {} | {} |",
+                f(lo.rate_drops.mean), f(mid.rate_drops.mean), f(lo.rate_t1.mean), f(mid.rate_t1.mean),
+                yes(close(lo.rate_drops.mean, mid.rate_drops.mean) && close(lo.rate_t1.mean, mid.rate_t1.mean))
+            );
+        }
+    }
+    let f9 = get(9);
+    if let Some(d) = f9 {
+        let by = |form: &str, phi: f64| {
+            d.groups
+                .iter()
+                .find(|(n, g)| n == form && g.report.phi == phi)
+                .map(|(_, g)| &g.report)
+        };
+        let mut cells = Vec::new();
+        let mut agree = true;
+        for phi in [1.0, 0.85] {
+            if let (Some(m), Some(l)) = (by("mean-field", phi), by("local", phi)) {
+                cells.push(format!(
+                    "φ {phi}: S(T1) {} vs {}",
+                    f(m.rate_t1.mean),
+                    f(l.rate_t1.mean)
+                ));
+                if let (Some(a), Some(b), Some(e)) = (m.rate_t1.mean, l.rate_t1.mean, m.rate_t1.std)
+                {
+                    agree &= (a - b).abs() <= 3.0 * e.max(0.02);
+                }
+            }
+        }
+        let _ = writeln!(
+            r,
+            "| mean-field and local give the same statistics | same | {} | {} |",
+            cells.join("; "),
+            yes(agree)
+        );
+        let cells: Vec<String> = [1.0, 0.95, 0.9, 0.85]
+            .iter()
+            .filter_map(|&p| by("mean-field", p))
+            .map(|a| {
+                format!(
+                    "{}: {} / {}",
+                    a.phi,
+                    f(a.mean_delta_e_over_eb),
+                    f(a.mean_n_over_nbub)
+                )
+            })
+            .collect();
+        type Get = fn(&crate::io::analysis::AnalysisReport) -> Option<f64>;
+        let grow = |get: Get| {
+            matches!(
+                (by("mean-field", 0.85).and_then(get), by("mean-field", 1.0).and_then(get)),
+                (Some(a), Some(b)) if a > 1.1 * b
+            )
+        };
+        let verdict = match (
+            grow(|a| a.mean_delta_e_over_eb),
+            grow(|a| a.mean_n_over_nbub),
+        ) {
+            (true, true) => "yes",
+            (true, false) => "in ΔE/E_b yes; in N/N_bub **no**",
+            (false, true) => "in N/N_bub yes; in ΔE/E_b **no**",
+            _ => "**no**",
+        };
+        let _ = writeln!(
+            r,
+            "| events grow as φ → 0.84 (mean ΔE/E_b / mean N/N_bub) | grow | {} | {verdict} |",
+            cells.join(", ")
+        );
+    }
+    let f10 = rows_of(10);
+    if let Some(a) = f10.last() {
+        let _ = writeln!(
+            r,
+            "| largest events at φ = 0.85, largest N | N/N_bub ~ 0.75 | {} (N = {}) | {} |",
+            f(a.max_n_over_nbub),
+            a.n_bubbles,
+            yes(a.max_n_over_nbub.is_some_and(|m| m > 0.5))
+        );
+    }
+    r.push_str("\nWith `--quick` the strains are far shorter than the paper's, so distributions are noisier and\n\
+                the large-event tails less sampled; `--paper` runs the paper's sizes and strains.\n");
+    r
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_figure_has_valid_sweeps_in_both_modes() {
+        let d = tempfile::tempdir().unwrap();
+        for mode in [Mode::Quick, Mode::Paper] {
+            for (fig, points) in [(1, 1), (7, 12), (8, 15), (9, 24), (10, 9)] {
+                let specs = specs(fig, mode);
+                let mut n = 0;
+                for s in &specs {
+                    let file = d.path().join(format!("f{fig}_{}.toml", s.name));
+                    std::fs::write(&file, s.toml(&d.path().join(&s.name))).unwrap();
+                    n += Sweep::load(&file)
+                        .unwrap_or_else(|e| panic!("fig {fig}: {e:#}"))
+                        .points
+                        .len();
+                }
+                assert_eq!(n, points, "figure {fig} {mode:?}");
+            }
+        }
+        // the paper's strains in paper mode
+        let f7 = specs(7, Mode::Paper);
+        let strain = |s: &Spec| {
+            s.base
+                .iter()
+                .find(|(k, _)| *k == "shear.strain")
+                .unwrap()
+                .1
+                .clone()
+        };
+        assert_eq!(
+            f7.iter().map(strain).collect::<Vec<_>>(),
+            ["80.0", "80.0", "31.0", "10.0"]
+        );
+    }
+}

@@ -1,0 +1,264 @@
+//! `foam run`: one simulation written to a run folder (SPEC 9), with checkpoints and exact
+//! resume. On a failure mid-run the files written so far stay, with `summary.json` saying
+//! `failed` and why, and `final.csv` the last accepted state.
+
+use crate::io::checkpoint;
+use crate::io::config::Config;
+use crate::io::files::{foam_csv, read_foam_csv, write_atomic};
+use crate::io::summary::{self, Status, Summary};
+use crate::io::tables::{to_csv, DropRow, T1Row};
+use crate::measure::stats::event_rate;
+use crate::model::{packing, Foam, Kind};
+use crate::simulation::outputs::{TimeSeries, Trajectory};
+use crate::simulation::{Saved, Simulation};
+use anyhow::{anyhow, bail, Context, Result};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use std::time::Instant;
+
+/// Where a run reports how far it got (a progress bar in the CLI).
+pub trait Progress {
+    fn packing(&mut self, _iteration: u64, _energy: f64, _max_force: f64) {}
+    fn shear(&mut self, _strain: f64, _total: f64) {}
+}
+
+/// Reports nothing.
+pub struct Silent;
+impl Progress for Silent {}
+
+/// What a run folder's checkpoint holds besides the simulation.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct Checkpoint {
+    /// The run's resolved configuration (must equal its `config.toml`).
+    config: String,
+    info: RunInfo,
+    simulation: Saved,
+}
+
+/// Facts about the run that are not part of the simulation state.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+struct RunInfo {
+    /// Gas fraction reported in the summary.
+    phi: f64,
+    equilibration_iterations: u64,
+    /// Wall time spent before the checkpoint.
+    wall_seconds: f64,
+}
+
+/// Runs `cfg` into `out_dir`: from `start` if given (no equilibration, kinds as given),
+/// else from a new packing.
+pub fn run(
+    cfg: &Config,
+    start: Option<Foam>,
+    out_dir: &Path,
+    progress: &mut dyn Progress,
+) -> Result<Summary> {
+    let clock = Instant::now();
+    std::fs::create_dir_all(out_dir)
+        .with_context(|| format!("cannot create {}", out_dir.display()))?;
+    // a fresh run leaves no stale checkpoint for a later --resume to pick up
+    std::fs::remove_file(out_dir.join(checkpoint::FILE)).ok();
+    write_atomic(&out_dir.join("config.toml"), cfg.to_toml().as_bytes())?;
+    let given = start.is_some();
+    let (foam, eq_iterations) = match start {
+        Some(f) => (f, 0),
+        None => {
+            let (f, eq) = packing::generate(&cfg.packing_spec(), &mut |it, e, fm| {
+                progress.packing(it, e, fm)
+            })
+            .map_err(|e| anyhow!(e))?;
+            (f, eq.iterations)
+        }
+    };
+    write_atomic(&out_dir.join("start.csv"), &foam_csv(&foam)?)?;
+    let info = RunInfo {
+        // a given configuration has the fraction of its box; a new packing the configured one
+        phi: if given {
+            foam.bx.phi(&foam.radii)
+        } else {
+            cfg.system.phi
+        },
+        equilibration_iterations: eq_iterations,
+        wall_seconds: 0.0,
+    };
+    let mut sim = Simulation::new(&foam, cfg)?;
+    sim.add_output(Box::new(TimeSeries::create(
+        &out_dir.join("timeseries.csv"),
+        cfg.output.interval,
+    )?));
+    if cfg.output.trajectory_interval > 0.0 {
+        sim.add_output(Box::new(Trajectory::create(
+            &out_dir.join("trajectory.gsd"),
+            cfg.output.trajectory_interval,
+            &foam.radii,
+            &foam.kinds,
+        )?));
+    }
+    let result = shear(&mut sim, cfg, out_dir, info, &clock, progress);
+    finish(sim, cfg, out_dir, foam, info, &clock, result)
+}
+
+/// Continues the run in `out_dir` from its `checkpoint.json`: same config, same start,
+/// outputs bit-identical to a run that was never interrupted.
+pub fn resume(out_dir: &Path, progress: &mut dyn Progress) -> Result<Summary> {
+    let clock = Instant::now();
+    let cfg = Config::load(Some(&out_dir.join("config.toml")), &[])?;
+    let foam = read_foam_csv(&out_dir.join("start.csv"))?;
+    let path = out_dir.join(checkpoint::FILE);
+    let c: Checkpoint = checkpoint::read(&path)?;
+    if c.config != cfg.to_toml() {
+        bail!(
+            "{}: the checkpoint belongs to another configuration than {}",
+            path.display(),
+            out_dir.join("config.toml").display()
+        );
+    }
+    let mut sim = Simulation::restore(&foam, &cfg, c.simulation)
+        .with_context(|| format!("{}", path.display()))?;
+    let saved = |name: &str| {
+        sim.saved_output(name)
+            .cloned()
+            .with_context(|| format!("{}: no state for {name}", path.display()))
+    };
+    let ts = TimeSeries::resume(
+        &out_dir.join("timeseries.csv"),
+        cfg.output.interval,
+        &saved(TimeSeries::NAME)?,
+    )?;
+    let traj = if cfg.output.trajectory_interval > 0.0 {
+        Some(Trajectory::resume(
+            &out_dir.join("trajectory.gsd"),
+            cfg.output.trajectory_interval,
+            &foam.radii,
+            &foam.kinds,
+            &saved(Trajectory::NAME)?,
+        )?)
+    } else {
+        None
+    };
+    sim.add_output(Box::new(ts));
+    if let Some(t) = traj {
+        sim.add_output(Box::new(t));
+    }
+    let result = shear(&mut sim, &cfg, out_dir, c.info, &clock, progress);
+    finish(sim, &cfg, out_dir, foam, c.info, &clock, result)
+}
+
+/// Shears to the end, writing a checkpoint every `output.checkpoint_interval` of strain.
+fn shear(
+    sim: &mut Simulation,
+    cfg: &Config,
+    out_dir: &Path,
+    info: RunInfo,
+    clock: &Instant,
+    progress: &mut dyn Progress,
+) -> Result<()> {
+    let total = cfg.shear.transient + cfg.shear.strain;
+    let every = cfg.output.checkpoint_interval;
+    // checkpoints do not add steps: the first state at or after each multiple of `every`
+    let next_after = |strain: f64| {
+        if every > 0.0 {
+            ((strain / every + 1e-9).floor() + 1.0) * every
+        } else {
+            f64::INFINITY
+        }
+    };
+    sim.start()?;
+    let mut next_checkpoint = next_after(sim.state.strain);
+    while sim.state.strain < total {
+        sim.step(total)?;
+        progress.shear(sim.state.strain, total);
+        if sim.state.strain >= next_checkpoint && sim.state.strain < total {
+            next_checkpoint = next_after(sim.state.strain);
+            let c = Checkpoint {
+                config: cfg.to_toml(),
+                info: RunInfo {
+                    wall_seconds: info.wall_seconds + clock.elapsed().as_secs_f64(),
+                    ..info
+                },
+                simulation: sim.save()?,
+            };
+            checkpoint::write(&out_dir.join(checkpoint::FILE), &c)?;
+        }
+    }
+    Ok(())
+}
+
+/// Writes the remaining files; returns the summary, or the run's error after writing.
+fn finish(
+    mut sim: Simulation,
+    cfg: &Config,
+    dir: &Path,
+    start: Foam,
+    info: RunInfo,
+    clock: &Instant,
+    result: Result<()>,
+) -> Result<Summary> {
+    let finished = sim.finish();
+    let result = result.and(finished);
+    let n = start.len();
+    let counters = sim.counters();
+    let e_b = sim.e_b();
+    let strain_measured = (sim.state.strain - cfg.shear.transient).max(0.0);
+    let drops = sim.measurements.drops.drops();
+    let t1s = sim.measurements.t1.events();
+    let drops_counted = drops.iter().filter(|d| d.counted).count();
+    let t1_counted = t1s.iter().filter(|e| e.counted).count();
+    let rate = |count: usize| {
+        if strain_measured > 0.0 {
+            event_rate(count, n, strain_measured)
+        } else {
+            0.0
+        }
+    };
+    let mut summary = Summary {
+        version: env!("CARGO_PKG_VERSION").into(),
+        n_bubbles: n,
+        n_interior: start.count(Kind::Interior),
+        n_bottom: start.count(Kind::Bottom),
+        n_top: start.count(Kind::Top),
+        phi: info.phi,
+        rate: cfg.shear.rate,
+        dissipation: cfg.dynamics.dissipation.to_string(),
+        drag_ramp: cfg.dynamics.drag_ramp,
+        seed: cfg.system.seed,
+        lx: start.bx.lx,
+        ly: start.bx.ly,
+        protocol: cfg.shear.protocol.to_string(),
+        method: cfg.integrator.method.to_string(),
+        proximity: cfg.proximity(),
+        equilibration_iterations: info.equilibration_iterations,
+        neighbour_list_builds: sim.model.nlist.builds(),
+        strain_measured,
+        e_b,
+        steps_accepted: counters.accepted,
+        steps_rejected: counters.rejected,
+        rhs_evaluations: counters.rhs_evaluations,
+        drops_total: drops.len(),
+        drops_counted,
+        t1_total: t1s.len(),
+        t1_counted,
+        rate_drops: rate(drops_counted),
+        rate_t1: rate(t1_counted),
+        ..Summary::default()
+    };
+    let drop_rows: Vec<DropRow> = drops.iter().map(|d| DropRow::new(d, e_b)).collect();
+    write_atomic(&dir.join("drops.csv"), &to_csv(&drop_rows)?)?;
+    let t1_rows: Vec<T1Row> = t1s.iter().map(T1Row::from).collect();
+    write_atomic(&dir.join("t1.csv"), &to_csv(&t1_rows)?)?;
+    write_atomic(&dir.join("final.csv"), &foam_csv(&sim.foam())?)?;
+    summary.wall_seconds = info.wall_seconds + clock.elapsed().as_secs_f64();
+    match &result {
+        Ok(()) => {
+            summary.status = Status::Completed;
+            // a finished run has nothing to resume
+            std::fs::remove_file(dir.join(checkpoint::FILE)).ok();
+        }
+        Err(e) => {
+            summary.status = Status::Failed;
+            summary.error = Some(format!("{e:#}"));
+        }
+    }
+    summary::write(dir, &summary)?;
+    result.map(|_| summary)
+}

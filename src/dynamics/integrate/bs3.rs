@@ -1,0 +1,312 @@
+//! Adaptive explicit Runge–Kutta integration of `dr/dt = v(r)` (SPEC 6).
+//!
+//! Bogacki–Shampine 3(2) (Appl. Math. Lett. 2, 321 (1989)): third-order solution, embedded
+//! second-order error estimate, first-same-as-last, so an accepted step costs three
+//! right-hand-side evaluations. Low order suits this right-hand side, which is continuous
+//! but only piecewise smooth: each contact change is a kink that a high-order method cannot
+//! exploit. The controller is the standard one (Hairer, Nørsett & Wanner I, II.4) with the
+//! error in the max norm over all coordinates against the [`Tolerance`] of the step; a kink
+//! shows up as a rejected step and a shorter next step, nothing more.
+
+use super::{axpy_into, Counters, IntegrationError, Integrator, Settings, Tolerance, V2};
+use crate::dynamics::{DynamicsError, Model};
+use serde::{Deserialize, Serialize};
+
+// Bogacki–Shampine tableau
+const A21: f64 = 0.5;
+const A32: f64 = 0.75;
+const B1: f64 = 2.0 / 9.0;
+const B2: f64 = 1.0 / 3.0;
+const B3: f64 = 4.0 / 9.0;
+// b - b_hat, the error weights
+const E1: f64 = -5.0 / 72.0;
+const E2: f64 = 1.0 / 12.0;
+const E3: f64 = 1.0 / 9.0;
+const E4: f64 = -1.0 / 8.0;
+
+/// What a checkpoint needs of the integrator (the stages are recomputed on resume).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct State {
+    pub h: f64,
+    pub last_h: f64,
+    pub rejected_last: bool,
+    pub counters: Counters,
+}
+
+/// The integrator's state: stage buffers sized once, the proposed step, the counters.
+pub struct Bs3 {
+    settings: Settings,
+    /// Step size proposed for the next step.
+    h: f64,
+    /// Size of the last accepted step.
+    last_h: f64,
+    counters: Counters,
+    rejected_last: bool,
+    k1: Vec<V2>,
+    k2: Vec<V2>,
+    k3: Vec<V2>,
+    k4: Vec<V2>,
+    stage: Vec<V2>,
+    y_new: Vec<V2>,
+}
+
+impl Bs3 {
+    /// An integrator for `n` bubbles; [`Integrator::refresh`] evaluates its first stage.
+    pub fn new(settings: Settings, n: usize) -> Bs3 {
+        Bs3 {
+            settings,
+            h: settings.h_init.clamp(settings.h_min, settings.h_max),
+            last_h: 0.0,
+            counters: Counters::default(),
+            rejected_last: false,
+            k1: vec![[0.0; 2]; n],
+            k2: vec![[0.0; 2]; n],
+            k3: vec![[0.0; 2]; n],
+            k4: vec![[0.0; 2]; n],
+            stage: vec![[0.0; 2]; n],
+            y_new: vec![[0.0; 2]; n],
+        }
+    }
+
+    /// Size of the last accepted step.
+    pub fn last_h(&self) -> f64 {
+        self.last_h
+    }
+}
+
+impl Integrator for Bs3 {
+    fn save(&self) -> serde_json::Value {
+        serde_json::to_value(State {
+            h: self.h,
+            last_h: self.last_h,
+            rejected_last: self.rejected_last,
+            counters: self.counters,
+        })
+        .expect("state serialises")
+    }
+
+    fn restore(&mut self, v: serde_json::Value) -> Result<(), String> {
+        let s: State = serde_json::from_value(v).map_err(|e| format!("bs3 state: {e}"))?;
+        self.h = s.h;
+        self.last_h = s.last_h;
+        self.rejected_last = s.rejected_last;
+        self.counters = s.counters;
+        Ok(())
+    }
+
+    fn counters(&self) -> Counters {
+        self.counters
+    }
+
+    fn refresh(&mut self, model: &mut Model, y: &[V2]) -> Result<(), IntegrationError> {
+        self.counters.rhs_evaluations += 1;
+        model
+            .eval(y, &mut self.k1)
+            .map_err(IntegrationError::Dynamics)
+    }
+
+    fn velocity(&self) -> &[V2] {
+        &self.k1
+    }
+
+    fn step(
+        &mut self,
+        model: &mut Model,
+        t: &mut f64,
+        y: &mut Vec<V2>,
+        h_cap: f64,
+        tol: Tolerance,
+    ) -> Result<f64, IntegrationError> {
+        let s = self.settings;
+        loop {
+            if self.counters.accepted + self.counters.rejected >= s.max_steps {
+                return Err(IntegrationError::TooManySteps(s.max_steps));
+            }
+            let clipped = h_cap < self.h;
+            let h = if clipped { h_cap } else { self.h };
+            let attempt = self.attempt(model, y, h, tol.of_step(h));
+            let err = match &attempt {
+                Ok(e) if e.is_finite() => *e,
+                _ => f64::INFINITY,
+            };
+            if err <= 1.0 {
+                self.counters.accepted += 1;
+                std::mem::swap(y, &mut self.y_new);
+                std::mem::swap(&mut self.k1, &mut self.k4);
+                *t += h;
+                self.last_h = h;
+                // no growth right after a rejection (Hairer & Wanner's safeguard)
+                let fac_max = if self.rejected_last { 1.0 } else { 5.0 };
+                self.rejected_last = false;
+                let fac = if err > 0.0 {
+                    (0.9 * err.powf(-1.0 / 3.0)).clamp(0.2, fac_max)
+                } else {
+                    fac_max
+                };
+                // a step shortened to land on an output time says nothing against the proposal
+                if !(clipped && fac >= 1.0) {
+                    self.h = (h * fac).clamp(s.h_min, s.h_max);
+                }
+                return Ok(h);
+            }
+            self.counters.rejected += 1;
+            self.rejected_last = true;
+            // A rejected step has most often crossed a contact change: there the error
+            // grows like h times the jump of the velocity, not like h^3, so the shorter
+            // step is sized by the first-order model (one retry instead of several).
+            let fac = if err.is_finite() {
+                (0.9 / err).clamp(0.1, 0.9)
+            } else {
+                0.1
+            };
+            self.h = h * fac;
+            if self.h < s.h_min {
+                return Err(IntegrationError::StepUnderflow {
+                    t: *t,
+                    h: self.h,
+                    cause: attempt.err(),
+                });
+            }
+        }
+    }
+}
+
+impl Bs3 {
+    /// Computes the stages of a step of size `h` from `y` into `y_new`; returns the scaled
+    /// error norm `max |err| / tol`.
+    fn attempt(
+        &mut self,
+        model: &mut Model,
+        y: &[V2],
+        h: f64,
+        tol: f64,
+    ) -> Result<f64, DynamicsError> {
+        axpy_into(&mut self.stage, y, &[(h * A21, &self.k1)]);
+        self.counters.rhs_evaluations += 1;
+        model.eval(&self.stage, &mut self.k2)?;
+        axpy_into(&mut self.stage, y, &[(h * A32, &self.k2)]);
+        self.counters.rhs_evaluations += 1;
+        model.eval(&self.stage, &mut self.k3)?;
+        axpy_into(
+            &mut self.y_new,
+            y,
+            &[(h * B1, &self.k1), (h * B2, &self.k2), (h * B3, &self.k3)],
+        );
+        self.counters.rhs_evaluations += 1;
+        model.eval(&self.y_new, &mut self.k4)?;
+        let mut err: f64 = 0.0;
+        for i in 0..y.len() {
+            for c in 0..2 {
+                let e = h
+                    * (E1 * self.k1[i][c]
+                        + E2 * self.k2[i][c]
+                        + E3 * self.k3[i][c]
+                        + E4 * self.k4[i][c]);
+                err = err.max(e.abs());
+            }
+        }
+        Ok(err / tol)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dynamics::integrate::tests::{settings, Stepper};
+    use crate::dynamics::integrate::Method;
+    use crate::dynamics::MeanField;
+    use crate::model::geometry::SimBox;
+    use crate::model::{Foam, Kind};
+
+    /// Two free bubbles, overlap above the ramp: `delta(t) = delta_0 exp(-2 k t)`.
+    #[test]
+    fn pair_overlap_decays_exponentially_under_mean_field() {
+        let (r1, r2, d0) = (1.0, 0.6, 1.2);
+        let foam = Foam {
+            bx: SimBox { lx: 40.0, ly: 40.0 },
+            pos: vec![[20.0, 20.0], [20.0 + d0, 20.0]],
+            radii: vec![r1, r2],
+            kinds: vec![Kind::Interior; 2],
+        };
+        let k = 1.0 / (r1 + r2);
+        let delta0 = r1 + r2 - d0;
+        for (ramp, tol, bound) in [(1e-3, 1e-8, 1e-7), (0.0, 1e-10, 1e-9)] {
+            let mut m = Model::new(&foam, 0.0, ramp, 0.3, 1.0, Box::new(MeanField));
+            let mut y = foam.pos.clone();
+            let mut it = Stepper::new(Method::Bs3, settings(), tol, &mut m, &y);
+            let mut t = 0.0;
+            let mut worst: f64 = 0.0;
+            // until the overlap reaches 5x the ramp
+            while t < 2.5 {
+                let cap = 2.5 - t;
+                it.step(&mut m, &mut t, &mut y, cap).unwrap();
+                let delta = r1 + r2 - (y[1][0] - y[0][0]);
+                worst = worst.max((delta - delta0 * (-2.0 * k * t).exp()).abs());
+            }
+            assert!(worst < bound, "ramp {ramp}: deviation {worst}");
+            assert!(
+                (y[0][0] + y[1][0] - 2.0 * 20.0 - d0).abs() < 1e-12,
+                "centre moved"
+            );
+        }
+    }
+
+    /// Below the ramp the pair separates in finite time at relative speed `2 k delta_w`.
+    #[test]
+    fn pair_below_the_ramp_separates_in_finite_time() {
+        let (r, ramp) = (1.0, 1e-3);
+        let foam = Foam {
+            bx: SimBox { lx: 40.0, ly: 40.0 },
+            pos: vec![[20.0, 20.0], [20.0 + 2.0 - 0.8 * ramp, 20.0]],
+            radii: vec![r, r],
+            kinds: vec![Kind::Interior; 2],
+        };
+        let mut m = Model::new(&foam, 0.0, ramp, 0.3, 1.0, Box::new(MeanField));
+        let mut y = foam.pos.clone();
+        let mut it = Stepper::new(Method::Bs3, settings(), 1e-9, &mut m, &y);
+        let mut t = 0.0;
+        // exact separation time 0.8 delta_w / (2 k delta_w) = 0.8
+        while t < 0.85 {
+            let cap = 0.85 - t;
+            it.step(&mut m, &mut t, &mut y, cap).unwrap();
+        }
+        assert!(y[1][0] - y[0][0] > 2.0, "still overlapping");
+        assert!(m.inter.overlaps.is_empty());
+    }
+
+    /// The right-hand side has kinks where contacts change, so the global error scales like
+    /// the tolerance (first order in tol), not like tol^(1/3) as for a smooth problem, and a
+    /// single halving is noisy (which kinks a step straddles changes). Per decade of
+    /// tolerance, the change of E(t) that halving tol makes must shrink about tenfold.
+    #[test]
+    fn halving_the_tolerance_changes_the_energy_less_and_less() {
+        let spec = crate::model::packing::test_spec(36);
+        let (foam, _) = crate::model::packing::generate(&spec, &mut |_, _, _| {}).unwrap();
+        let energies = |tol: f64| {
+            let mut m = Model::new(&foam, 1e-2, 1e-3, 0.3, 1.0, Box::new(MeanField));
+            let mut y = foam.pos.clone();
+            let mut it = Stepper::new(Method::Bs3, settings(), tol, &mut m, &y);
+            let mut t = 0.0;
+            let mut e = Vec::new();
+            for k in 1..=20 {
+                while t < k as f64 {
+                    let cap = k as f64 - t;
+                    it.step(&mut m, &mut t, &mut y, cap).unwrap();
+                }
+                t = k as f64;
+                e.push(m.inter.energy);
+            }
+            e
+        };
+        let change = |tol: f64| {
+            energies(tol)
+                .iter()
+                .zip(&energies(tol / 2.0))
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max)
+        };
+        let d: Vec<f64> = [1e-5, 1e-6, 1e-7].iter().map(|&t| change(t)).collect();
+        assert!(d[1] < 0.25 * d[0] && d[2] < 0.25 * d[1], "{d:?}");
+        assert!(d[2] < 1e-7, "{d:?}");
+    }
+}

@@ -1,0 +1,776 @@
+//! Local dissipation (paper eqs. 3, 5; SPEC 4): for every interior bubble i,
+//! `b sum_j w_ij (v_i - v_j) + b sum_plates w_p (v_i - V_p) = F_i`.
+//!
+//! With boundary velocities known this is `A v_I = F_I / b + L_IB v_B + W_p V_p`, `A` the
+//! interior block of the weighted overlap-network Laplacian plus the plate weights on its
+//! diagonal, solved for x and y at once, either by a sparse Cholesky factorisation (faer)
+//! whose symbolic part is computed once per neighbour list (its pattern holds every
+//! interior candidate pair, explicit zeros for those not overlapping) or by
+//! Jacobi-preconditioned conjugate gradients warm-started from the previous solution
+//! (`dynamics.local_solver`; BENCHMARKS.md compares them). Components of interior bubbles with no path to a
+//! boundary bubble or a plate ("floating", isolated bubbles included) make `A` singular;
+//! their forces sum to zero, so the equations are consistent and we take the limit of a
+//! vanishing background drag: the component's mean velocity is the mean affine velocity of
+//! its members, the rest solved exactly.
+
+use super::{Dissipation, DynamicsError, Shear};
+use crate::model::contacts::NeighbourList;
+use crate::model::forces::Interactions;
+use crate::model::Kind;
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::sparse::linalg::cholesky::{factorize_symbolic_cholesky, SymbolicCholesky};
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
+use faer::{Conj, Mat, Par, Side};
+use serde::{Deserialize, Serialize};
+
+/// Linear solver of the local-dissipation equations (`dynamics.local_solver`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LocalSolver {
+    /// Sparse Cholesky (faer), symbolic factorisation reused while the neighbour list stands.
+    Cholesky,
+    /// Jacobi-preconditioned conjugate gradients, warm-started.
+    Cg,
+}
+
+/// The local drag with its scratch space (sized on first use, reused after).
+pub struct LocalDrag {
+    pub method: LocalSolver,
+    /// Conjugate gradients: relative residual `|b - A v| / |b|` at which the solve stops.
+    pub tol: f64,
+    /// Iterations of the last solve.
+    pub last_iterations: usize,
+    diag: Vec<f64>,
+    rhs: Vec<[f64; 2]>,
+    x: Vec<[f64; 2]>,
+    r: Vec<[f64; 2]>,
+    z: Vec<[f64; 2]>,
+    p: Vec<[f64; 2]>,
+    ap: Vec<[f64; 2]>,
+    /// Interior-interior edges `(i, j, w, candidate index)`.
+    edges: Vec<(u32, u32, f64, u32)>,
+    parent: Vec<u32>,
+    anchored: Vec<bool>,
+    /// Roots of floating components: pinned to zero in the direct solve.
+    pinned: Vec<bool>,
+    comp_sum: Vec<[f64; 3]>,
+    direct: Option<Direct>,
+}
+
+/// The sparse Cholesky path: pattern and symbolic factorisation of one neighbour list,
+/// with the numeric factor and the workspaces sized once (no allocation per solve).
+struct Direct {
+    /// `NeighbourList::builds()` of the list the pattern was made from.
+    list_build: u64,
+    /// Bubble of each column.
+    bubble: Vec<u32>,
+    pattern: SymbolicSparseColMat<usize>,
+    symbolic: SymbolicCholesky<usize>,
+    values: Vec<f64>,
+    factor: Vec<f64>,
+    factor_scratch: MemBuffer,
+    solve_scratch: MemBuffer,
+    diag_pos: Vec<usize>,
+    /// Value slot of each candidate pair (`usize::MAX` unless both bubbles are interior).
+    candidate_pos: Vec<usize>,
+    rhs: Mat<f64>,
+}
+
+impl Direct {
+    /// The lower triangle of `A`'s pattern over all interior candidate pairs, and its
+    /// symbolic Cholesky factorisation (fill-reducing ordering chosen by faer).
+    fn new(kinds: &[Kind], nlist: &NeighbourList) -> Result<Direct, DynamicsError> {
+        let mut column = vec![u32::MAX; kinds.len()];
+        let mut bubble = Vec::new();
+        for (i, k) in kinds.iter().enumerate() {
+            if *k == Kind::Interior {
+                column[i] = bubble.len() as u32;
+                bubble.push(i as u32);
+            }
+        }
+        let m = bubble.len();
+        let mut rows: Vec<Vec<(usize, usize)>> = (0..m).map(|c| vec![(c, usize::MAX)]).collect();
+        for (p, c) in nlist.pairs().iter().enumerate() {
+            let (a, b) = (column[c.i as usize], column[c.j as usize]);
+            if a != u32::MAX && b != u32::MAX {
+                let (col, row) = (a.min(b) as usize, a.max(b) as usize);
+                rows[col].push((row, p));
+            }
+        }
+        let mut col_ptr = Vec::with_capacity(m + 1);
+        let mut row_idx = Vec::new();
+        let mut diag_pos = vec![0; m];
+        let mut candidate_pos = vec![usize::MAX; nlist.pairs().len()];
+        col_ptr.push(0);
+        for (c, list) in rows.iter_mut().enumerate() {
+            list.sort_unstable();
+            for &(row, p) in list.iter() {
+                if p == usize::MAX {
+                    diag_pos[c] = row_idx.len();
+                } else {
+                    candidate_pos[p] = row_idx.len();
+                }
+                row_idx.push(row);
+            }
+            col_ptr.push(row_idx.len());
+        }
+        let pattern = SymbolicSparseColMat::new_checked(m, m, col_ptr, None, row_idx);
+        let symbolic = factorize_symbolic_cholesky(
+            pattern.as_ref(),
+            Side::Lower,
+            Default::default(),
+            Default::default(),
+        )
+        .map_err(|e| DynamicsError::Solver(format!("symbolic Cholesky: {e:?}")))?;
+        Ok(Direct {
+            list_build: nlist.builds(),
+            values: vec![0.0; pattern.row_idx().len()],
+            factor: vec![0.0; symbolic.len_val()],
+            factor_scratch: MemBuffer::new(
+                symbolic.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()),
+            ),
+            solve_scratch: MemBuffer::new(symbolic.solve_in_place_scratch::<f64>(2, Par::Seq)),
+            bubble,
+            pattern,
+            symbolic,
+            diag_pos,
+            candidate_pos,
+            rhs: Mat::zeros(m, 2),
+        })
+    }
+
+    /// Solves `A x = rhs` with pinned bubbles' rows and columns replaced by the identity
+    /// (and their right-hand side by 0), which grounds each floating component.
+    fn solve(
+        &mut self,
+        diag: &[f64],
+        edges: &[(u32, u32, f64, u32)],
+        pinned: &[bool],
+        rhs: &[[f64; 2]],
+        x: &mut [[f64; 2]],
+    ) -> Result<(), DynamicsError> {
+        self.values.iter_mut().for_each(|v| *v = 0.0);
+        for (c, &i) in self.bubble.iter().enumerate() {
+            let i = i as usize;
+            self.values[self.diag_pos[c]] = if pinned[i] { 1.0 } else { diag[i] };
+            let b = if pinned[i] { [0.0; 2] } else { rhs[i] };
+            self.rhs[(c, 0)] = b[0];
+            self.rhs[(c, 1)] = b[1];
+        }
+        for &(i, j, w, p) in edges {
+            if !(pinned[i as usize] || pinned[j as usize]) {
+                self.values[self.candidate_pos[p as usize]] = -w;
+            }
+        }
+        let a = SparseColMatRef::new(self.pattern.as_ref(), &self.values);
+        let llt = self
+            .symbolic
+            .factorize_numeric_llt(
+                &mut self.factor,
+                a,
+                Side::Lower,
+                Default::default(),
+                Par::Seq,
+                MemStack::new(&mut self.factor_scratch),
+                Default::default(),
+            )
+            .map_err(|e| DynamicsError::Solver(format!("Cholesky factorisation failed: {e:?}")))?;
+        llt.solve_in_place_with_conj(
+            Conj::No,
+            self.rhs.as_mut(),
+            Par::Seq,
+            MemStack::new(&mut self.solve_scratch),
+        );
+        for (c, &i) in self.bubble.iter().enumerate() {
+            x[i as usize] = [self.rhs[(c, 0)], self.rhs[(c, 1)]];
+        }
+        Ok(())
+    }
+}
+
+fn find(parent: &mut [u32], mut i: u32) -> u32 {
+    while parent[i as usize] != i {
+        let p = parent[parent[i as usize] as usize];
+        parent[i as usize] = p;
+        i = p;
+    }
+    i
+}
+
+impl LocalDrag {
+    pub fn new(method: LocalSolver, tol: f64) -> LocalDrag {
+        LocalDrag {
+            method,
+            tol,
+            last_iterations: 0,
+            diag: Vec::new(),
+            rhs: Vec::new(),
+            x: Vec::new(),
+            r: Vec::new(),
+            z: Vec::new(),
+            p: Vec::new(),
+            ap: Vec::new(),
+            edges: Vec::new(),
+            parent: Vec::new(),
+            anchored: Vec::new(),
+            pinned: Vec::new(),
+            comp_sum: Vec::new(),
+            direct: None,
+        }
+    }
+
+    /// `out = A x` over interior bubbles (zero elsewhere).
+    fn apply(&self, kinds: &[Kind], x: &[[f64; 2]], out: &mut [[f64; 2]]) {
+        for i in 0..x.len() {
+            out[i] = if kinds[i] == Kind::Interior {
+                [self.diag[i] * x[i][0], self.diag[i] * x[i][1]]
+            } else {
+                [0.0; 2]
+            };
+        }
+        for &(i, j, w, _) in &self.edges {
+            let (i, j) = (i as usize, j as usize);
+            out[i][0] -= w * x[j][0];
+            out[i][1] -= w * x[j][1];
+            out[j][0] -= w * x[i][0];
+            out[j][1] -= w * x[i][1];
+        }
+    }
+}
+
+fn dot(a: &[[f64; 2]], b: &[[f64; 2]]) -> [f64; 2] {
+    a.iter().zip(b).fold([0.0; 2], |s, (x, y)| {
+        [s[0] + x[0] * y[0], s[1] + x[1] * y[1]]
+    })
+}
+
+impl Dissipation for LocalDrag {
+    fn carried_state(&self) -> Vec<[f64; 2]> {
+        self.x.clone()
+    }
+
+    fn restore_carried_state(&mut self, state: Vec<[f64; 2]>) {
+        self.x = state;
+    }
+
+    fn velocities(
+        &mut self,
+        pos: &[[f64; 2]],
+        kinds: &[Kind],
+        nlist: &NeighbourList,
+        inter: &Interactions,
+        shear: Shear,
+        vel: &mut [[f64; 2]],
+    ) -> Result<(), DynamicsError> {
+        let n = pos.len();
+        self.diag.clear();
+        self.diag.extend_from_slice(&inter.drag);
+        self.rhs.clear();
+        self.rhs.extend(inter.force.iter().zip(kinds).map(|(f, k)| {
+            if *k == Kind::Interior {
+                *f
+            } else {
+                [0.0; 2]
+            }
+        }));
+        self.parent.clear();
+        self.parent.extend(0..n as u32);
+        self.anchored.clear();
+        self.anchored.resize(n, false);
+        self.edges.clear();
+        for ((&(i, j), &w), &p) in inter
+            .overlaps
+            .iter()
+            .zip(&inter.weights)
+            .zip(&inter.candidate)
+        {
+            let (iu, ju) = (i as usize, j as usize);
+            match (kinds[iu] == Kind::Interior, kinds[ju] == Kind::Interior) {
+                (true, true) => {
+                    self.edges.push((i, j, w, p));
+                    let (a, b) = (find(&mut self.parent, i), find(&mut self.parent, j));
+                    if a != b {
+                        self.parent[a.max(b) as usize] = a.min(b);
+                    }
+                }
+                (true, false) => {
+                    self.rhs[iu][0] += w * vel[ju][0];
+                    self.rhs[iu][1] += w * vel[ju][1];
+                    self.anchored[iu] = true;
+                }
+                (false, true) => {
+                    self.rhs[ju][0] += w * vel[iu][0];
+                    self.rhs[ju][1] += w * vel[iu][1];
+                    self.anchored[ju] = true;
+                }
+                (false, false) => {}
+            }
+        }
+        for wc in &inter.walls {
+            let i = wc.i as usize;
+            self.rhs[i][0] += wc.weight * shear.plate_velocity(wc.top);
+            self.anchored[i] = true;
+        }
+        // per component root: anchored?, and sums for the floating ones
+        for i in 0..n {
+            let root = find(&mut self.parent, i as u32) as usize;
+            if self.anchored[i] {
+                self.anchored[root] = true;
+            }
+        }
+        self.comp_sum.clear();
+        self.comp_sum.resize(n, [0.0; 3]);
+        let floating = |s: &mut Self, i: usize| -> Option<usize> {
+            if kinds[i] != Kind::Interior {
+                return None;
+            }
+            let root = find(&mut s.parent, i as u32) as usize;
+            (!s.anchored[root]).then_some(root)
+        };
+        for i in 0..n {
+            if let Some(root) = floating(self, i) {
+                let c = &mut self.comp_sum[root];
+                c[0] += self.rhs[i][0];
+                c[1] += self.rhs[i][1];
+                c[2] += 1.0;
+            }
+        }
+        // remove the round-off of sum F = 0 on floating components so the system is consistent
+        for i in 0..n {
+            if let Some(root) = floating(self, i) {
+                let c = self.comp_sum[root];
+                self.rhs[i][0] -= c[0] / c[2];
+                self.rhs[i][1] -= c[1] / c[2];
+            }
+        }
+        self.pinned.clear();
+        self.pinned.resize(n, false);
+        for i in 0..n {
+            if floating(self, i) == Some(i) {
+                self.pinned[i] = true;
+            }
+        }
+        if self.x.len() != n {
+            self.x = vec![[0.0; 2]; n];
+        }
+        match self.method {
+            LocalSolver::Cg => self.solve_cg(kinds)?,
+            LocalSolver::Cholesky => {
+                let stale = self
+                    .direct
+                    .as_ref()
+                    .is_none_or(|d| d.list_build != nlist.builds());
+                if stale {
+                    self.direct = Some(Direct::new(kinds, nlist)?);
+                }
+                let d = self.direct.as_mut().expect("built above");
+                d.solve(
+                    &self.diag,
+                    &self.edges,
+                    &self.pinned,
+                    &self.rhs,
+                    &mut self.x,
+                )?;
+            }
+        }
+        // floating components: mean velocity = mean affine velocity of the members
+        self.comp_sum.iter_mut().for_each(|c| *c = [0.0; 3]);
+        for i in 0..n {
+            if let Some(root) = floating(self, i) {
+                let c = &mut self.comp_sum[root];
+                c[0] += self.x[i][0] - shear.affine(pos[i][1]);
+                c[1] += self.x[i][1];
+                c[2] += 1.0;
+            }
+        }
+        for i in 0..n {
+            if kinds[i] != Kind::Interior {
+                continue;
+            }
+            vel[i] = self.x[i];
+            if let Some(root) = floating(self, i) {
+                let c = self.comp_sum[root];
+                vel[i][0] -= c[0] / c[2];
+                vel[i][1] -= c[1] / c[2];
+            }
+        }
+        Ok(())
+    }
+}
+
+impl LocalDrag {
+    /// Jacobi-preconditioned CG on `A x = rhs` for both coordinates, from the previous `x`.
+    fn solve_cg(&mut self, kinds: &[Kind]) -> Result<(), DynamicsError> {
+        let n = kinds.len();
+        for v in [&mut self.r, &mut self.z, &mut self.p, &mut self.ap] {
+            v.resize(n, [0.0; 2]);
+        }
+        // bubbles without any drag (isolated): A's row is empty; their x is set by the shift
+        let inv_diag = |d: f64| if d > 0.0 { 1.0 / d } else { 0.0 };
+        for i in 0..n {
+            if kinds[i] != Kind::Interior || self.diag[i] == 0.0 {
+                self.x[i] = [0.0; 2];
+            }
+        }
+        let mut ax = std::mem::take(&mut self.ap);
+        self.apply(kinds, &self.x, &mut ax);
+        self.ap = ax;
+        for i in 0..n {
+            for c in 0..2 {
+                self.r[i][c] = self.rhs[i][c] - self.ap[i][c];
+                self.z[i][c] = self.r[i][c] * inv_diag(self.diag[i]);
+            }
+        }
+        self.p.copy_from_slice(&self.z);
+        let bnorm = dot(&self.rhs, &self.rhs);
+        let target = [
+            self.tol * self.tol * bnorm[0],
+            self.tol * self.tol * bnorm[1],
+        ];
+        let mut rz = dot(&self.r, &self.z);
+        let max_iter = 10 * n + 100;
+        for it in 0..=max_iter {
+            let rr = dot(&self.r, &self.r);
+            if rr[0] <= target[0] && rr[1] <= target[1] {
+                self.last_iterations = it;
+                return Ok(());
+            }
+            if it == max_iter {
+                break;
+            }
+            let mut ap = std::mem::take(&mut self.ap);
+            self.apply(kinds, &self.p, &mut ap);
+            self.ap = ap;
+            let pap = dot(&self.p, &self.ap);
+            let alpha = [0, 1].map(|c| if pap[c] > 0.0 { rz[c] / pap[c] } else { 0.0 });
+            for i in 0..n {
+                for c in 0..2 {
+                    self.x[i][c] += alpha[c] * self.p[i][c];
+                    self.r[i][c] -= alpha[c] * self.ap[i][c];
+                    self.z[i][c] = self.r[i][c] * inv_diag(self.diag[i]);
+                }
+            }
+            let rz_new = dot(&self.r, &self.z);
+            let beta = [0, 1].map(|c| if rz[c] > 0.0 { rz_new[c] / rz[c] } else { 0.0 });
+            rz = rz_new;
+            for i in 0..n {
+                for c in 0..2 {
+                    self.p[i][c] = self.z[i][c] + beta[c] * self.p[i][c];
+                }
+            }
+        }
+        Err(DynamicsError::Solver(format!(
+            "conjugate gradients did not reach relative residual {} in {} iterations",
+            self.tol, max_iter
+        )))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dynamics::integrate::tests::{settings as limits, Stepper};
+    use crate::dynamics::integrate::Method;
+    use crate::dynamics::{MeanField, Model};
+    use crate::model::geometry::SimBox;
+    use crate::model::Foam;
+
+    const SOLVERS: [LocalSolver; 2] = [LocalSolver::Cholesky, LocalSolver::Cg];
+
+    fn model_with(method: LocalSolver, foam: &Foam, rate: f64, ramp: f64) -> Model {
+        Model::new(
+            foam,
+            rate,
+            ramp,
+            0.3,
+            1.0,
+            Box::new(LocalDrag::new(method, 1e-12)),
+        )
+    }
+
+    fn model(foam: &Foam, rate: f64, ramp: f64) -> Model {
+        model_with(LocalSolver::Cholesky, foam, rate, ramp)
+    }
+
+    /// `b sum_j w_ij (v_i - v_j) + sum_p w_p (v_i - V_p) - F_i`, the local equations' residual.
+    fn residual(m: &Model, v: &[[f64; 2]]) -> f64 {
+        let inter = &m.inter;
+        let mut res: Vec<[f64; 2]> = inter.force.iter().map(|f| [-f[0], -f[1]]).collect();
+        for (&(i, j), &w) in inter.overlaps.iter().zip(&inter.weights) {
+            let (i, j) = (i as usize, j as usize);
+            for c in 0..2 {
+                res[i][c] += w * (v[i][c] - v[j][c]);
+                res[j][c] += w * (v[j][c] - v[i][c]);
+            }
+        }
+        for wc in &inter.walls {
+            let i = wc.i as usize;
+            res[i][0] += wc.weight * (v[i][0] - m.shear.plate_velocity(wc.top));
+            res[i][1] += wc.weight * v[i][1];
+        }
+        res.iter()
+            .zip(&m.kinds)
+            .filter(|(_, k)| **k == Kind::Interior)
+            .map(|(r, _)| r[0].abs().max(r[1].abs()))
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn solved_velocities_satisfy_the_local_equations() {
+        let mut spec = crate::model::packing::test_spec(100);
+        for (seed, phi) in [(1, 1.0), (2, 0.85), (3, 0.9)] {
+            spec.seed = seed;
+            spec.phi = phi;
+            let (foam, _) = crate::model::packing::generate(&spec, &mut |_, _, _| {}).unwrap();
+            // perturb so that forces are large
+            let pos: Vec<[f64; 2]> = foam
+                .pos
+                .iter()
+                .enumerate()
+                .map(|(i, p)| [p[0] + 0.05 * ((i * 7 % 11) as f64 / 11.0 - 0.5), p[1]])
+                .collect();
+            let mut solutions = Vec::new();
+            for method in SOLVERS {
+                let mut m = model_with(method, &foam, 1e-3, 1e-3);
+                let mut v = vec![[0.0; 2]; foam.len()];
+                m.eval(&pos, &mut v).unwrap();
+                let fmax = m.inter.max_interior_force(&m.kinds);
+                assert!(
+                    residual(&m, &v) < 1e-9 * fmax.max(1.0),
+                    "seed {seed} {method:?}"
+                );
+                solutions.push(v);
+            }
+            let gap = solutions[0]
+                .iter()
+                .zip(&solutions[1])
+                .map(|(a, b)| (a[0] - b[0]).abs().max((a[1] - b[1]).abs()))
+                .fold(0.0, f64::max);
+            assert!(gap < 1e-8, "Cholesky and CG differ by {gap}");
+        }
+    }
+
+    #[test]
+    fn free_pair_decays_at_half_the_mean_field_rate_and_moves_affinely() {
+        let (r1, r2, d0, rate) = (1.0, 0.6, 1.2, 1e-2);
+        let foam = Foam {
+            bx: SimBox { lx: 40.0, ly: 40.0 },
+            pos: vec![[20.0, 12.0], [20.0 + d0, 12.0]],
+            radii: vec![r1, r2],
+            kinds: vec![Kind::Interior; 2],
+        };
+        let mut m = model(&foam, rate, 1e-3);
+        let mut v = vec![[0.0; 2]; 2];
+        m.eval(&foam.pos, &mut v).unwrap();
+        // mean velocity is the mean affine one: both at y = 12
+        assert!(((v[0][0] + v[1][0]) / 2.0 - rate * 12.0).abs() < 1e-14);
+        let mut y = foam.pos.clone();
+        let mut it = Stepper::new(Method::Bs3, limits(), 1e-9, &mut m, &y);
+        let k = 1.0 / (r1 + r2);
+        let delta0 = r1 + r2 - d0;
+        let mut t = 0.0;
+        let mut worst: f64 = 0.0;
+        // the pair also rotates a little in the shear; the overlap follows exp(-k t)
+        while t < 5.0 {
+            let cap = 5.0 - t;
+            it.step(&mut m, &mut t, &mut y, cap).unwrap();
+            let d = m.bx.separation(y[1], y[0]);
+            let delta = r1 + r2 - (d[0] * d[0] + d[1] * d[1]).sqrt();
+            worst = worst.max((delta - delta0 * (-k * t).exp()).abs());
+        }
+        assert!(worst < 1e-7, "{worst}");
+        // below the ramp: relative speed k delta_w, separation in finite time 0.8 / k
+        let foam2 = Foam {
+            pos: vec![[20.0, 12.0], [20.0 + 2.0 - 0.8e-3, 12.0]],
+            radii: vec![1.0, 1.0],
+            ..foam
+        };
+        let mut m = model(&foam2, 0.0, 1e-3);
+        let mut y = foam2.pos.clone();
+        let mut it = Stepper::new(Method::Bs3, limits(), 1e-9, &mut m, &y);
+        let mut t = 0.0;
+        while t < 1.7 {
+            let cap = 1.7 - t;
+            it.step(&mut m, &mut t, &mut y, cap).unwrap();
+        }
+        assert!(
+            m.inter.overlaps.is_empty(),
+            "pair did not separate by t = 1.7 > 1.6"
+        );
+    }
+
+    #[test]
+    fn bubble_on_boundary_bubbles_of_one_plate_agrees_with_mean_field() {
+        let foam = Foam {
+            bx: SimBox { lx: 30.0, ly: 30.0 },
+            pos: vec![[10.0, 1.0], [12.0, 1.0], [11.0, 2.4]],
+            radii: vec![1.0, 1.0, 1.0],
+            kinds: vec![Kind::Top, Kind::Top, Kind::Interior],
+        };
+        let rate = 1e-2;
+        let mut v_local = vec![[0.0; 2]; 3];
+        let mut m = model(&foam, rate, 1e-3);
+        m.eval(&foam.pos, &mut v_local).unwrap();
+        let f = m.inter.force[2];
+        let v_plate = rate * 30.0;
+        assert!((v_local[2][0] - (v_plate + f[0] / 2.0)).abs() < 1e-12);
+        assert!((v_local[2][1] - f[1] / 2.0).abs() < 1e-12);
+        // mean field with the plate's velocity as the affine flow at this height agrees
+        let mut mf = Model::new(&foam, rate, 1e-3, 0.3, 1.0, Box::new(MeanField));
+        let mut v_mf = vec![[0.0; 2]; 3];
+        mf.eval(&foam.pos, &mut v_mf).unwrap();
+        assert!((v_mf[2][1] - v_local[2][1]).abs() < 1e-12);
+        assert!((v_mf[2][0] - rate * 2.4 - f[0] / 2.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn chain_between_the_plates_has_the_hand_solved_velocities() {
+        // bottom - 1 - 2 - top, in a vertical line, every overlap above the ramp
+        let foam = Foam {
+            bx: SimBox { lx: 30.0, ly: 7.4 },
+            pos: vec![[10.0, 1.0], [10.0, 2.8], [10.0, 4.5], [10.0, 6.4]],
+            radii: vec![1.0, 1.0, 1.0, 1.0],
+            kinds: vec![Kind::Bottom, Kind::Interior, Kind::Interior, Kind::Top],
+        };
+        let rate = 0.1;
+        let v_top = rate * 7.4;
+        let mut m = model(&foam, rate, 1e-3);
+        let mut v = vec![[0.0; 2]; 4];
+        m.eval(&foam.pos, &mut v).unwrap();
+        // overlaps 0.2, 0.3, 0.1 with k = 1/2: F1 = 0.1 - 0.15, F2 = 0.15 - 0.05
+        let (f1, f2) = (0.5 * 0.2 - 0.5 * 0.3, 0.5 * 0.3 - 0.5 * 0.1);
+        // 2 v1 - v2 = F1, -v1 + 2 v2 = F2 + V (per coordinate)
+        let v1 = [v_top / 3.0, (2.0 * f1 + f2) / 3.0];
+        let v2 = [2.0 * v_top / 3.0, (f1 + 2.0 * f2) / 3.0];
+        for c in 0..2 {
+            assert!((v[1][c] - v1[c]).abs() < 1e-12, "{:?} vs {v1:?}", v[1]);
+            assert!((v[2][c] - v2[c]).abs() < 1e-12, "{:?} vs {v2:?}", v[2]);
+        }
+    }
+
+    /// Dense solve of `(A + eps I) v = rhs + eps v_affine` over interior bubbles.
+    fn background_drag_solution(
+        m: &Model,
+        pos: &[[f64; 2]],
+        v_known: &[[f64; 2]],
+        eps: f64,
+    ) -> Vec<[f64; 2]> {
+        let n = pos.len();
+        let mut a = vec![vec![0.0; n]; n];
+        let mut b = vec![[0.0; 2]; n];
+        for i in 0..n {
+            a[i][i] = m.inter.drag[i] + eps;
+            b[i] = [
+                m.inter.force[i][0] + eps * m.shear.affine(pos[i][1]),
+                m.inter.force[i][1],
+            ];
+        }
+        for (&(i, j), &w) in m.inter.overlaps.iter().zip(&m.inter.weights) {
+            a[i as usize][j as usize] -= w;
+            a[j as usize][i as usize] -= w;
+        }
+        for i in 0..n {
+            if m.kinds[i] != Kind::Interior {
+                for r in 0..n {
+                    a[r][i] = 0.0;
+                }
+                a[i] = vec![0.0; n];
+                a[i][i] = 1.0;
+                b[i] = v_known[i];
+            }
+        }
+        // move known boundary columns to the right-hand side
+        for (&(i, j), &w) in m.inter.overlaps.iter().zip(&m.inter.weights) {
+            let (i, j) = (i as usize, j as usize);
+            if m.kinds[i] == Kind::Interior && m.kinds[j] != Kind::Interior {
+                b[i][0] += w * v_known[j][0];
+                b[i][1] += w * v_known[j][1];
+            }
+            if m.kinds[j] == Kind::Interior && m.kinds[i] != Kind::Interior {
+                b[j][0] += w * v_known[i][0];
+                b[j][1] += w * v_known[i][1];
+            }
+        }
+        // Gaussian elimination with partial pivoting
+        for c in 0..n {
+            let p = (c..n)
+                .max_by(|&x, &y| a[x][c].abs().total_cmp(&a[y][c].abs()))
+                .unwrap();
+            a.swap(c, p);
+            b.swap(c, p);
+            for r in c + 1..n {
+                let f = a[r][c] / a[c][c];
+                if f != 0.0 {
+                    for k in c..n {
+                        a[r][k] -= f * a[c][k];
+                    }
+                    b[r][0] -= f * b[c][0];
+                    b[r][1] -= f * b[c][1];
+                }
+            }
+        }
+        let mut x = vec![[0.0; 2]; n];
+        for r in (0..n).rev() {
+            let mut s = b[r];
+            for k in r + 1..n {
+                s[0] -= a[r][k] * x[k][0];
+                s[1] -= a[r][k] * x[k][1];
+            }
+            x[r] = [s[0] / a[r][r], s[1] / a[r][r]];
+        }
+        x
+    }
+
+    #[test]
+    fn floating_cluster_is_the_vanishing_background_drag_limit() {
+        // a floating triangle, an isolated bubble, and an anchored pair on the bottom plate
+        let foam = Foam {
+            bx: SimBox { lx: 40.0, ly: 30.0 },
+            pos: vec![
+                [10.0, 15.0],
+                [11.7, 15.2],
+                [10.8, 16.6],
+                [25.0, 20.0],
+                [30.0, 1.0],
+                [30.3, 2.7],
+            ],
+            radii: vec![1.0, 0.9, 1.1, 1.0, 1.0, 1.0],
+            kinds: vec![
+                Kind::Interior,
+                Kind::Interior,
+                Kind::Interior,
+                Kind::Interior,
+                Kind::Bottom,
+                Kind::Interior,
+            ],
+        };
+        let rate = 0.05;
+        for method in SOLVERS {
+            floating_cluster_case(&foam, rate, method);
+        }
+    }
+
+    fn floating_cluster_case(foam: &Foam, rate: f64, method: LocalSolver) {
+        let mut m = model_with(method, foam, rate, 1e-3);
+        let mut v = vec![[0.0; 2]; foam.len()];
+        m.eval(&foam.pos, &mut v).unwrap();
+        let mean_affine = (15.0 + 15.2 + 16.6) / 3.0 * rate;
+        assert!(((v[0][0] + v[1][0] + v[2][0]) / 3.0 - mean_affine).abs() < 1e-13);
+        assert!((v[0][1] + v[1][1] + v[2][1]).abs() < 1e-13);
+        assert_eq!(v[3], [rate * 20.0, 0.0]);
+        let mut gaps = Vec::new();
+        for eps in [1e-2, 1e-4, 1e-6] {
+            let x = background_drag_solution(&m, &foam.pos, &v, eps);
+            let gap = (0..foam.len())
+                .filter(|&i| foam.kinds[i] == Kind::Interior)
+                .map(|i| (x[i][0] - v[i][0]).abs().max((x[i][1] - v[i][1]).abs()))
+                .fold(0.0, f64::max);
+            gaps.push(gap);
+        }
+        assert!(
+            gaps[0] > 10.0 * gaps[1] && gaps[1] > 10.0 * gaps[2],
+            "{gaps:?}"
+        );
+        assert!(gaps[2] < 1e-6, "{gaps:?}");
+    }
+}

@@ -1,0 +1,294 @@
+//! Dynamics: how a foam moves. Overdamped equations of motion (SPEC 4), velocities from
+//! forces, and the integrators that advance them in time ([`integrate`]).
+//!
+//! [`Model`] is the right-hand side `dr/dt = v(r)` the integrators advance: it refreshes the
+//! neighbour list, evaluates the interactions ([`forces::compute`]) and hands them to a
+//! [`Dissipation`], the seam between the two drag forms ([`mean_field`], [`local`]).
+//! Boundary bubbles always move with their plates: bottom at rest, top at
+//! `V = gamma_dot L_y` in +x. Uses the model layer only.
+
+pub mod integrate;
+pub mod local;
+pub mod mean_field;
+
+use crate::model::contacts::NeighbourList;
+use crate::model::forces::{self, Interactions};
+use crate::model::geometry::SimBox;
+use crate::model::{Foam, Kind};
+use serde::{Deserialize, Serialize};
+use std::fmt;
+
+pub use local::{LocalDrag, LocalSolver};
+pub use mean_field::MeanField;
+
+/// Form of the viscous drag (SPEC 4).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DissipationForm {
+    /// Paper eq. 4: drag against the affine flow.
+    MeanField,
+    /// Paper eqs. 3, 5: drag against the overlapping neighbours (sparse solve).
+    Local,
+}
+
+impl fmt::Display for DissipationForm {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            DissipationForm::MeanField => "mean-field",
+            DissipationForm::Local => "local",
+        })
+    }
+}
+
+/// Why a right-hand side could not be evaluated.
+#[derive(Debug, Clone, PartialEq)]
+pub enum DynamicsError {
+    /// A position or force is not finite.
+    NonFinite(String),
+    /// Two bubbles overlap by more than the allowed fraction of `R_i + R_j`.
+    RunawayOverlap(f64),
+    /// The linear solve of the local model failed.
+    Solver(String),
+}
+
+impl fmt::Display for DynamicsError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            DynamicsError::NonFinite(s) => write!(f, "non-finite state: {s}"),
+            DynamicsError::RunawayOverlap(r) => write!(
+                f,
+                "runaway overlap: a pair overlaps by {:.1}% of R_i + R_j (limit {:.0}%)",
+                100.0 * r,
+                100.0 * MAX_OVERLAP_RATIO
+            ),
+            DynamicsError::Solver(s) => write!(f, "local-dissipation solve failed: {s}"),
+        }
+    }
+}
+
+impl std::error::Error for DynamicsError {}
+
+/// A pair overlapping by more than this fraction of `R_i + R_j` means the run blew up.
+pub const MAX_OVERLAP_RATIO: f64 = 0.9;
+
+/// The imposed flow: affine velocity `gamma_dot y x_hat`; the top plate moves at
+/// `gamma_dot L_y`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Shear {
+    pub rate: f64,
+    pub ly: f64,
+}
+
+impl Shear {
+    #[inline(always)]
+    pub fn affine(&self, y: f64) -> f64 {
+        self.rate * y
+    }
+
+    pub fn plate_velocity(&self, top: bool) -> f64 {
+        if top {
+            self.rate * self.ly
+        } else {
+            0.0
+        }
+    }
+}
+
+/// A form of the viscous drag: interior velocities from the interactions.
+/// Boundary velocities are set by [`Model`] before the call.
+pub trait Dissipation {
+    /// `nlist` is the candidate list `inter` was computed from.
+    fn velocities(
+        &mut self,
+        pos: &[[f64; 2]],
+        kinds: &[Kind],
+        nlist: &NeighbourList,
+        inter: &Interactions,
+        shear: Shear,
+        vel: &mut [[f64; 2]],
+    ) -> Result<(), DynamicsError>;
+
+    /// State carried from one evaluation to the next (an iterative solver's warm start),
+    /// saved in checkpoints so a resumed run is bit-identical.
+    fn carried_state(&self) -> Vec<[f64; 2]> {
+        Vec::new()
+    }
+
+    fn restore_carried_state(&mut self, _state: Vec<[f64; 2]>) {}
+}
+
+/// The saved state of a [`Model`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelState {
+    pub nlist_reference: Vec<[f64; 2]>,
+    pub nlist_builds: u64,
+    pub dissipation: Vec<[f64; 2]>,
+}
+
+/// The right-hand side of the equations of motion, with its scratch space sized once.
+pub struct Model {
+    pub radii: Vec<f64>,
+    pub kinds: Vec<Kind>,
+    pub bx: SimBox,
+    pub shear: Shear,
+    pub drag_ramp: f64,
+    pub nlist: NeighbourList,
+    /// The interactions of the last evaluation (after an accepted step: at its end point).
+    pub inter: Interactions,
+    dissipation: Box<dyn Dissipation + Send>,
+}
+
+impl Model {
+    pub fn new(
+        foam: &Foam,
+        rate: f64,
+        drag_ramp: f64,
+        skin: f64,
+        reach: f64,
+        dissipation: Box<dyn Dissipation + Send>,
+    ) -> Model {
+        Model {
+            radii: foam.radii.clone(),
+            kinds: foam.kinds.clone(),
+            bx: foam.bx,
+            shear: Shear {
+                rate,
+                ly: foam.bx.ly,
+            },
+            drag_ramp,
+            nlist: NeighbourList::new(skin, reach),
+            inter: Interactions::default(),
+            dissipation,
+        }
+    }
+
+    /// What a checkpoint needs to make the next evaluation bit-identical: the positions the
+    /// neighbour list was built from (it is a function of them) and the dissipation's
+    /// carried state.
+    pub fn save(&self) -> ModelState {
+        ModelState {
+            nlist_reference: self.nlist.reference().to_vec(),
+            nlist_builds: self.nlist.builds(),
+            dissipation: self.dissipation.carried_state(),
+        }
+    }
+
+    pub fn restore(&mut self, s: ModelState) {
+        self.nlist
+            .restore(&s.nlist_reference, &self.radii, &self.bx, s.nlist_builds);
+        self.dissipation.restore_carried_state(s.dissipation);
+    }
+
+    /// `vel = dr/dt` at `pos`.
+    pub fn eval(&mut self, pos: &[[f64; 2]], vel: &mut [[f64; 2]]) -> Result<(), DynamicsError> {
+        if let Some(i) = pos
+            .iter()
+            .position(|p| !(p[0].is_finite() && p[1].is_finite()))
+        {
+            return Err(DynamicsError::NonFinite(format!("position of bubble {i}")));
+        }
+        self.nlist.update(pos, &self.radii, &self.bx);
+        forces::compute(
+            pos,
+            &self.radii,
+            &self.kinds,
+            &self.bx,
+            self.nlist.pairs(),
+            self.drag_ramp,
+            &mut self.inter,
+        );
+        if self.inter.max_overlap_ratio > MAX_OVERLAP_RATIO {
+            return Err(DynamicsError::RunawayOverlap(self.inter.max_overlap_ratio));
+        }
+        let v_top = self.shear.plate_velocity(true);
+        for (v, k) in vel.iter_mut().zip(&self.kinds) {
+            match k {
+                Kind::Bottom => *v = [0.0, 0.0],
+                Kind::Top => *v = [v_top, 0.0],
+                Kind::Interior => {}
+            }
+        }
+        self.dissipation
+            .velocities(pos, &self.kinds, &self.nlist, &self.inter, self.shear, vel)?;
+        if let Some(i) = vel
+            .iter()
+            .position(|v| !(v[0].is_finite() && v[1].is_finite()))
+        {
+            return Err(DynamicsError::NonFinite(format!("velocity of bubble {i}")));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pair(r1: f64, r2: f64, d: f64, drag_ramp: f64) -> (Model, Vec<[f64; 2]>) {
+        let foam = Foam {
+            bx: SimBox { lx: 40.0, ly: 40.0 },
+            pos: vec![[20.0 - d / 2.0, 20.0], [20.0 + d / 2.0, 20.0]],
+            radii: vec![r1, r2],
+            kinds: vec![Kind::Interior; 2],
+        };
+        let m = Model::new(&foam, 0.0, drag_ramp, 0.3, 1.0, Box::new(MeanField));
+        (m, foam.pos)
+    }
+
+    #[test]
+    fn mean_field_pair_velocity_is_force_over_count() {
+        let (mut m, pos) = pair(1.0, 0.5, 1.2, 1e-3);
+        let mut v = vec![[0.0; 2]; 2];
+        m.eval(&pos, &mut v).unwrap();
+        let k = 1.0 / 1.5;
+        assert!((v[0][0] + k * 0.3).abs() < 1e-14 && (v[1][0] - k * 0.3).abs() < 1e-14);
+        // below the ramp: relative speed k * delta_w, independent of the overlap
+        let (mut m, pos) = pair(1.0, 0.5, 1.5 - 4e-4, 1e-3);
+        m.eval(&pos, &mut v).unwrap();
+        assert!((v[1][0] - v[0][0] - 2.0 * k * 1e-3).abs() < 1e-12);
+    }
+
+    #[test]
+    fn isolated_bubble_follows_affine_flow_and_boundaries_follow_plates() {
+        let foam = Foam {
+            bx: SimBox { lx: 30.0, ly: 20.0 },
+            pos: vec![[5.0, 7.0], [10.0, 0.5], [15.0, 19.5]],
+            radii: vec![1.0, 1.0, 1.0],
+            kinds: vec![Kind::Interior, Kind::Bottom, Kind::Top],
+        };
+        let mut m = Model::new(&foam, 0.01, 1e-3, 0.3, 1.0, Box::new(MeanField));
+        let mut v = vec![[9.0; 2]; 3];
+        m.eval(&foam.pos, &mut v).unwrap();
+        assert_eq!(v, vec![[0.07, 0.0], [0.0, 0.0], [0.2, 0.0]]);
+    }
+
+    #[test]
+    fn bubble_pressed_on_a_plate_relaxes_away_from_it() {
+        let foam = Foam {
+            bx: SimBox { lx: 30.0, ly: 20.0 },
+            pos: vec![[5.0, 0.8]],
+            radii: vec![1.0],
+            kinds: vec![Kind::Interior],
+        };
+        let mut m = Model::new(&foam, 0.0, 1e-3, 0.3, 1.0, Box::new(MeanField));
+        let mut v = vec![[0.0; 2]];
+        m.eval(&foam.pos, &mut v).unwrap();
+        // wall force (R - y)/R = 0.2 over one plate neighbour
+        assert!((v[0][1] - 0.2).abs() < 1e-14);
+    }
+
+    #[test]
+    fn runaway_overlap_and_nan_are_diagnosed() {
+        let (mut m, mut pos) = pair(1.0, 1.0, 0.1, 1e-3);
+        let mut v = vec![[0.0; 2]; 2];
+        assert!(matches!(
+            m.eval(&pos, &mut v),
+            Err(DynamicsError::RunawayOverlap(_))
+        ));
+        pos[1][0] = f64::NAN;
+        assert!(matches!(
+            m.eval(&pos, &mut v),
+            Err(DynamicsError::NonFinite(_))
+        ));
+    }
+}

@@ -1,0 +1,117 @@
+//! The files of an analysis folder (`foam analyze`): `analysis.json` and its tables, read
+//! by `foam plot`, `sweep collect` and `reproduce`.
+
+use super::tables::Table;
+use crate::measure::stats::{PowerLawFit, Spread};
+use anyhow::{anyhow, Context, Result};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+pub const FILE: &str = "analysis.json";
+
+/// One row of `rates.csv`: a run's own numbers from its `summary.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunRates {
+    pub run: String,
+    pub seed: u64,
+    pub strain_measured: f64,
+    pub e_b: f64,
+    pub drops_counted: usize,
+    pub t1_counted: usize,
+    pub rate_drops: f64,
+    pub rate_t1: f64,
+}
+
+impl Table for RunRates {
+    const COLUMNS: &'static [&'static str] = &[
+        "run",
+        "seed",
+        "strain_measured",
+        "e_b",
+        "drops_counted",
+        "t1_counted",
+        "rate_drops",
+        "rate_t1",
+    ];
+}
+
+/// One bin of a distribution table (`p_delta_e.csv`, `p_n.csv`, the durations).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BinRow {
+    pub bin_lo: f64,
+    pub bin_hi: f64,
+    pub bin_center: f64,
+    pub density: f64,
+    pub count: usize,
+}
+
+impl Table for BinRow {
+    const COLUMNS: &'static [&'static str] =
+        &["bin_lo", "bin_hi", "bin_center", "density", "count"];
+}
+
+/// One counted drop of `scatter.csv` (the paper's Fig. 4).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ScatterRow {
+    pub delta_e_over_eb: f64,
+    pub n_changed: usize,
+    pub n_over_nbub: f64,
+    pub run: String,
+}
+
+impl Table for ScatterRow {
+    const COLUMNS: &'static [&'static str] =
+        &["delta_e_over_eb", "n_changed", "n_over_nbub", "run"];
+}
+
+/// What `foam analyze` found; written as `analysis.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AnalysisReport {
+    pub n_bubbles: usize,
+    pub phi: f64,
+    pub rate: f64,
+    pub dissipation: String,
+    #[serde(default)]
+    pub protocol: String,
+    pub runs: Vec<RunRates>,
+    /// `S(Delta E)` across runs.
+    pub rate_drops: Spread,
+    /// `S(T1)` across runs.
+    pub rate_t1: Spread,
+    pub e_b: Spread,
+    /// Counted events pooled over all runs.
+    pub drops_counted: usize,
+    pub t1_counted: usize,
+    /// Means over the pooled counted drops.
+    pub mean_delta_e_over_eb: Option<f64>,
+    pub mean_n_over_nbub: Option<f64>,
+    /// The largest counted drop's `N / N_bub`.
+    pub max_n_over_nbub: Option<f64>,
+    /// `[x_lo, x_hi]` of both fits, stated even when there was too little data to fit.
+    pub fit_range: (f64, f64),
+    /// Least-squares slope of `log10 P(Delta E / E_b)` vs `log10 (Delta E / E_b)` over the
+    /// non-empty log bins whose centre is in `fit_range`.
+    pub slope_fit: Option<PowerLawFit>,
+    /// Maximum-likelihood slope of a power law truncated to `fit_range`.
+    pub slope_mle: Option<PowerLawFit>,
+}
+
+impl AnalysisReport {
+    /// The value of a swept parameter by its summary name.
+    pub fn parameter(&self, name: &str) -> Option<f64> {
+        match name {
+            "rate" => Some(self.rate),
+            "phi" => Some(self.phi),
+            "n_bubbles" => Some(self.n_bubbles as f64),
+            _ => None,
+        }
+    }
+}
+
+/// Reads `dir/analysis.json`.
+pub fn read(dir: &Path) -> Result<AnalysisReport> {
+    let path = dir.join(FILE);
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("{}: no {FILE} (run `foam analyze`)", dir.display()))?;
+    serde_json::from_str(&text).map_err(|e| anyhow!("{}: not an analysis: {e}", path.display()))
+}

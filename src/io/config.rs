@@ -1,0 +1,689 @@
+//! Run configuration: one TOML file describes a run (SPEC 1-6, 9).
+//!
+//! Every key has a default ([`Config::default`]); `foam config` prints the whole file with a
+//! comment per key ([`commented_default`]). Unknown keys are rejected by serde
+//! (`deny_unknown_fields`), out-of-range values by [`Config::validate`], which names the key,
+//! the value and the allowed range.
+
+use crate::dynamics::integrate::Method;
+use crate::dynamics::{DissipationForm, LocalSolver};
+use crate::model::packing::{PackingSpec, RadiusDistribution};
+use crate::protocol::ProtocolKind;
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
+use std::fmt;
+use std::path::Path;
+
+/// The only configuration format version this build reads.
+pub const CONFIG_VERSION: u32 = 1;
+
+/// A configuration error that names the offending key.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConfigError(pub String);
+
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for ConfigError {}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    pub version: u32,
+    pub system: System,
+    pub packing: Packing,
+    pub shear: Shear,
+    pub dynamics: Dynamics,
+    pub integrator: Integrator,
+    pub output: Output,
+    pub analysis: Analysis,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct System {
+    pub n_bubbles: usize,
+    pub phi: f64,
+    pub radii: RadiusDistribution,
+    pub radius_half_width: f64,
+    pub radius_sigma: f64,
+    pub aspect: f64,
+    pub seed: u64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Packing {
+    pub force_tol: f64,
+    pub max_iterations: u64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Shear {
+    pub protocol: ProtocolKind,
+    pub rate: f64,
+    pub strain: f64,
+    pub transient: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Dynamics {
+    pub dissipation: DissipationForm,
+    pub drag_ramp: f64,
+    pub local_solver: LocalSolver,
+    pub solver_tol: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Integrator {
+    pub method: Method,
+    pub tol: f64,
+    pub h_init: f64,
+    pub h_min: f64,
+    pub h_max: f64,
+    pub max_steps: u64,
+    pub skin: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Output {
+    pub dir: String,
+    pub interval: f64,
+    pub trajectory_interval: f64,
+    pub checkpoint_interval: f64,
+}
+
+/// T1 proximity coefficient `a` of SPEC 7: a number `>= 1` or `auto` (= 1/phi).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Proximity {
+    Auto,
+    Value(f64),
+}
+
+impl Serialize for Proximity {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            Proximity::Auto => s.serialize_str("auto"),
+            Proximity::Value(v) => s.serialize_f64(*v),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for Proximity {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Raw {
+            Num(f64),
+            Int(i64),
+            Text(String),
+        }
+        match Raw::deserialize(d)
+            .map_err(|_| serde::de::Error::custom("must be a number >= 1 or \"auto\""))?
+        {
+            Raw::Num(v) => Ok(Proximity::Value(v)),
+            Raw::Int(v) => Ok(Proximity::Value(v as f64)),
+            Raw::Text(t) if t == "auto" => Ok(Proximity::Auto),
+            Raw::Text(t) => Err(serde::de::Error::custom(format!(
+                "\"{t}\" is not a number >= 1 or \"auto\""
+            ))),
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Analysis {
+    pub proximity: Proximity,
+    pub t1_max_duration: f64,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            version: CONFIG_VERSION,
+            system: System::default(),
+            packing: Packing::default(),
+            shear: Shear::default(),
+            dynamics: Dynamics::default(),
+            integrator: Integrator::default(),
+            output: Output::default(),
+            analysis: Analysis::default(),
+        }
+    }
+}
+
+impl Default for System {
+    fn default() -> Self {
+        System {
+            n_bubbles: 144,
+            phi: 1.0,
+            radii: RadiusDistribution::Flat,
+            radius_half_width: 0.8,
+            radius_sigma: 0.4,
+            aspect: 1.0,
+            seed: 1,
+        }
+    }
+}
+
+impl Default for Packing {
+    fn default() -> Self {
+        Packing {
+            force_tol: 1e-7,
+            max_iterations: 2_000_000,
+        }
+    }
+}
+
+impl Default for Shear {
+    fn default() -> Self {
+        Shear {
+            protocol: ProtocolKind::Rate,
+            rate: 1e-3,
+            strain: 5.0,
+            transient: 1.0,
+        }
+    }
+}
+
+impl Default for Dynamics {
+    fn default() -> Self {
+        Dynamics {
+            dissipation: DissipationForm::MeanField,
+            drag_ramp: 1e-4,
+            local_solver: LocalSolver::Cholesky,
+            solver_tol: 1e-10,
+        }
+    }
+}
+
+impl Default for Integrator {
+    fn default() -> Self {
+        Integrator {
+            method: Method::Bs3,
+            tol: 1e-5,
+            h_init: 1e-2,
+            h_min: 1e-12,
+            h_max: 2.0,
+            max_steps: 100_000_000,
+            skin: 0.3,
+        }
+    }
+}
+
+impl Default for Output {
+    fn default() -> Self {
+        Output {
+            dir: "runs/default".into(),
+            interval: 0.01,
+            trajectory_interval: 0.02,
+            checkpoint_interval: 1.0,
+        }
+    }
+}
+
+impl Default for Analysis {
+    fn default() -> Self {
+        Analysis {
+            proximity: Proximity::Value(1.0),
+            t1_max_duration: 2.0,
+        }
+    }
+}
+
+/// Comment for every key of the file, in file order: `(section, key, comment)`.
+/// `section` is empty for top-level keys. A test checks this covers every key.
+const KEY_DOCS: &[(&str, &str, &str)] = &[
+    ("", "version", "configuration format version (must be 1)"),
+    ("system", "n_bubbles", "N_bub, number of bubbles (>= 2)"),
+    (
+        "system",
+        "phi",
+        "gas area fraction sum(pi R^2)/(L_x L_y), in (0, 2]",
+    ),
+    (
+        "system",
+        "radii",
+        "radius distribution: flat | triangular | gaussian | mono (mean <R> = 1)",
+    ),
+    (
+        "system",
+        "radius_half_width",
+        "radii lie in [1 - w, 1 + w]; w in (0, 1); paper: 0.8",
+    ),
+    (
+        "system",
+        "radius_sigma",
+        "standard deviation of the gaussian distribution, > 0",
+    ),
+    ("system", "aspect", "L_x / L_y, > 0"),
+    ("system", "seed", "random seed: radii and initial positions"),
+    (
+        "packing",
+        "force_tol",
+        "equilibration ends when the largest force |F_i| < force_tol (units F0), > 0",
+    ),
+    (
+        "packing",
+        "max_iterations",
+        "limit on FIRE iterations of the equilibration, >= 1",
+    ),
+    (
+        "shear",
+        "protocol",
+        "rate (constant shear rate between the plates)",
+    ),
+    (
+        "shear",
+        "rate",
+        "gamma_dot, the capillary number (units 1/tau_d), > 0",
+    ),
+    (
+        "shear",
+        "strain",
+        "strain sheared after the transient (measured part), > 0",
+    ),
+    (
+        "shear",
+        "transient",
+        "strain discarded before statistics, >= 0",
+    ),
+    (
+        "dynamics",
+        "dissipation",
+        "mean-field (paper eq. 4) | local (paper eqs. 3, 5)",
+    ),
+    (
+        "dynamics",
+        "drag_ramp",
+        "delta_w: contact drag weight min(1, overlap/delta_w); 0 = the paper's literal equations; in [0, 0.5]; default from docs/VALIDATION.md",
+    ),
+    (
+        "dynamics",
+        "local_solver",
+        "local-dissipation solver: cholesky (sparse direct) | cg (conjugate gradients)",
+    ),
+    (
+        "dynamics",
+        "solver_tol",
+        "cg only: relative residual of the local-dissipation solve, in (0, 1e-3]",
+    ),
+    (
+        "integrator",
+        "method",
+        "time integrator: bs3 (Bogacki-Shampine 3(2), explicit)",
+    ),
+    (
+        "integrator",
+        "tol",
+        "local error tolerance on positions (units <R>), > 0",
+    ),
+    ("integrator", "h_init", "first step size (units tau_d), > 0"),
+    (
+        "integrator",
+        "h_min",
+        "smallest step size before the run stops with an error, > 0",
+    ),
+    (
+        "integrator",
+        "h_max",
+        "largest step size (units tau_d), >= h_min",
+    ),
+    (
+        "integrator",
+        "max_steps",
+        "limit on accepted plus rejected steps, >= 1",
+    ),
+    ("integrator", "skin", "Verlet-list skin (units <R>), > 0"),
+    ("output", "dir", "run folder (overridden by --out)"),
+    (
+        "output",
+        "interval",
+        "strain between rows of timeseries.csv, > 0",
+    ),
+    (
+        "output",
+        "trajectory_interval",
+        "strain between frames of trajectory.gsd (0 = no trajectory), >= 0",
+    ),
+    (
+        "output",
+        "checkpoint_interval",
+        "strain between checkpoints for --resume (0 = none), >= 0",
+    ),
+    (
+        "analysis",
+        "proximity",
+        "T1 proximity coefficient a >= 1, or \"auto\" for 1/phi",
+    ),
+    (
+        "analysis",
+        "t1_max_duration",
+        "only T1 events shorter than this strain are counted, > 0",
+    ),
+];
+
+/// The default configuration as a TOML file with a comment on every key.
+pub fn commented_default() -> String {
+    let table = toml::Table::try_from(Config::default()).expect("default config serialises");
+    let mut out = String::from("# foam run configuration: every key with its default.\n");
+    let mut section = "";
+    for (sec, key, doc) in KEY_DOCS {
+        let value = if sec.is_empty() {
+            &table[*key]
+        } else {
+            &table[*sec][*key]
+        };
+        if *sec != section {
+            out.push_str(&format!("\n[{sec}]\n"));
+            section = sec;
+        }
+        out.push_str(&format!("{key} = {value}  # {doc}\n"));
+    }
+    out
+}
+
+fn err(key: &str, value: impl fmt::Display, range: &str) -> ConfigError {
+    ConfigError(format!("{key} = {value} is out of range: {range}"))
+}
+
+fn check(ok: bool, key: &str, value: impl fmt::Display, range: &str) -> Result<(), ConfigError> {
+    if ok {
+        Ok(())
+    } else {
+        Err(err(key, value, range))
+    }
+}
+
+fn finite_positive(key: &str, v: f64) -> Result<(), ConfigError> {
+    check(
+        v.is_finite() && v > 0.0,
+        key,
+        v,
+        "must be a finite number > 0",
+    )
+}
+
+impl Config {
+    /// Parses a TOML document, applies `overrides` (`section.key=value`, the value in TOML
+    /// syntax, or a bare string), and validates.
+    pub fn from_toml_str(text: &str, overrides: &[String]) -> Result<Config, ConfigError> {
+        let mut table: toml::Table = text
+            .parse()
+            .map_err(|e: toml::de::Error| ConfigError(format!("invalid TOML: {e}")))?;
+        for o in overrides {
+            apply_override(&mut table, o)?;
+        }
+        let cfg: Config = serde_path_to_error::deserialize(table).map_err(|e| {
+            let path = e.path().to_string();
+            let msg = clean_de_error(e.into_inner());
+            // name the key, unless the message already does (unknown fields)
+            ConfigError(if path == "." {
+                msg
+            } else {
+                format!("{path}: {msg}")
+            })
+        })?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Reads a config file (`None`: the defaults) with overrides.
+    pub fn load(path: Option<&Path>, overrides: &[String]) -> Result<Config, ConfigError> {
+        let text = match path {
+            Some(p) => std::fs::read_to_string(p)
+                .map_err(|e| ConfigError(format!("cannot read config {}: {e}", p.display())))?,
+            None => String::new(),
+        };
+        Config::from_toml_str(&text, overrides).map_err(|e| match path {
+            Some(p) => ConfigError(format!("{}: {e}", p.display())),
+            None => e,
+        })
+    }
+
+    /// The resolved configuration as TOML, every default filled in.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("config serialises")
+    }
+
+    /// The packing this configuration asks for (SPEC 2, 5).
+    pub fn packing_spec(&self) -> PackingSpec {
+        let s = &self.system;
+        PackingSpec {
+            n_bubbles: s.n_bubbles,
+            phi: s.phi,
+            radii: s.radii,
+            radius_half_width: s.radius_half_width,
+            radius_sigma: s.radius_sigma,
+            aspect: s.aspect,
+            seed: s.seed,
+            force_tol: self.packing.force_tol,
+            max_iterations: self.packing.max_iterations,
+            skin: self.integrator.skin,
+        }
+    }
+
+    /// T1 proximity coefficient `a` with `auto` resolved to `1/phi`.
+    pub fn proximity(&self) -> f64 {
+        match self.analysis.proximity {
+            Proximity::Auto => 1.0 / self.system.phi,
+            Proximity::Value(a) => a,
+        }
+    }
+
+    /// Checks every value against its allowed range.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        check(
+            self.version == CONFIG_VERSION,
+            "version",
+            self.version,
+            "this build reads version 1",
+        )?;
+        let s = &self.system;
+        check(
+            s.n_bubbles >= 2,
+            "system.n_bubbles",
+            s.n_bubbles,
+            "must be >= 2",
+        )?;
+        check(
+            s.phi.is_finite() && s.phi > 0.0 && s.phi <= 2.0,
+            "system.phi",
+            s.phi,
+            "must be in (0, 2]",
+        )?;
+        check(
+            s.radius_half_width > 0.0 && s.radius_half_width < 1.0,
+            "system.radius_half_width",
+            s.radius_half_width,
+            "must be in (0, 1)",
+        )?;
+        finite_positive("system.radius_sigma", s.radius_sigma)?;
+        finite_positive("system.aspect", s.aspect)?;
+        finite_positive("packing.force_tol", self.packing.force_tol)?;
+        check(
+            self.packing.max_iterations >= 1,
+            "packing.max_iterations",
+            self.packing.max_iterations,
+            "must be >= 1",
+        )?;
+        let sh = &self.shear;
+        check(
+            sh.rate.is_finite() && sh.rate > 0.0 && sh.rate <= 10.0,
+            "shear.rate",
+            sh.rate,
+            "must be in (0, 10]",
+        )?;
+        finite_positive("shear.strain", sh.strain)?;
+        check(
+            sh.transient.is_finite() && sh.transient >= 0.0,
+            "shear.transient",
+            sh.transient,
+            "must be a finite number >= 0",
+        )?;
+        let d = &self.dynamics;
+        check(
+            d.drag_ramp.is_finite() && (0.0..=0.5).contains(&d.drag_ramp),
+            "dynamics.drag_ramp",
+            d.drag_ramp,
+            "must be in [0, 0.5]",
+        )?;
+        check(
+            d.solver_tol > 0.0 && d.solver_tol <= 1e-3,
+            "dynamics.solver_tol",
+            d.solver_tol,
+            "must be in (0, 1e-3]",
+        )?;
+        let i = &self.integrator;
+        finite_positive("integrator.tol", i.tol)?;
+        finite_positive("integrator.h_init", i.h_init)?;
+        finite_positive("integrator.h_min", i.h_min)?;
+        check(
+            i.h_max.is_finite() && i.h_max >= i.h_min,
+            "integrator.h_max",
+            i.h_max,
+            &format!("must be finite and >= integrator.h_min = {}", i.h_min),
+        )?;
+        check(
+            i.max_steps >= 1,
+            "integrator.max_steps",
+            i.max_steps,
+            "must be >= 1",
+        )?;
+        finite_positive("integrator.skin", i.skin)?;
+        finite_positive("output.interval", self.output.interval)?;
+        check(
+            self.output.checkpoint_interval.is_finite() && self.output.checkpoint_interval >= 0.0,
+            "output.checkpoint_interval",
+            self.output.checkpoint_interval,
+            "must be a finite number >= 0",
+        )?;
+        check(
+            self.output.trajectory_interval.is_finite() && self.output.trajectory_interval >= 0.0,
+            "output.trajectory_interval",
+            self.output.trajectory_interval,
+            "must be a finite number >= 0",
+        )?;
+        check(
+            !self.output.dir.is_empty(),
+            "output.dir",
+            "\"\"",
+            "must not be empty",
+        )?;
+        if let Proximity::Value(a) = self.analysis.proximity {
+            check(
+                a.is_finite() && (1.0..=3.0).contains(&a),
+                "analysis.proximity",
+                a,
+                "must be in [1, 3] or \"auto\"",
+            )?;
+        }
+        finite_positive("analysis.t1_max_duration", self.analysis.t1_max_duration)?;
+        Ok(())
+    }
+}
+
+/// serde's messages say "unknown field `x`, expected one of ..."; toml adds the position.
+fn clean_de_error(e: toml::de::Error) -> String {
+    e.message().trim().to_string()
+}
+
+fn apply_override(table: &mut toml::Table, item: &str) -> Result<(), ConfigError> {
+    let (key, raw) = item
+        .split_once('=')
+        .ok_or_else(|| ConfigError(format!("--set {item}: expected section.key=value")))?;
+    let key = key.trim();
+    let raw = raw.trim();
+    let value = format!("v = {raw}")
+        .parse::<toml::Table>()
+        .ok()
+        .and_then(|mut t| t.remove("v"))
+        .unwrap_or_else(|| toml::Value::String(raw.to_string()));
+    let parts: Vec<&str> = key.split('.').collect();
+    let (last, sections) = parts.split_last().expect("split yields one part");
+    let mut cur = table;
+    for sec in sections {
+        let entry = cur
+            .entry(sec.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        cur = entry
+            .as_table_mut()
+            .ok_or_else(|| ConfigError(format!("--set {item}: `{sec}` is not a section")))?;
+    }
+    cur.insert(last.to_string(), value);
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_is_valid_and_round_trips() {
+        let c = Config::default();
+        c.validate().unwrap();
+        let back = Config::from_toml_str(&c.to_toml(), &[]).unwrap();
+        assert_eq!(back, c);
+    }
+
+    #[test]
+    fn commented_default_parses_to_default_and_documents_every_key() {
+        let text = commented_default();
+        assert_eq!(
+            Config::from_toml_str(&text, &[]).unwrap(),
+            Config::default()
+        );
+        let table = toml::Table::try_from(Config::default()).unwrap();
+        let mut n_keys = 0;
+        for (k, v) in &table {
+            match v.as_table() {
+                Some(t) => {
+                    for kk in t.keys() {
+                        n_keys += 1;
+                        assert!(
+                            KEY_DOCS.iter().any(|(s, key, _)| s == k && key == kk),
+                            "{k}.{kk} has no comment"
+                        );
+                    }
+                }
+                None => n_keys += 1,
+            }
+        }
+        assert_eq!(n_keys, KEY_DOCS.len());
+    }
+
+    #[test]
+    fn overrides_apply_and_unknown_keys_fail() {
+        let c = Config::from_toml_str(
+            "",
+            &[
+                "shear.rate=1e-2".into(),
+                "dynamics.dissipation=local".into(),
+            ],
+        )
+        .unwrap();
+        assert_eq!(c.shear.rate, 1e-2);
+        assert_eq!(c.dynamics.dissipation, DissipationForm::Local);
+        let e = Config::from_toml_str("", &["shear.rat=1".into()]).unwrap_err();
+        assert!(e.0.contains("rat"), "{e}");
+        let e = Config::from_toml_str("", &["system.phi=0".into()]).unwrap_err();
+        assert!(e.0.contains("system.phi") && e.0.contains("(0, 2]"), "{e}");
+    }
+
+    #[test]
+    fn proximity_auto_is_inverse_phi() {
+        let c = Config::from_toml_str(
+            "[system]\nphi = 0.8\n[analysis]\nproximity = \"auto\"\n",
+            &[],
+        )
+        .unwrap();
+        assert!((c.proximity() - 1.25).abs() < 1e-15);
+    }
+}

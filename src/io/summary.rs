@@ -1,0 +1,147 @@
+//! `summary.json`: what a run was and what it measured (SPEC 9, 10). One type, read by
+//! `foam analyze`, `plot`, `sweep` and `reproduce`, written by `foam run`.
+//!
+//! Fields added after the first release carry `#[serde(default)]`, so runs written by older
+//! versions still read; the original fields are required, so a truncated file is an error
+//! that names the missing key.
+
+use anyhow::{anyhow, Context, Result};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+pub const FILE: &str = "summary.json";
+
+/// How a run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Status {
+    /// Ran to its end.
+    #[default]
+    Completed,
+    /// Stopped by an error (see `error`); the files written so far are kept.
+    Failed,
+    /// Stopped by a signal after writing a checkpoint: `foam run --resume` continues it.
+    Interrupted,
+}
+
+/// `summary.json` of a run.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// Version of foam that wrote the run.
+    pub version: String,
+    pub status: Status,
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub error: Option<String>,
+    pub n_bubbles: usize,
+    pub n_interior: usize,
+    pub n_bottom: usize,
+    pub n_top: usize,
+    pub phi: f64,
+    pub rate: f64,
+    pub dissipation: String,
+    pub drag_ramp: f64,
+    pub seed: u64,
+    pub lx: f64,
+    pub ly: f64,
+    /// `shear.protocol`.
+    #[serde(default = "default_protocol")]
+    pub protocol: String,
+    /// `integrator.method`.
+    #[serde(default = "default_method")]
+    pub method: String,
+    /// Strain over which statistics were gathered (after the transient).
+    pub strain_measured: f64,
+    /// Time average of E over the measured part divided by N_bub.
+    pub e_b: f64,
+    pub drops_total: usize,
+    pub drops_counted: usize,
+    pub t1_total: usize,
+    pub t1_counted: usize,
+    /// S(Delta E) = counted drops / (N_bub strain_measured).
+    pub rate_drops: f64,
+    /// S(T1) = counted T1s / (N_bub strain_measured).
+    pub rate_t1: f64,
+    pub proximity: f64,
+    pub steps_accepted: u64,
+    pub steps_rejected: u64,
+    pub rhs_evaluations: u64,
+    pub neighbour_list_builds: u64,
+    pub equilibration_iterations: u64,
+    pub wall_seconds: f64,
+}
+
+fn default_protocol() -> String {
+    "rate".into()
+}
+
+fn default_method() -> String {
+    "bs3".into()
+}
+
+impl Summary {
+    /// The parameters that must agree for runs to be pooled, as exact text.
+    pub fn parameters(&self) -> Vec<(&'static str, String)> {
+        vec![
+            ("n_bubbles", self.n_bubbles.to_string()),
+            ("phi", self.phi.to_string()),
+            ("rate", self.rate.to_string()),
+            ("dissipation", self.dissipation.clone()),
+            ("protocol", self.protocol.clone()),
+        ]
+    }
+}
+
+/// Reads `dir/summary.json`; errors name the file and the key.
+pub fn read(dir: &Path) -> Result<Summary> {
+    let path = dir.join(FILE);
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("cannot read {}", path.display()))?;
+    serde_json::from_str(&text).map_err(|e| anyhow!("{}: not a run summary: {e}", path.display()))
+}
+
+/// Writes `dir/summary.json` atomically.
+pub fn write(dir: &Path, s: &Summary) -> Result<()> {
+    let text = serde_json::to_string_pretty(s)? + "\n";
+    super::files::write_atomic(&dir.join(FILE), text.as_bytes())
+}
+
+/// Whether `dir` holds a run that ran to its end.
+pub fn is_completed(dir: &Path) -> bool {
+    read(dir).is_ok_and(|s| s.status == Status::Completed)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn round_trips_and_reads_older_summaries() {
+        let d = tempfile::tempdir().unwrap();
+        let s = Summary {
+            version: "x".into(),
+            status: Status::Failed,
+            error: Some("boom".into()),
+            n_bubbles: 3,
+            phi: 0.9,
+            ..Summary::default()
+        };
+        write(d.path(), &s).unwrap();
+        assert_eq!(read(d.path()).unwrap(), s);
+        assert!(!is_completed(d.path()));
+        // an older summary without protocol and method
+        let mut v = serde_json::to_value(&s).unwrap();
+        v.as_object_mut().unwrap().remove("protocol");
+        v.as_object_mut().unwrap().remove("method");
+        std::fs::write(d.path().join(FILE), v.to_string()).unwrap();
+        let back = read(d.path()).unwrap();
+        assert_eq!(
+            (back.protocol.as_str(), back.method.as_str()),
+            ("rate", "bs3")
+        );
+        // a truncated one names the missing key
+        v.as_object_mut().unwrap().remove("phi");
+        std::fs::write(d.path().join(FILE), v.to_string()).unwrap();
+        let e = format!("{:#}", read(d.path()).unwrap_err());
+        assert!(e.contains("phi"), "{e}");
+    }
+}

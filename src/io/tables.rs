@@ -1,0 +1,380 @@
+//! The CSV tables of a run folder (SPEC 9) as typed rows, read and written with the `csv`
+//! crate: one struct per table, its columns named by its fields.
+//!
+//! Numbers are written in shortest round-trip form, so a value read back is bit-identical.
+//! Readers take columns by name (extra columns are ignored, so files written by later
+//! versions still read) and every error names the file and its line.
+
+use crate::measure::events::{Drop, T1};
+use anyhow::{anyhow, Context, Result};
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+use std::io::Write;
+use std::path::Path;
+
+/// A row type of a table: its header, written even when the table has no rows.
+pub trait Table: Serialize {
+    const COLUMNS: &'static [&'static str];
+    /// Columns a file must have to be read (columns added later may be missing).
+    const REQUIRED: &'static [&'static str] = Self::COLUMNS;
+}
+
+/// A whole table in memory: the header, then one line per row.
+pub fn to_csv<T: Table>(rows: &[T]) -> Result<Vec<u8>> {
+    let mut w = TableWriter::<T, Vec<u8>>::new(Vec::new())?;
+    for r in rows {
+        w.write(r)?;
+    }
+    w.into_inner()
+}
+
+/// A table streamed to `out` one row at a time (the time series of a long run).
+pub struct TableWriter<T: Table, W: Write> {
+    inner: csv::Writer<W>,
+    _row: std::marker::PhantomData<T>,
+}
+
+impl<T: Table, W: Write> TableWriter<T, W> {
+    /// Writes the header first.
+    pub fn new(out: W) -> Result<Self> {
+        let mut w = Self::append(out);
+        w.inner.write_record(T::COLUMNS)?;
+        Ok(w)
+    }
+
+    /// Continues a table whose header is already in `out`.
+    pub fn append(out: W) -> Self {
+        TableWriter {
+            inner: csv::WriterBuilder::new()
+                .has_headers(false)
+                .from_writer(out),
+            _row: std::marker::PhantomData,
+        }
+    }
+
+    pub fn write(&mut self, row: &T) -> Result<()> {
+        self.inner
+            .serialize(row)
+            .context("cannot write a table row")
+    }
+
+    pub fn flush(&mut self) -> Result<()> {
+        self.inner.flush().context("cannot flush a table")
+    }
+
+    /// The underlying writer (flushed).
+    pub fn flushed(&mut self) -> Result<&W> {
+        self.flush()?;
+        Ok(self.inner.get_ref())
+    }
+
+    pub fn into_inner(self) -> Result<W> {
+        self.inner
+            .into_inner()
+            .map_err(|e| anyhow!("cannot flush a table: {}", e.error()))
+    }
+}
+
+/// A writer that counts the bytes it passed on: the length of a streamed file, for resume.
+pub struct Counting<W: Write> {
+    inner: W,
+    bytes: u64,
+}
+
+impl<W: Write> Counting<W> {
+    /// Counts from `bytes` (the length already in the file).
+    pub fn new(inner: W, bytes: u64) -> Self {
+        Counting { inner, bytes }
+    }
+
+    pub fn bytes(&self) -> u64 {
+        self.bytes
+    }
+}
+
+impl<W: Write> Write for Counting<W> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let n = self.inner.write(buf)?;
+        self.bytes += n as u64;
+        Ok(n)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.inner.flush()
+    }
+}
+
+/// Reads the table at `path`. Lines starting with `#` are comments.
+pub fn read_table<T: Table + DeserializeOwned>(path: &Path) -> Result<Vec<T>> {
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    parse_table(&bytes).map_err(|e| anyhow!("{}:{e}", path.display()))
+}
+
+/// Parses a table; errors start with the 1-based line they occurred on (`3: ...`).
+pub fn parse_table<T: Table + DeserializeOwned>(bytes: &[u8]) -> Result<Vec<T>> {
+    let mut r = csv::ReaderBuilder::new()
+        .comment(Some(b'#'))
+        .trim(csv::Trim::All)
+        .from_reader(bytes);
+    let headers = r
+        .headers()
+        .map_err(|e| anyhow!("1: {}", describe(&e, None)))?
+        .clone();
+    if headers.is_empty() {
+        return Err(anyhow!("1: empty file, expected a header"));
+    }
+    // the header line is the first line that is not a comment
+    let header_line = headers.position().map_or(1, |p| p.line());
+    for c in T::REQUIRED {
+        if !headers.iter().any(|h| h == *c) {
+            return Err(anyhow!("{header_line}: missing column `{c}`"));
+        }
+    }
+    let mut rows = Vec::new();
+    for rec in r.records() {
+        let rec = rec.map_err(|e| {
+            let line = e.position().map_or(0, |p| p.line());
+            anyhow!("{line}: {}", describe(&e, None))
+        })?;
+        let line = rec.position().map_or(0, |p| p.line());
+        let row = rec
+            .deserialize(Some(&headers))
+            .map_err(|e| anyhow!("{line}: {}", describe(&e, Some((&headers, &rec)))))?;
+        rows.push(row);
+    }
+    Ok(rows)
+}
+
+/// A csv error without its own position prefix (we add file and line), naming the column.
+fn describe(e: &csv::Error, row: Option<(&csv::StringRecord, &csv::StringRecord)>) -> String {
+    match e.kind() {
+        csv::ErrorKind::Deserialize { err, .. } => match (err.field(), row) {
+            (Some(k), Some((headers, rec))) => {
+                let k = k as usize;
+                let name = headers.get(k).unwrap_or("?");
+                let value = rec.get(k).unwrap_or("");
+                format!("column `{name}` = `{value}`: {}", err.kind())
+            }
+            _ => err.kind().to_string(),
+        },
+        csv::ErrorKind::UnequalLengths {
+            expected_len, len, ..
+        } => {
+            format!("{len} fields, the header has {expected_len}")
+        }
+        other => format!("{other:?}"),
+    }
+}
+
+/// `timeseries.csv`: the state on the output strain grid.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TimeseriesRow {
+    pub t: f64,
+    pub strain: f64,
+    pub energy: f64,
+    pub energy_per_bubble: f64,
+    pub wall_energy: f64,
+    pub stress_xy: f64,
+    pub contacts: usize,
+    pub coordination: f64,
+    pub rattlers: usize,
+    pub step_size: f64,
+}
+
+impl Table for TimeseriesRow {
+    const COLUMNS: &'static [&'static str] = &[
+        "t",
+        "strain",
+        "energy",
+        "energy_per_bubble",
+        "wall_energy",
+        "stress_xy",
+        "contacts",
+        "coordination",
+        "rattlers",
+        "step_size",
+    ];
+}
+
+/// `drops.csv`: every energy drop of SPEC 7.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DropRow {
+    pub start_strain: f64,
+    pub end_strain: f64,
+    pub duration: f64,
+    pub delta_e: f64,
+    pub delta_e_over_eb: f64,
+    pub n_changed: usize,
+    pub counted: bool,
+}
+
+impl Table for DropRow {
+    const COLUMNS: &'static [&'static str] = &[
+        "start_strain",
+        "end_strain",
+        "duration",
+        "delta_e",
+        "delta_e_over_eb",
+        "n_changed",
+        "counted",
+    ];
+}
+
+impl DropRow {
+    /// The row of drop `d` in a run with mean energy per bubble `e_b`.
+    pub fn new(d: &Drop, e_b: f64) -> DropRow {
+        DropRow {
+            start_strain: d.start_strain,
+            end_strain: d.end_strain,
+            duration: d.duration(),
+            delta_e: d.delta_e,
+            delta_e_over_eb: d.delta_e_over_eb(e_b),
+            n_changed: d.n_changed,
+            counted: d.counted,
+        }
+    }
+}
+
+/// `t1.csv`: every T1 event of SPEC 7.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct T1Row {
+    pub i: u32,
+    pub j: u32,
+    pub k: u32,
+    pub l: u32,
+    pub begin_strain: f64,
+    pub end_strain: f64,
+    pub mid_strain: f64,
+    pub duration: f64,
+    pub counted: bool,
+}
+
+impl Table for T1Row {
+    const COLUMNS: &'static [&'static str] = &[
+        "i",
+        "j",
+        "k",
+        "l",
+        "begin_strain",
+        "end_strain",
+        "mid_strain",
+        "duration",
+        "counted",
+    ];
+}
+
+impl From<&T1> for T1Row {
+    fn from(t: &T1) -> T1Row {
+        T1Row {
+            i: t.i,
+            j: t.j,
+            k: t.k,
+            l: t.l,
+            begin_strain: t.begin_strain,
+            end_strain: t.end_strain,
+            mid_strain: t.mid_strain(),
+            duration: t.duration(),
+            counted: t.counted,
+        }
+    }
+}
+
+/// `start.csv`, `final.csv`: one bubble of a configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BubbleRow {
+    pub i: usize,
+    pub x: f64,
+    pub y: f64,
+    pub radius: f64,
+    pub kind: crate::model::Kind,
+}
+
+impl Table for BubbleRow {
+    const COLUMNS: &'static [&'static str] = &["i", "x", "y", "radius", "kind"];
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The header each table writes is the one serde derives from its fields.
+    fn header_matches<T: Table + Clone>(row: T) {
+        let mut w = csv::Writer::from_writer(Vec::new());
+        w.serialize(row.clone()).unwrap();
+        let auto = String::from_utf8(w.into_inner().unwrap()).unwrap();
+        let ours = String::from_utf8(to_csv(&[row]).unwrap()).unwrap();
+        assert_eq!(auto, ours);
+        assert_eq!(
+            String::from_utf8(to_csv::<T>(&[]).unwrap()).unwrap(),
+            T::COLUMNS.join(",") + "\n"
+        );
+    }
+
+    #[test]
+    fn headers_match_the_fields_and_rows_round_trip() {
+        let drop = DropRow {
+            start_strain: 0.1 + 0.2,
+            end_strain: 1.0 / 3.0,
+            duration: 1e-300,
+            delta_e: 5e-324,
+            delta_e_over_eb: 2.5,
+            n_changed: 7,
+            counted: true,
+        };
+        header_matches(drop.clone());
+        let back: Vec<DropRow> =
+            parse_table(&to_csv(std::slice::from_ref(&drop)).unwrap()).unwrap();
+        assert_eq!(back, vec![drop]);
+        header_matches(T1Row {
+            i: 1,
+            j: 2,
+            k: 3,
+            l: 4,
+            begin_strain: 0.5,
+            end_strain: 0.75,
+            mid_strain: 0.625,
+            duration: 0.25,
+            counted: false,
+        });
+        header_matches(TimeseriesRow {
+            t: 1.0,
+            strain: 1e-3,
+            energy: 2.0,
+            energy_per_bubble: 0.1,
+            wall_energy: 0.0,
+            stress_xy: -1e-4,
+            contacts: 3,
+            coordination: 4.5,
+            rattlers: 1,
+            step_size: 0.5,
+        });
+        header_matches(BubbleRow {
+            i: 0,
+            x: 1.5,
+            y: 2.5,
+            radius: 0.75,
+            kind: crate::model::Kind::Top,
+        });
+    }
+
+    #[test]
+    fn errors_name_the_line_and_the_column() {
+        let text = b"i,x,y,radius,kind\n0,1,2,1,interior\n1,1,x,1,top\n";
+        let e = parse_table::<BubbleRow>(text).unwrap_err().to_string();
+        assert!(e.starts_with("3: column `y`"), "{e}");
+        let e = parse_table::<BubbleRow>(b"i,x,y,kind\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("1: missing column `radius`"), "{e}");
+        let e = parse_table::<BubbleRow>(b"i,x,y,radius,kind\n0,1,2\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("2: 3 fields, the header has 5"), "{e}");
+        let e = parse_table::<BubbleRow>(b"").unwrap_err().to_string();
+        assert!(e.contains("empty"), "{e}");
+        // comments and extra columns are fine
+        let rows: Vec<BubbleRow> =
+            parse_table(b"# lx=1 ly=2\ni,x,y,radius,kind,extra\n0,1,2,1,bottom,9\n").unwrap();
+        assert_eq!(rows[0].kind, crate::model::Kind::Bottom);
+    }
+}

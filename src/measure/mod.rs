@@ -1,0 +1,47 @@
+//! Measurement: what is measured on the sequence of accepted states, as plain data.
+//!
+//! The event detectors of SPEC 7 ([`events`]), averages ([`energy`]) and the statistics of
+//! `foam analyze` ([`stats`]). Detectors see a [`events::Frame`] (strain, energy, pair
+//! lists), never the simulation itself, so they are tested on constructed trajectories.
+//! Uses no other layer of the crate.
+
+pub mod energy;
+pub mod events;
+pub mod stats;
+
+use energy::TrapezoidMean;
+use events::{DropDetector, Frame, T1Detector};
+use serde::{Deserialize, Serialize};
+
+/// The measurements every run makes on every accepted state (SPEC 7): `E_b` and the drop
+/// and T1 detectors. Saved whole in checkpoints.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Measurements {
+    /// Average of `E` over the measured part (`E_b N_bub`).
+    pub energy: TrapezoidMean,
+    pub drops: DropDetector,
+    pub t1: T1Detector,
+}
+
+impl Measurements {
+    /// Measurements on `n_bubbles` bubbles from strain `measure_from` on.
+    pub fn new(n_bubbles: usize, measure_from: f64, t1_max_duration: f64) -> Self {
+        Measurements {
+            energy: TrapezoidMean::new(measure_from),
+            drops: DropDetector::new(n_bubbles, measure_from),
+            t1: T1Detector::new(t1_max_duration, measure_from),
+        }
+    }
+
+    /// Feeds one accepted state; `x` is the protocol's progress (the energy average's axis).
+    pub fn observe(&mut self, x: f64, frame: &Frame) {
+        self.energy.observe(x, frame.energy);
+        self.drops.observe(frame);
+        self.t1.observe(frame);
+    }
+
+    /// `E_b = <E> / N_bub`, 0 before any measured interval.
+    pub fn e_b(&self, n_bubbles: usize) -> f64 {
+        self.energy.mean().map_or(0.0, |e| e / n_bubbles as f64)
+    }
+}

@@ -1,0 +1,316 @@
+//! The initial packing (SPEC 5): radii, box, random placement, equilibration at zero shear
+//! with repulsive plates, then the boundary bubbles.
+
+use super::contacts::NeighbourList;
+use super::forces::{self, Interactions};
+use super::geometry::SimBox;
+use super::{Foam, Kind};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal, Triangular};
+use serde::{Deserialize, Serialize};
+
+/// Radius distribution of SPEC 2; all have mean `<R> = 1`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RadiusDistribution {
+    /// Uniform on `[1 - w, 1 + w]` (the paper's: w = 0.8).
+    Flat,
+    /// Symmetric triangle on `[1 - w, 1 + w]`, peak at 1.
+    Triangular,
+    /// Normal(1, sigma) truncated to `[1 - w, 1 + w]`.
+    Gaussian,
+    /// All radii 1.
+    Mono,
+}
+
+/// What a packing is made from (SPEC 2, 5): the bubbles, the box and the equilibration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PackingSpec {
+    pub n_bubbles: usize,
+    pub phi: f64,
+    pub radii: RadiusDistribution,
+    /// Radii lie in `[1 - w, 1 + w]`.
+    pub radius_half_width: f64,
+    /// Standard deviation of the gaussian distribution.
+    pub radius_sigma: f64,
+    /// `L_x / L_y`.
+    pub aspect: f64,
+    pub seed: u64,
+    /// Equilibration ends when the largest interior force is below this (units F0).
+    pub force_tol: f64,
+    pub max_iterations: u64,
+    /// Verlet-list skin (units `<R>`).
+    pub skin: f64,
+}
+
+/// Radii i.i.d. from the configured distribution, all with mean 1 (SPEC 2).
+pub fn draw_radii(spec: &PackingSpec, rng: &mut ChaCha8Rng) -> Vec<f64> {
+    let w = spec.radius_half_width;
+    let n = spec.n_bubbles;
+    let (lo, hi) = (1.0 - w, 1.0 + w);
+    match spec.radii {
+        RadiusDistribution::Mono => vec![1.0; n],
+        RadiusDistribution::Flat => (0..n).map(|_| rng.gen_range(lo..hi)).collect(),
+        RadiusDistribution::Triangular => {
+            let t = Triangular::new(lo, hi, 1.0).expect("valid triangle");
+            (0..n).map(|_| t.sample(rng)).collect()
+        }
+        RadiusDistribution::Gaussian => {
+            let g = Normal::new(1.0, spec.radius_sigma).expect("valid sigma");
+            // symmetric truncation keeps the mean at 1
+            (0..n)
+                .map(|_| loop {
+                    let r = g.sample(rng);
+                    if (lo..=hi).contains(&r) {
+                        break r;
+                    }
+                })
+                .collect()
+        }
+    }
+}
+
+/// Radii, box and uniformly random centres from the run's seed; every bubble interior.
+pub fn random_foam(spec: &PackingSpec) -> Result<Foam, String> {
+    let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
+    let radii = draw_radii(spec, &mut rng);
+    let bx = SimBox::from_phi(&radii, spec.phi, spec.aspect);
+    let r_max = radii.iter().cloned().fold(0.0, f64::max);
+    bx.check_width(r_max)?;
+    let pos = (0..radii.len())
+        .map(|_| [rng.gen_range(0.0..bx.lx), rng.gen_range(0.0..bx.ly)])
+        .collect();
+    Ok(Foam {
+        bx,
+        pos,
+        kinds: vec![Kind::Interior; radii.len()],
+        radii,
+    })
+}
+
+/// Outcome of an equilibration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Equilibration {
+    pub iterations: u64,
+    pub max_force: f64,
+    /// Elastic plus wall energy at the end.
+    pub energy: f64,
+    pub converged: bool,
+}
+
+/// Relaxes `foam` at zero shear to `max_i |F_i| < force_tol` with FIRE (Bitzek et al.,
+/// PRL 97, 170201 (2006)) on the total potential `E + E_wall`, made monotone: a trial move
+/// that raises the energy is undone, the velocities zeroed and the step halved, so the
+/// energy never rises. `on_iter(iteration, energy, max_force)` sees each accepted move.
+pub fn equilibrate(
+    foam: &mut Foam,
+    force_tol: f64,
+    max_iterations: u64,
+    skin: f64,
+    on_iter: &mut dyn FnMut(u64, f64, f64),
+) -> Equilibration {
+    const DT_MAX: f64 = 0.5;
+    const N_MIN: u32 = 5;
+    const F_INC: f64 = 1.1;
+    const F_DEC: f64 = 0.5;
+    const ALPHA0: f64 = 0.1;
+    const F_ALPHA: f64 = 0.99;
+    let n = foam.len();
+    let mut nl = NeighbourList::new(skin, 1.0);
+    let mut inter = Interactions::default();
+    let eval = |pos: &[[f64; 2]], nl: &mut NeighbourList, inter: &mut Interactions| {
+        nl.update(pos, &foam.radii, &foam.bx);
+        forces::compute(
+            pos,
+            &foam.radii,
+            &foam.kinds,
+            &foam.bx,
+            nl.pairs(),
+            0.0,
+            inter,
+        );
+        inter.energy + inter.wall_energy
+    };
+    let mut energy = eval(&foam.pos, &mut nl, &mut inter);
+    let mut force = inter.force.clone();
+    let mut vel = vec![[0.0f64; 2]; n];
+    let mut trial = foam.pos.clone();
+    let (mut dt, mut alpha, mut n_pos) = (0.05, ALPHA0, 0u32);
+    let mut max_force = inter.max_interior_force(&foam.kinds);
+    let mut it = 0;
+    while it < max_iterations && max_force >= force_tol {
+        it += 1;
+        for (v, f) in vel.iter_mut().zip(&force) {
+            v[0] += dt * f[0];
+            v[1] += dt * f[1];
+        }
+        let power: f64 = vel
+            .iter()
+            .zip(&force)
+            .map(|(v, f)| v[0] * f[0] + v[1] * f[1])
+            .sum();
+        if power > 0.0 {
+            let vnorm = vel
+                .iter()
+                .map(|v| v[0] * v[0] + v[1] * v[1])
+                .sum::<f64>()
+                .sqrt();
+            let fnorm = force
+                .iter()
+                .map(|f| f[0] * f[0] + f[1] * f[1])
+                .sum::<f64>()
+                .sqrt();
+            let mix = alpha * vnorm / fnorm.max(f64::MIN_POSITIVE);
+            for (v, f) in vel.iter_mut().zip(&force) {
+                v[0] = (1.0 - alpha) * v[0] + mix * f[0];
+                v[1] = (1.0 - alpha) * v[1] + mix * f[1];
+            }
+            n_pos += 1;
+            if n_pos > N_MIN {
+                dt = (dt * F_INC).min(DT_MAX);
+                alpha *= F_ALPHA;
+            }
+        } else {
+            vel.iter_mut().for_each(|v| *v = [0.0; 2]);
+            dt *= F_DEC;
+            alpha = ALPHA0;
+            n_pos = 0;
+        }
+        for ((t, p), v) in trial.iter_mut().zip(&foam.pos).zip(&vel) {
+            *t = [p[0] + dt * v[0], p[1] + dt * v[1]];
+        }
+        let e_trial = eval(&trial, &mut nl, &mut inter);
+        if e_trial > energy || !e_trial.is_finite() {
+            vel.iter_mut().for_each(|v| *v = [0.0; 2]);
+            dt *= 0.5;
+            alpha = ALPHA0;
+            n_pos = 0;
+            if dt < 1e-14 {
+                break;
+            }
+            continue;
+        }
+        std::mem::swap(&mut foam.pos, &mut trial);
+        energy = e_trial;
+        force.copy_from_slice(&inter.force);
+        max_force = inter.max_interior_force(&foam.kinds);
+        on_iter(it, energy, max_force);
+    }
+    for p in foam.pos.iter_mut() {
+        p[0] = foam.bx.wrap_x(p[0]);
+    }
+    Equilibration {
+        iterations: it,
+        max_force,
+        energy,
+        converged: max_force < force_tol,
+    }
+}
+
+/// SPEC 5 steps 1-3: a random foam, equilibrated, with its boundary bubbles assigned.
+pub fn generate(
+    spec: &PackingSpec,
+    on_iter: &mut dyn FnMut(u64, f64, f64),
+) -> Result<(Foam, Equilibration), String> {
+    let mut foam = random_foam(spec)?;
+    let eq = equilibrate(
+        &mut foam,
+        spec.force_tol,
+        spec.max_iterations,
+        spec.skin,
+        on_iter,
+    );
+    if !eq.converged {
+        return Err(format!(
+            "equilibration did not reach packing.force_tol = {} within packing.max_iterations = {} (largest force {:.3e}); raise max_iterations or force_tol",
+            spec.force_tol, spec.max_iterations, eq.max_force
+        ));
+    }
+    foam.assign_boundaries();
+    Ok((foam, eq))
+}
+
+/// The paper's packing of `n` bubbles (flat radii on [0.2, 1.8], phi = 1, seed 1), for tests.
+#[cfg(test)]
+pub(crate) fn test_spec(n: usize) -> PackingSpec {
+    PackingSpec {
+        n_bubbles: n,
+        phi: 1.0,
+        radii: RadiusDistribution::Flat,
+        radius_half_width: 0.8,
+        radius_sigma: 0.4,
+        aspect: 1.0,
+        seed: 1,
+        force_tol: 1e-7,
+        max_iterations: 2_000_000,
+        skin: 0.3,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn radii_have_mean_one_and_stay_in_range() {
+        let mut sys = test_spec(20000);
+        for dist in [
+            RadiusDistribution::Flat,
+            RadiusDistribution::Triangular,
+            RadiusDistribution::Gaussian,
+        ] {
+            sys.radii = dist;
+            let mut rng = ChaCha8Rng::seed_from_u64(5);
+            let r = draw_radii(&sys, &mut rng);
+            let mean = r.iter().sum::<f64>() / r.len() as f64;
+            assert!((mean - 1.0).abs() < 0.01, "{dist:?} mean {mean}");
+            assert!(r.iter().all(|&x| (0.2..=1.8).contains(&x)));
+        }
+    }
+
+    #[test]
+    fn equilibration_ends_below_tolerance_and_energy_never_rises() {
+        let mut foam = random_foam(&test_spec(64)).unwrap();
+        let mut energies = Vec::new();
+        let eq = equilibrate(&mut foam, 1e-8, 1_000_000, 0.3, &mut |_, e, _| {
+            energies.push(e)
+        });
+        assert!(eq.converged && eq.max_force < 1e-8, "{eq:?}");
+        assert!(energies.windows(2).all(|w| w[1] <= w[0]));
+        assert!(energies[0] > 10.0 * eq.energy);
+        // the result is a force-balanced configuration: recompute independently
+        let mut nl = NeighbourList::new(0.3, 1.0);
+        nl.build(&foam.pos, &foam.radii, &foam.bx);
+        let mut inter = Interactions::default();
+        forces::compute(
+            &foam.pos,
+            &foam.radii,
+            &foam.kinds,
+            &foam.bx,
+            nl.pairs(),
+            0.0,
+            &mut inter,
+        );
+        assert!(inter.max_interior_force(&foam.kinds) < 1e-8);
+    }
+
+    #[test]
+    fn boundary_bubbles_touch_the_plates() {
+        let (foam, _) = generate(&test_spec(64), &mut |_, _, _| {}).unwrap();
+        let n_bottom = foam.kinds.iter().filter(|k| **k == Kind::Bottom).count();
+        let n_top = foam.kinds.iter().filter(|k| **k == Kind::Top).count();
+        assert!(n_bottom > 0 && n_top > 0);
+        for i in 0..foam.len() {
+            let touches =
+                foam.pos[i][1] < foam.radii[i] || foam.pos[i][1] > foam.bx.ly - foam.radii[i];
+            assert_eq!(touches, foam.kinds[i] != Kind::Interior);
+        }
+    }
+
+    #[test]
+    fn too_narrow_box_is_refused() {
+        let e = random_foam(&test_spec(4)).unwrap_err();
+        assert!(e.contains("too narrow"), "{e}");
+    }
+}

@@ -1,0 +1,512 @@
+//! `foam plot`: the paper's figures from run and analysis folders, as PNG and SVG.
+//!
+//! Each figure is a [`Figure`], drawn once per backend by [`save`], so the PNG and the SVG
+//! are the same picture. Axis labels use the paper's symbols.
+
+use crate::io::analysis::{self, BinRow, ScatterRow};
+use crate::io::summary;
+use crate::io::tables::{read_table, DropRow, T1Row, TimeseriesRow};
+use anyhow::{anyhow, Context, Result};
+use plotters::coord::combinators::LogCoord;
+use plotters::coord::ranged1d::AsRangedCoord;
+use plotters::coord::types::RangedCoordf64;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::{Path, PathBuf};
+
+/// A picture that can be drawn on any plotters backend.
+pub trait Figure {
+    /// Pixel size (width, height).
+    fn size(&self) -> (u32, u32);
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()>;
+}
+
+/// Any plotters error, as text (its type depends on the backend).
+pub(crate) fn pe<E: std::fmt::Debug>(e: E) -> anyhow::Error {
+    anyhow!("drawing failed: {e:?}")
+}
+
+/// Draws `fig` into `<stem>.png` and `<stem>.svg`; returns both paths.
+pub fn save(fig: &impl Figure, stem: &Path) -> Result<[PathBuf; 2]> {
+    let png = stem.with_extension("png");
+    let svg = stem.with_extension("svg");
+    {
+        let root = BitMapBackend::new(&png, fig.size()).into_drawing_area();
+        root.fill(&WHITE).map_err(pe)?;
+        fig.draw(&root)?;
+        root.present().map_err(pe)?;
+    }
+    {
+        let root = SVGBackend::new(&svg, fig.size()).into_drawing_area();
+        root.fill(&WHITE).map_err(pe)?;
+        fig.draw(&root)?;
+        root.present().map_err(pe)?;
+    }
+    Ok([png, svg])
+}
+
+/// The chart [`chart`] builds on ranges `X`, `Y`.
+type Chart<'a, DB, X, Y> = ChartContext<
+    'a,
+    DB,
+    Cartesian2d<<X as AsRangedCoord>::CoordDescType, <Y as AsRangedCoord>::CoordDescType>,
+>;
+
+/// A chart with the axis-label space every figure here uses.
+fn chart<'a, DB: DrawingBackend, X: AsRangedCoord, Y: AsRangedCoord>(
+    area: &'a DrawingArea<DB, Shift>,
+    x: X,
+    y: Y,
+) -> Result<Chart<'a, DB, X, Y>> {
+    ChartBuilder::on(area)
+        .margin(10)
+        .x_label_area_size(40)
+        .y_label_area_size(65)
+        .build_cartesian_2d(x, y)
+        .map_err(pe)
+}
+
+/// A chart with logarithmic axes in x and y.
+type LogLog<'a, DB> = ChartContext<'a, DB, Cartesian2d<LogCoord<f64>, LogCoord<f64>>>;
+
+/// A log-log chart spanning `points`.
+fn log_log<'a, 'p, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    points: impl Iterator<Item = &'p (f64, f64)> + Clone,
+) -> Result<LogLog<'a, DB>> {
+    let (x_lo, x_hi) = log_range(points.clone().map(|p| p.0));
+    let (y_lo, y_hi) = log_range(points.map(|p| p.1));
+    chart(area, (x_lo..x_hi).log_scale(), (y_lo..y_hi).log_scale())
+}
+
+/// Tick label of a logarithmic axis: plain between 0.01 and 1000, else `1e-5` style.
+fn log_label(v: &f64) -> String {
+    if (0.01..1000.0).contains(v) {
+        format!("{}", (v * 1e3).round() / 1e3)
+    } else {
+        format!("{v:.0e}")
+    }
+}
+
+/// `(lo, hi)` padded by 5%, never empty.
+fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (lo, hi) = values
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        });
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    let pad = 0.05 * (hi - lo).max(1e-12 * hi.abs().max(1.0));
+    (lo - pad, hi + pad)
+}
+
+/// Range for a logarithmic axis over the positive values, a factor 1.5 wider each side.
+fn log_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (lo, hi) = values
+        .filter(|v| v.is_finite() && *v > 0.0)
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        });
+    if !lo.is_finite() {
+        (0.1, 10.0)
+    } else {
+        (lo / 1.5, hi * 1.5)
+    }
+}
+
+/// Paper Fig. 1: E vs strain, ΔE/E_b and N/N_bub of each counted drop, T1 midpoints.
+pub struct Fig1 {
+    pub title: String,
+    pub energy: Vec<(f64, f64)>,
+    /// `(start strain, ΔE/E_b, N/N_bub)` of counted drops.
+    pub drops: Vec<(f64, f64, f64)>,
+    pub t1_mid: Vec<f64>,
+}
+
+impl Fig1 {
+    pub fn load(run: &Path) -> Result<Fig1> {
+        let n_bub = summary::read(run)?.n_bubbles as f64;
+        let energy = read_table::<TimeseriesRow>(&run.join("timeseries.csv"))?
+            .into_iter()
+            .map(|r| (r.strain, r.energy))
+            .collect();
+        let drops = read_table::<DropRow>(&run.join("drops.csv"))?
+            .into_iter()
+            .filter(|d| d.counted)
+            .map(|d| {
+                (
+                    d.start_strain,
+                    d.delta_e_over_eb,
+                    d.n_changed as f64 / n_bub,
+                )
+            })
+            .collect();
+        let t1_mid = read_table::<T1Row>(&run.join("t1.csv"))?
+            .into_iter()
+            .filter(|t| t.counted)
+            .map(|t| t.mid_strain)
+            .collect();
+        Ok(Fig1 {
+            title: format!("{} ({} bubbles)", run.display(), n_bub),
+            energy,
+            drops,
+            t1_mid,
+        })
+    }
+}
+
+impl Figure for Fig1 {
+    fn size(&self) -> (u32, u32) {
+        (900, 1000)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {
+        let root = root.titled(&self.title, ("sans-serif", 18)).map_err(pe)?;
+        let panels = root.split_evenly((4, 1));
+        let x_hi = self
+            .energy
+            .iter()
+            .map(|p| p.0)
+            .fold(0.0, f64::max)
+            .max(1e-9);
+        let spikes =
+            |area: &DrawingArea<DB, Shift>,
+             label: &str,
+             points: Vec<(f64, f64)>,
+             color: RGBColor,
+             xlab: &str|
+             -> Result<()> {
+                let y_hi = points.iter().map(|p| p.1).fold(0.0, f64::max).max(1e-9) * 1.1;
+                let mut c = chart(area, 0.0..x_hi, 0.0..y_hi)?;
+                c.configure_mesh()
+                    .x_desc(xlab)
+                    .y_desc(label)
+                    .draw()
+                    .map_err(pe)?;
+                c.draw_series(points.iter().map(|&(x, y)| {
+                    PathElement::new(vec![(x, 0.0), (x, y)], color.stroke_width(2))
+                }))
+                .map_err(pe)?;
+                Ok(())
+            };
+        let (e_lo, e_hi) = range(self.energy.iter().map(|p| p.1));
+        let mut c = chart(&panels[0], 0.0..x_hi, e_lo..e_hi)?;
+        c.configure_mesh()
+            .x_desc("(a) strain γ")
+            .y_desc("E  [F₀⟨R⟩]")
+            .draw()
+            .map_err(pe)?;
+        c.draw_series(LineSeries::new(
+            self.energy.iter().copied(),
+            BLUE.stroke_width(2),
+        ))
+        .map_err(pe)?;
+        spikes(
+            &panels[1],
+            "ΔE / E_b",
+            self.drops.iter().map(|d| (d.0, d.1)).collect(),
+            BLACK,
+            "(b) strain γ",
+        )?;
+        spikes(
+            &panels[2],
+            "N / N_bub",
+            self.drops.iter().map(|d| (d.0, d.2)).collect(),
+            RED,
+            "(c) strain γ",
+        )?;
+        spikes(
+            &panels[3],
+            "T1",
+            self.t1_mid.iter().map(|&x| (x, 1.0)).collect(),
+            GREEN,
+            "(d) strain γ (T1 midpoints)",
+        )?;
+        Ok(())
+    }
+}
+
+/// The non-empty bins `(bin_center, density)` of a distribution table.
+fn density(path: &Path) -> Result<Vec<(f64, f64)>> {
+    Ok(read_table::<BinRow>(path)?
+        .into_iter()
+        .filter(|b| b.count > 0)
+        .map(|b| (b.bin_center, b.density))
+        .collect())
+}
+
+/// The distributions of one analysis folder.
+pub struct Series {
+    pub label: String,
+    pub p_delta_e: Vec<(f64, f64)>,
+    /// Fitted slope and its range `(slope, x_lo, x_hi)`.
+    pub slope: Option<(f64, f64, f64)>,
+    pub p_n: Vec<(f64, f64)>,
+    pub scatter: Vec<(f64, f64)>,
+    pub drop_durations: Vec<(f64, f64)>,
+    pub t1_durations: Vec<(f64, f64)>,
+}
+
+impl Series {
+    pub fn load(dir: &Path) -> Result<Series> {
+        let a = analysis::read(dir)?;
+        Ok(Series {
+            label: format!(
+                "{}: N_bub {}, φ {}, rate {}, {} ({} drops)",
+                dir.file_name().map_or_else(
+                    || dir.display().to_string(),
+                    |n| n.to_string_lossy().into_owned()
+                ),
+                a.n_bubbles,
+                a.phi,
+                a.rate,
+                a.dissipation,
+                a.drops_counted
+            ),
+            p_delta_e: density(&dir.join("p_delta_e.csv"))?,
+            slope: a.slope_fit.map(|f| (f.slope, f.x_lo, f.x_hi)),
+            p_n: density(&dir.join("p_n.csv"))?,
+            scatter: read_table::<ScatterRow>(&dir.join("scatter.csv"))?
+                .into_iter()
+                .map(|r| (r.n_changed as f64, r.delta_e_over_eb))
+                .collect(),
+            drop_durations: density(&dir.join("drop_durations.csv"))?,
+            t1_durations: density(&dir.join("t1_durations.csv"))?,
+        })
+    }
+}
+
+/// Paper Figs. 7-10 (a, b), 4 and 6: P(ΔE/E_b) on log-log axes with the first series'
+/// fitted slope as a guide, P(N/N_bub), ΔE/E_b vs N, and the duration distributions, one
+/// curve per analysis folder (e.g. one per system size, as in Fig. 7).
+pub struct Distributions(pub Vec<Series>);
+
+/// Colours of successive series.
+const PALETTE: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+    RGBColor(255, 127, 14),
+    RGBColor(23, 190, 207),
+];
+
+fn color(k: usize) -> RGBColor {
+    PALETTE[k % PALETTE.len()]
+}
+
+impl Figure for Distributions {
+    fn size(&self) -> (u32, u32) {
+        (1200, 800)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {
+        let title = match self.0.as_slice() {
+            [one] => one.label.clone(),
+            _ => "rearrangement statistics".to_string(),
+        };
+        let root = root.titled(&title, ("sans-serif", 18)).map_err(pe)?;
+        let panels = root.split_evenly((2, 3));
+        // (a) P(ΔE/E_b), log-log
+        let mut c = log_log(&panels[0], self.0.iter().flat_map(|s| s.p_delta_e.iter()))?;
+        c.configure_mesh()
+            .x_label_formatter(&log_label)
+            .y_label_formatter(&log_label)
+            .x_desc("ΔE / E_b")
+            .y_desc("P(ΔE / E_b)")
+            .draw()
+            .map_err(pe)?;
+        for (k, s) in self.0.iter().enumerate() {
+            let col = color(k);
+            c.draw_series(s.p_delta_e.iter().map(|&p| Circle::new(p, 4, col.filled())))
+                .map_err(pe)?
+                .label(s.label.clone())
+                .legend(move |(x, y)| Circle::new((x + 10, y), 4, col.filled()));
+        }
+        if let Some((slope, lo, hi)) = self.0.first().and_then(|s| s.slope) {
+            // through the geometric mean of the first series inside the fit range
+            let inside: Vec<&(f64, f64)> = self.0[0]
+                .p_delta_e
+                .iter()
+                .filter(|p| p.0 >= lo && p.0 <= hi)
+                .collect();
+            if !inside.is_empty() {
+                let lx = inside.iter().map(|p| p.0.ln()).sum::<f64>() / inside.len() as f64;
+                let ly = inside.iter().map(|p| p.1.ln()).sum::<f64>() / inside.len() as f64;
+                let line = |x: f64| (ly + slope * (x.ln() - lx)).exp();
+                c.draw_series(LineSeries::new(
+                    [(lo, line(lo)), (hi, line(hi))],
+                    BLACK.stroke_width(2),
+                ))
+                .map_err(pe)?
+                .label(format!("fitted slope {slope:.2}"))
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
+            }
+        }
+        c.configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .border_style(BLACK)
+            .background_style(WHITE.mix(0.8))
+            .label_font(("sans-serif", 11))
+            .draw()
+            .map_err(pe)?;
+        let curves = |f: fn(&Series) -> &Vec<(f64, f64)>| -> Vec<&[(f64, f64)]> {
+            self.0.iter().map(|s| f(s).as_slice()).collect()
+        };
+        linear_panel(&panels[1], &curves(|s| &s.p_n), "N / N_bub", "P(N / N_bub)")?;
+        // Fig. 4: ΔE/E_b vs N
+        let mut c = log_log(&panels[2], self.0.iter().flat_map(|s| s.scatter.iter()))?;
+        c.configure_mesh()
+            .x_labels(6)
+            .x_label_formatter(&|x| format!("{x:.0}"))
+            .y_label_formatter(&log_label)
+            .x_desc("N (bubbles changing neighbours)")
+            .y_desc("ΔE / E_b")
+            .draw()
+            .map_err(pe)?;
+        for (k, s) in self.0.iter().enumerate() {
+            c.draw_series(
+                s.scatter
+                    .iter()
+                    .map(|&p| Circle::new(p, 3, color(k).filled())),
+            )
+            .map_err(pe)?;
+        }
+        // Fig. 6: durations
+        linear_panel(
+            &panels[3],
+            &curves(|s| &s.drop_durations),
+            "drop duration (strain)",
+            "P",
+        )?;
+        linear_panel(
+            &panels[4],
+            &curves(|s| &s.t1_durations),
+            "T1 duration (strain)",
+            "P",
+        )?;
+        Ok(())
+    }
+}
+
+/// One curve per series on linear axes.
+fn linear_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    curves: &[&[(f64, f64)]],
+    x: &str,
+    y: &str,
+) -> Result<()> {
+    let all = || curves.iter().flat_map(|c| c.iter());
+    let (x_lo, x_hi) = range(all().map(|p| p.0).chain([0.0]));
+    let (_, y_hi) = range(all().map(|p| p.1).chain([0.0]));
+    let mut c = chart(area, x_lo..x_hi, 0.0..y_hi)?;
+    c.configure_mesh().x_desc(x).y_desc(y).draw().map_err(pe)?;
+    for (k, pts) in curves.iter().enumerate() {
+        let col = color(k);
+        c.draw_series(LineSeries::new(pts.iter().copied(), col.stroke_width(2)))
+            .map_err(pe)?;
+        c.draw_series(pts.iter().map(|&p| Circle::new(p, 3, col.filled())))
+            .map_err(pe)?;
+    }
+    Ok(())
+}
+
+/// Paper Figs. 7c-10c: S(ΔE) and S(T1) vs a swept parameter, with the spread across runs.
+pub struct Rates {
+    pub parameter: String,
+    /// `(x, S(ΔE) mean, std, S(T1) mean, std)`.
+    pub points: Vec<(f64, f64, f64, f64, f64)>,
+}
+
+impl Rates {
+    pub fn load(dirs: &[PathBuf], parameter: &str) -> Result<Rates> {
+        let mut points = Vec::new();
+        for d in dirs {
+            let a = analysis::read(d)?;
+            let x = a
+                .parameter(parameter)
+                .with_context(|| format!("{}: no swept parameter `{parameter}`", d.display()))?;
+            let m =
+                |s: &crate::measure::stats::Spread| (s.mean.unwrap_or(0.0), s.std.unwrap_or(0.0));
+            let (sd, sd_err) = m(&a.rate_drops);
+            let (st, st_err) = m(&a.rate_t1);
+            points.push((x, sd, sd_err, st, st_err));
+        }
+        points.sort_by(|a, b| a.0.total_cmp(&b.0));
+        Ok(Rates {
+            parameter: parameter.to_string(),
+            points,
+        })
+    }
+}
+
+impl Figure for Rates {
+    fn size(&self) -> (u32, u32) {
+        (800, 600)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {
+        let label = match self.parameter.as_str() {
+            "rate" => "shear rate dγ/dt",
+            "phi" => "gas fraction φ",
+            "n_bubbles" => "N_bub",
+            p => p,
+        };
+        let (_, y_hi) = range(self.points.iter().flat_map(|p| [p.1 + p.2, p.3 + p.4, 0.0]));
+        let log_x = self.parameter == "rate";
+        if log_x {
+            let (lo, hi) = log_range(self.points.iter().map(|p| p.0));
+            let mut c = chart(root, (lo..hi).log_scale(), 0.0..y_hi)?;
+            c.configure_mesh()
+                .x_desc(label)
+                .y_desc("events / (N_bub strain)")
+                .draw()
+                .map_err(pe)?;
+            rate_series(&mut c, &self.points)
+        } else {
+            let (lo, hi) = range(self.points.iter().map(|p| p.0));
+            let mut c = chart(root, lo..hi, 0.0..y_hi)?;
+            c.configure_mesh()
+                .x_desc(label)
+                .y_desc("events / (N_bub strain)")
+                .draw()
+                .map_err(pe)?;
+            rate_series(&mut c, &self.points)
+        }
+    }
+}
+
+/// The two rate series with error bars, on either kind of x axis.
+fn rate_series<'a, DB: DrawingBackend + 'a, X: Ranged<ValueType = f64>>(
+    c: &mut ChartContext<'a, DB, Cartesian2d<X, RangedCoordf64>>,
+    points: &[(f64, f64, f64, f64, f64)],
+) -> Result<()> {
+    for (k, color) in [(0usize, BLACK), (1, RED)] {
+        let pts: Vec<(f64, f64, f64)> = points
+            .iter()
+            .map(|p| {
+                if k == 0 {
+                    (p.0, p.1, p.2)
+                } else {
+                    (p.0, p.3, p.4)
+                }
+            })
+            .collect();
+        c.draw_series(
+            pts.iter()
+                .map(|&(x, y, e)| ErrorBar::new_vertical(x, y - e, y, y + e, color.filled(), 8)),
+        )
+        .map_err(pe)?
+        .label(if k == 0 { "S(ΔE)" } else { "S(T1)" })
+        .legend(move |(x, y)| Circle::new((x + 10, y), 4, color.filled()));
+        c.draw_series(LineSeries::new(pts.iter().map(|p| (p.0, p.1)), color))
+            .map_err(pe)?;
+    }
+    c.configure_series_labels()
+        .border_style(BLACK)
+        .draw()
+        .map_err(pe)?;
+    Ok(())
+}

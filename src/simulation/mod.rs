@@ -1,0 +1,358 @@
+//! The simulation: one state, one schedule.
+//!
+//! A [`Simulation`] holds the dynamic [`State`] of a run, the [`Model`] (right-hand side),
+//! an [`Integrator`], a [`Protocol`] that drives the foam, the [`Measurements`] made on every
+//! accepted state, and [`Output`]s (writers, progress reports, user observers) that run on
+//! a [`Trigger`], in the spirit of HOOMD-blue's operations and lumol's outputs. It knows no
+//! file names: [`crate::app::run`] builds a run folder from it, `render` and `bench` use it
+//! directly. Each part saves and restores itself, so a checkpoint is the [`Saved`] value
+//! of [`Simulation::save`].
+//!
+//! ```no_run
+//! use foam::io::config::Config;
+//! use foam::simulation::Simulation;
+//! let mut cfg = Config::default();
+//! cfg.system.n_bubbles = 64;
+//! let (foam, _) = foam::model::packing::generate(&cfg.packing_spec(), &mut |_, _, _| {}).unwrap();
+//! let mut sim = Simulation::new(&foam, &cfg).unwrap();
+//! sim.run_until(0.5).unwrap();
+//! println!("E_b = {}, drops so far: {}", sim.e_b(), sim.measurements.drops.drops().len());
+//! ```
+
+pub mod build;
+pub mod outputs;
+
+use crate::dynamics::integrate::{Counters, Integrator};
+use crate::dynamics::{Model, ModelState};
+use crate::io::config::Config;
+use crate::measure::events::{Frame, Pair};
+use crate::measure::Measurements;
+use crate::model::contacts::pairs_within;
+use crate::model::Foam;
+use crate::protocol::{Protocol, State};
+use anyhow::{anyhow, Result};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// An accepted state as outputs see it. `model.inter` holds the interactions at `pos`.
+pub struct StepView<'a> {
+    /// Time since shearing started (units tau_d).
+    pub t: f64,
+    /// Imposed strain.
+    pub strain: f64,
+    /// Size of the time step that led here (0 for the initial state).
+    pub h: f64,
+    /// Accepted states before this one.
+    pub step: u64,
+    pub pos: &'a [[f64; 2]],
+    pub model: &'a Model,
+}
+
+/// When an output runs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Trigger {
+    /// On every accepted state.
+    EveryStep,
+    /// On the first state at or after each of the strains `0, d, 2d, ...`; exactly on them
+    /// when `d` is a multiple of the simulation's grid (`output.interval`).
+    Every(f64),
+}
+
+/// An operation on accepted states: a writer, a progress report, a user's observer.
+pub trait Output {
+    /// The key of its saved state in a checkpoint (unique within a simulation).
+    fn name(&self) -> &'static str;
+
+    fn trigger(&self) -> Trigger;
+
+    fn write(&mut self, s: &StepView) -> Result<()>;
+
+    /// Flushes what it buffered; returns what a checkpoint needs to continue it.
+    fn save(&mut self) -> Result<serde_json::Value> {
+        Ok(serde_json::Value::Null)
+    }
+
+    /// Called once at the end of a run, also after a failure, with the last state.
+    fn finish(&mut self, _s: &StepView) -> Result<()> {
+        Ok(())
+    }
+}
+
+/// Grid points closer than this fraction of their spacing count as reached, so outputs on
+/// commensurate grids (0.01 and 0.02) share states.
+const GRID_EPS: f64 = 1e-9;
+
+struct Scheduled {
+    output: Box<dyn Output>,
+    /// Index of the next grid point of an [`Trigger::Every`] output.
+    next: u64,
+}
+
+impl Scheduled {
+    fn is_due(&self, strain: f64) -> bool {
+        match self.output.trigger() {
+            Trigger::EveryStep => true,
+            Trigger::Every(d) => strain >= self.next as f64 * d - GRID_EPS * d,
+        }
+    }
+
+    fn advance_past(&mut self, strain: f64) {
+        if let Trigger::Every(d) = self.output.trigger() {
+            self.next = (strain / d + GRID_EPS).floor() as u64 + 1;
+        }
+    }
+}
+
+/// Everything a checkpoint holds of a simulation, each part saved by itself.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Saved {
+    pub state: State,
+    pub model: ModelState,
+    pub integrator: serde_json::Value,
+    pub protocol: serde_json::Value,
+    pub measurements: Measurements,
+    /// Per output: its next grid index and its own state.
+    pub outputs: BTreeMap<String, (u64, serde_json::Value)>,
+}
+
+/// A run in memory: state, dynamics, protocol, measurements and outputs.
+pub struct Simulation {
+    pub state: State,
+    pub model: Model,
+    integrator: Box<dyn Integrator>,
+    protocol: Box<dyn Protocol>,
+    pub measurements: Measurements,
+    /// T1 proximity coefficient `a`.
+    proximity: f64,
+    /// Strain where the measured part begins; a state lands on it.
+    transient: f64,
+    /// States land on every multiple of this strain (`output.interval`), whatever outputs
+    /// are attached, so a re-run with other outputs takes the same steps.
+    grid: f64,
+    outputs: Vec<Scheduled>,
+    /// The outputs' saved states after a restore, for outputs added later.
+    saved_outputs: Option<BTreeMap<String, (u64, serde_json::Value)>>,
+    started: bool,
+    neighbours: Vec<Pair>,
+}
+
+impl Simulation {
+    /// A simulation of `foam` as `cfg` describes it, at strain 0 (no output yet).
+    pub fn new(foam: &Foam, cfg: &Config) -> Result<Simulation> {
+        let model = build::model(foam, cfg);
+        let integrator = crate::dynamics::integrate::new(
+            cfg.integrator.method,
+            build::integrator_settings(cfg),
+            foam.len(),
+        );
+        Ok(Simulation {
+            state: State {
+                t: 0.0,
+                strain: 0.0,
+                pos: foam.pos.clone(),
+                steps: 0,
+            },
+            model,
+            integrator,
+            protocol: build::protocol(cfg),
+            measurements: Measurements::new(
+                foam.len(),
+                cfg.shear.transient,
+                cfg.analysis.t1_max_duration,
+            ),
+            proximity: cfg.proximity(),
+            transient: cfg.shear.transient,
+            grid: cfg.output.interval,
+            outputs: Vec::new(),
+            saved_outputs: None,
+            started: false,
+            neighbours: Vec::new(),
+        })
+    }
+
+    /// The simulation a checkpoint saved, for `foam` (its start) and `cfg`. Outputs are
+    /// added afterwards with [`Simulation::add_output`] and continue from their saved state.
+    pub fn restore(foam: &Foam, cfg: &Config, saved: Saved) -> Result<Simulation> {
+        if saved.state.pos.len() != foam.len() {
+            return Err(anyhow!(
+                "the checkpoint has {} bubbles, the start configuration {}",
+                saved.state.pos.len(),
+                foam.len()
+            ));
+        }
+        let mut sim = Simulation::new(foam, cfg)?;
+        sim.model.restore(saved.model);
+        sim.integrator
+            .refresh(&mut sim.model, &saved.state.pos)
+            .map_err(|e| anyhow!("cannot restart the integration: {e}"))?;
+        sim.integrator
+            .restore(saved.integrator)
+            .map_err(|e| anyhow!(e))?;
+        sim.protocol
+            .restore(saved.protocol)
+            .map_err(|e| anyhow!(e))?;
+        sim.measurements = saved.measurements;
+        sim.state = saved.state;
+        sim.saved_outputs = Some(saved.outputs);
+        sim.started = true;
+        Ok(sim)
+    }
+
+    /// Adds an output. After [`Simulation::restore`], an output with a saved state must be
+    /// built from that state (see [`Simulation::saved_output`]) and continues its grid.
+    pub fn add_output(&mut self, output: Box<dyn Output>) {
+        let next = self
+            .saved_outputs
+            .as_ref()
+            .and_then(|s| s.get(output.name()))
+            .map_or(0, |(next, _)| *next);
+        self.outputs.push(Scheduled { output, next });
+    }
+
+    /// The state a checkpoint saved for the output named `name`, if any.
+    pub fn saved_output(&self, name: &str) -> Option<&serde_json::Value> {
+        self.saved_outputs.as_ref()?.get(name).map(|(_, v)| v)
+    }
+
+    /// Saves every part; outputs flush first.
+    pub fn save(&mut self) -> Result<Saved> {
+        let mut outputs = BTreeMap::new();
+        for s in &mut self.outputs {
+            outputs.insert(s.output.name().to_string(), (s.next, s.output.save()?));
+        }
+        Ok(Saved {
+            state: self.state.clone(),
+            model: self.model.save(),
+            integrator: self.integrator.save(),
+            protocol: self.protocol.save(),
+            measurements: self.measurements.clone(),
+            outputs,
+        })
+    }
+
+    pub fn counters(&self) -> Counters {
+        self.integrator.counters()
+    }
+
+    /// `E_b` so far (SPEC 7).
+    pub fn e_b(&self) -> f64 {
+        self.measurements.e_b(self.model.radii.len())
+    }
+
+    /// The bubbles at the current state.
+    pub fn foam(&self) -> Foam {
+        Foam {
+            bx: self.model.bx,
+            pos: self.state.pos.clone(),
+            radii: self.model.radii.clone(),
+            kinds: self.model.kinds.clone(),
+        }
+    }
+
+    /// Measures the current state and runs the outputs that are due.
+    fn observe(&mut self, h: f64) -> Result<()> {
+        let m = &self.model;
+        let neighbours = if self.proximity == 1.0 {
+            m.inter.overlaps.as_slice()
+        } else {
+            pairs_within(
+                &self.state.pos,
+                &m.bx,
+                m.nlist.pairs(),
+                self.proximity,
+                &mut self.neighbours,
+            );
+            self.neighbours.as_slice()
+        };
+        let frame = Frame {
+            strain: self.state.strain,
+            energy: m.inter.energy,
+            overlaps: &m.inter.overlaps,
+            neighbours,
+        };
+        self.measurements.observe(self.state.strain, &frame);
+        let strain = self.state.strain;
+        let view = StepView {
+            t: self.state.t,
+            strain,
+            h,
+            step: self.state.steps,
+            pos: &self.state.pos,
+            model: &self.model,
+        };
+        for s in &mut self.outputs {
+            if s.is_due(strain) {
+                s.output.write(&view)?;
+                s.advance_past(strain);
+            }
+        }
+        Ok(())
+    }
+
+    /// The next strain a state must land on: the next point of the grid, the transient,
+    /// or `until`, whichever comes first.
+    fn next_stop(&self, until: f64) -> f64 {
+        let strain = self.state.strain;
+        let g = self.grid;
+        let next_grid = ((strain / g + GRID_EPS).floor() + 1.0) * g;
+        let mut stop = until.min(next_grid);
+        if self.transient > strain {
+            stop = stop.min(self.transient);
+        }
+        stop
+    }
+
+    /// Evaluates the initial state and observes it (once, for a simulation that has not
+    /// started).
+    pub fn start(&mut self) -> Result<()> {
+        if !self.started {
+            self.started = true;
+            self.integrator
+                .refresh(&mut self.model, &self.state.pos)
+                .map_err(|e| anyhow!("cannot start the integration: {e}"))?;
+            self.observe(0.0)?;
+        }
+        Ok(())
+    }
+
+    /// Advances to the next accepted state, landing no later than strain `until`.
+    pub fn step(&mut self, until: f64) -> Result<()> {
+        self.start()?;
+        let limit = self.next_stop(until);
+        let adv = self.protocol.advance(
+            &mut self.state,
+            &mut self.model,
+            self.integrator.as_mut(),
+            limit,
+        )?;
+        self.observe(adv.h)
+    }
+
+    /// Advances until the strain reaches `until` (a state lands on it).
+    pub fn run_until(&mut self, until: f64) -> Result<()> {
+        self.start()?;
+        while self.state.strain < until {
+            self.step(until)?;
+        }
+        Ok(())
+    }
+
+    /// Ends the run: every output's `finish`, also after a failure.
+    pub fn finish(&mut self) -> Result<()> {
+        let view = StepView {
+            t: self.state.t,
+            strain: self.state.strain,
+            h: 0.0,
+            step: self.state.steps,
+            pos: &self.state.pos,
+            model: &self.model,
+        };
+        let mut first_error = None;
+        for s in &mut self.outputs {
+            if let Err(e) = s.output.finish(&view) {
+                first_error.get_or_insert(e);
+            }
+        }
+        first_error.map_or(Ok(()), Err)
+    }
+}

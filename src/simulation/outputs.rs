@@ -1,0 +1,233 @@
+//! The outputs of a run folder: `timeseries.csv` and `trajectory.gsd`, each continued
+//! byte-for-byte after a resume from the state it saved.
+
+use super::{Output, StepView, Trigger};
+use crate::io::gsd::{GsdWriter, HoomdFrame};
+use crate::io::tables::{Counting, TableWriter, TimeseriesRow};
+use crate::model::Kind;
+use anyhow::{bail, Context, Result};
+use serde::{Deserialize, Serialize};
+use std::fs::{File, OpenOptions};
+use std::io::{BufWriter, Seek, SeekFrom};
+use std::path::{Path, PathBuf};
+
+/// `timeseries.csv` rows on the strain grid `interval`, streamed.
+pub struct TimeSeries {
+    path: PathBuf,
+    interval: f64,
+    out: TableWriter<TimeseriesRow, Counting<BufWriter<File>>>,
+    contact_count: Vec<u32>,
+}
+
+#[derive(Serialize, Deserialize)]
+struct TimeSeriesState {
+    bytes: u64,
+}
+
+impl TimeSeries {
+    pub const NAME: &'static str = "timeseries";
+
+    pub fn create(path: &Path, interval: f64) -> Result<TimeSeries> {
+        let f = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+        Ok(TimeSeries {
+            path: path.to_path_buf(),
+            interval,
+            out: TableWriter::new(Counting::new(BufWriter::new(f), 0))?,
+            contact_count: Vec::new(),
+        })
+    }
+
+    /// Continues the file a checkpoint saw: rows written after it are cut.
+    pub fn resume(path: &Path, interval: f64, saved: &serde_json::Value) -> Result<TimeSeries> {
+        let s: TimeSeriesState =
+            serde_json::from_value(saved.clone()).context("timeseries state in checkpoint")?;
+        let mut f = OpenOptions::new()
+            .write(true)
+            .open(path)
+            .with_context(|| format!("cannot open {}", path.display()))?;
+        if f.metadata()?.len() < s.bytes {
+            bail!("{} is shorter than at the checkpoint", path.display());
+        }
+        f.set_len(s.bytes)?;
+        f.seek(SeekFrom::End(0))?;
+        Ok(TimeSeries {
+            path: path.to_path_buf(),
+            interval,
+            out: TableWriter::append(Counting::new(BufWriter::new(f), s.bytes)),
+            contact_count: Vec::new(),
+        })
+    }
+}
+
+impl Output for TimeSeries {
+    fn name(&self) -> &'static str {
+        Self::NAME
+    }
+
+    fn trigger(&self) -> Trigger {
+        Trigger::Every(self.interval)
+    }
+
+    fn write(&mut self, s: &StepView) -> Result<()> {
+        let m = s.model;
+        let n = m.radii.len();
+        self.contact_count.clear();
+        self.contact_count.resize(n, 0);
+        for &(i, j) in &m.inter.overlaps {
+            self.contact_count[i as usize] += 1;
+            self.contact_count[j as usize] += 1;
+        }
+        // rattlers: interior bubbles with fewer than d + 1 = 3 contacts
+        let rattlers = self
+            .contact_count
+            .iter()
+            .zip(&m.kinds)
+            .filter(|(c, k)| **k == Kind::Interior && **c < 3)
+            .count();
+        let contacts = m.inter.contacts();
+        self.out
+            .write(&TimeseriesRow {
+                t: s.t,
+                strain: s.strain,
+                energy: m.inter.energy,
+                energy_per_bubble: m.inter.energy / n as f64,
+                wall_energy: m.inter.wall_energy,
+                stress_xy: m.inter.stress_xy(&m.bx),
+                contacts,
+                coordination: 2.0 * contacts as f64 / n as f64,
+                rattlers,
+                step_size: s.h,
+            })
+            .with_context(|| format!("cannot write {}", self.path.display()))
+    }
+
+    fn save(&mut self) -> Result<serde_json::Value> {
+        let bytes = self.out.flushed()?.bytes();
+        Ok(serde_json::to_value(TimeSeriesState { bytes })?)
+    }
+
+    fn finish(&mut self, _s: &StepView) -> Result<()> {
+        self.out
+            .flush()
+            .with_context(|| format!("cannot write {}", self.path.display()))
+    }
+}
+
+/// Particle types of the trajectory: interior bubbles and the two plates' bubbles
+/// (`typeid` 0, 1, 2).
+pub const TYPES: [&str; 3] = ["interior", "bottom", "top"];
+
+pub fn typeid(kind: Kind) -> u32 {
+    match kind {
+        Kind::Interior => 0,
+        Kind::Bottom => 1,
+        Kind::Top => 2,
+    }
+}
+
+pub fn kind_of_typeid(t: u32) -> Kind {
+    match t {
+        1 => Kind::Bottom,
+        2 => Kind::Top,
+        _ => Kind::Interior,
+    }
+}
+
+/// `trajectory.gsd`: frames in HOOMD's schema on the strain grid `interval`, for OVITO,
+/// the `gsd` Python package and `foam movie` (SPEC 9). Positions are float32 in HOOMD's
+/// centred box (`[-L/2, L/2)`), with image flags counting how often a bubble crossed the
+/// seam in x; `step` is the number of accepted states before the frame.
+pub struct Trajectory {
+    writer: GsdWriter,
+    interval: f64,
+    positions: Vec<[f32; 3]>,
+    images: Vec<[i32; 3]>,
+    diameters: Vec<f32>,
+    typeids: Vec<u32>,
+}
+
+#[derive(Serialize, Deserialize)]
+struct TrajectoryState {
+    frames: u64,
+}
+
+impl Trajectory {
+    pub const NAME: &'static str = "trajectory";
+
+    pub fn create(path: &Path, interval: f64, radii: &[f64], kinds: &[Kind]) -> Result<Trajectory> {
+        let writer = GsdWriter::create(path, concat!("foam ", env!("CARGO_PKG_VERSION")))?;
+        Ok(Trajectory::with_writer(writer, interval, radii, kinds))
+    }
+
+    /// Continues a trajectory from a checkpoint: frames after the saved count are dropped.
+    pub fn resume(
+        path: &Path,
+        interval: f64,
+        radii: &[f64],
+        kinds: &[Kind],
+        saved: &serde_json::Value,
+    ) -> Result<Trajectory> {
+        let s: TrajectoryState =
+            serde_json::from_value(saved.clone()).context("trajectory state in checkpoint")?;
+        let writer = GsdWriter::open_append(path, s.frames)?;
+        Ok(Trajectory::with_writer(writer, interval, radii, kinds))
+    }
+
+    fn with_writer(writer: GsdWriter, interval: f64, radii: &[f64], kinds: &[Kind]) -> Trajectory {
+        Trajectory {
+            writer,
+            interval,
+            positions: Vec::with_capacity(radii.len()),
+            images: Vec::with_capacity(radii.len()),
+            diameters: radii.iter().map(|r| (2.0 * r) as f32).collect(),
+            typeids: kinds.iter().map(|&k| typeid(k)).collect(),
+        }
+    }
+}
+
+impl Output for Trajectory {
+    fn name(&self) -> &'static str {
+        Self::NAME
+    }
+
+    fn trigger(&self) -> Trigger {
+        Trigger::Every(self.interval)
+    }
+
+    fn write(&mut self, s: &StepView) -> Result<()> {
+        let bx = &s.model.bx;
+        self.positions.clear();
+        self.images.clear();
+        for p in s.pos {
+            let image = (p[0] / bx.lx).floor();
+            let x = p[0] - image * bx.lx - 0.5 * bx.lx;
+            self.positions
+                .push([x as f32, (p[1] - 0.5 * bx.ly) as f32, 0.0]);
+            self.images.push([image as i32, 0, 0]);
+        }
+        let inter = &s.model.inter;
+        self.writer.write_hoomd_frame(&HoomdFrame {
+            step: s.step,
+            box_lx: bx.lx as f32,
+            box_ly: bx.ly as f32,
+            positions: &self.positions,
+            diameters: &self.diameters,
+            typeid: &self.typeids,
+            image: &self.images,
+            types: &TYPES,
+            log: &[
+                ("foam/time", s.t),
+                ("foam/strain", s.strain),
+                ("foam/energy", inter.energy),
+                ("foam/stress_xy", inter.stress_xy(bx)),
+                ("foam/contacts", inter.contacts() as f64),
+            ],
+        })
+    }
+
+    fn save(&mut self) -> Result<serde_json::Value> {
+        Ok(serde_json::to_value(TrajectoryState {
+            frames: self.writer.frames(),
+        })?)
+    }
+}
