@@ -288,3 +288,50 @@ fn a_blow_up_stops_with_a_diagnosis_and_keeps_the_files() {
     }
     assert!(!read(&dir, "timeseries.csv").contains("NaN"));
 }
+
+#[test]
+fn a_folder_holding_a_run_is_not_overwritten_without_force() {
+    let d = tmp();
+    let dir = d.path().join("run");
+    ok(&small_run(&dir, &[]));
+    let before = read(&dir, "summary.json");
+    let out = small_run(&dir, &["--set", "system.seed=2"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains(dir.to_str().unwrap())
+            && err.contains("a finished run")
+            && err.contains("--force"),
+        "{err}"
+    );
+    assert_eq!(
+        read(&dir, "summary.json"),
+        before,
+        "the old run was touched"
+    );
+    ok(&small_run(&dir, &["--set", "system.seed=2", "--force"]));
+    let s: serde_json::Value = serde_json::from_str(&read(&dir, "summary.json")).unwrap();
+    assert_eq!(s["seed"], 2);
+    // a finished run has nothing to resume
+    let out = foam(&["run", "--resume", dir.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("has finished"));
+}
+
+#[test]
+fn a_size_that_cannot_fit_is_refused_before_allocating() {
+    let d = tmp();
+    let out = foam(&[
+        "run",
+        "--out",
+        d.path().join("huge").to_str().unwrap(),
+        "--set",
+        "system.n_bubbles=99999999999",
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("system.n_bubbles = 99999999999 needs about"),
+        "{err}"
+    );
+}

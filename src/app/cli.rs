@@ -95,9 +95,12 @@ pub struct RunArgs {
     /// No progress output.
     #[arg(long, short)]
     pub quiet: bool,
+    /// Overwrite the run folder even if it holds a run (finished, failed or interrupted).
+    #[arg(long)]
+    pub force: bool,
     /// Continue the killed run in this folder from its checkpoint.json (all other options
     /// come from the folder).
-    #[arg(long, value_name = "DIR", conflicts_with_all = ["config", "set", "out", "start"])]
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["config", "set", "out", "start", "force"])]
     pub resume: Option<PathBuf>,
 }
 
@@ -295,7 +298,7 @@ pub fn main_with(cli: Cli) -> Result<()> {
             let start = a.start.as_deref().map(read_foam_csv).transpose()?;
             let out = PathBuf::from(&cfg.output.dir);
             let mut reporter = Reporter::new(a.quiet);
-            let s = run(&cfg, start, &out, &mut reporter)?;
+            let s = run(&cfg, start, &out, a.force, &mut reporter)?;
             drop(reporter);
             if !a.quiet {
                 eprintln!(

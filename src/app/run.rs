@@ -5,6 +5,7 @@
 use crate::io::checkpoint;
 use crate::io::config::Config;
 use crate::io::files::{foam_csv, read_foam_csv, write_atomic};
+use crate::io::run_folder::{self, Holds, RunLock};
 use crate::io::summary::{self, Status, Summary};
 use crate::io::tables::{to_csv, DropRow, T1Row};
 use crate::measure::stats::event_rate;
@@ -46,18 +47,19 @@ struct RunInfo {
 }
 
 /// Runs `cfg` into `out_dir`: from `start` if given (no equilibration, kinds as given),
-/// else from a new packing.
+/// else from a new packing. A folder that holds a run is refused unless `force`.
 pub fn run(
     cfg: &Config,
     start: Option<Foam>,
     out_dir: &Path,
+    force: bool,
     progress: &mut dyn Progress,
 ) -> Result<Summary> {
     let clock = Instant::now();
-    std::fs::create_dir_all(out_dir)
-        .with_context(|| format!("cannot create {}", out_dir.display()))?;
-    // a fresh run leaves no stale checkpoint for a later --resume to pick up
-    std::fs::remove_file(out_dir.join(checkpoint::FILE)).ok();
+    let n = start.as_ref().map_or(cfg.system.n_bubbles, Foam::len);
+    crate::simulation::memory::check_fits(n, cfg)?;
+    let _lock = RunLock::acquire(out_dir)?;
+    run_folder::prepare_fresh(out_dir, force)?;
     write_atomic(&out_dir.join("config.toml"), cfg.to_toml().as_bytes())?;
     let given = start.is_some();
     let (foam, eq_iterations) = match start {
@@ -102,6 +104,19 @@ pub fn run(
 /// outputs bit-identical to a run that was never interrupted.
 pub fn resume(out_dir: &Path, progress: &mut dyn Progress) -> Result<Summary> {
     let clock = Instant::now();
+    if !out_dir.join(checkpoint::FILE).is_file() {
+        bail!(
+            "{}: no {} to resume from ({})",
+            out_dir.display(),
+            checkpoint::FILE,
+            match run_folder::inspect(out_dir) {
+                Holds::Completed => "the run has finished",
+                Holds::Nothing => "no run here",
+                _ => "the run stopped before its first checkpoint; start it again with --force",
+            }
+        );
+    }
+    let _lock = RunLock::acquire(out_dir)?;
     let cfg = Config::load(Some(&out_dir.join("config.toml")), &[])?;
     let foam = read_foam_csv(&out_dir.join("start.csv"))?;
     let path = out_dir.join(checkpoint::FILE);

@@ -231,7 +231,8 @@ impl Point {
             resume(&self.dir, &mut Silent)?;
             return Ok("resumed");
         }
-        run(&self.config(base)?, None, &self.dir, &mut Silent)?;
+        // a pending point's folder is the sweep's own: whatever a killed task left goes
+        run(&self.config(base)?, None, &self.dir, true, &mut Silent)?;
         Ok("ran")
     }
 }

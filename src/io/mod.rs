@@ -10,5 +10,6 @@ pub mod checkpoint;
 pub mod config;
 pub mod files;
 pub mod gsd;
+pub mod run_folder;
 pub mod summary;
 pub mod tables;

@@ -95,9 +95,7 @@ impl NeighbourList {
         let n = pos.len();
         let r_max = radii.iter().cloned().fold(0.0, f64::max);
         let reach = 2.0 * r_max * self.reach + self.skin;
-        let ncx = ((bx.lx / reach).floor() as usize).max(1);
-        // y may leave [0, L_y] slightly (wall overlap): the end rows absorb it
-        let ncy = ((bx.ly / reach).floor() as usize).max(1);
+        let (ncx, ncy) = cell_grid(bx, reach, n);
         let cw = bx.lx / ncx as f64;
         let ch = bx.ly / ncy as f64;
         self.cell_of.clear();
@@ -176,6 +174,21 @@ impl NeighbourList {
     }
 }
 
+/// Cells per row and column: at least `reach` wide, and no more of them than a few per
+/// bubble, so that a sparse foam in a huge box needs no memory for empty cells.
+/// y may leave `[0, L_y]` slightly (wall overlap): the end rows absorb it.
+fn cell_grid(bx: &SimBox, reach: f64, n: usize) -> (usize, usize) {
+    let fit = |l: f64| (l / reach).floor().clamp(1.0, 1e9);
+    let (mut cx, mut cy) = (fit(bx.lx), fit(bx.ly));
+    let max_cells = (4 * n + 64) as f64;
+    if cx * cy > max_cells {
+        let f = (cx * cy / max_cells).sqrt();
+        cx = (cx / f).floor().max(1.0);
+        cy = (cy / f).floor().max(1.0);
+    }
+    (cx as usize, cy as usize)
+}
+
 /// Pairs `i < j` with `d_ij < a (R_i + R_j)` among `candidates`, sorted like them.
 pub fn pairs_within(
     pos: &[[f64; 2]],
@@ -251,6 +264,20 @@ mod tests {
                 .collect();
             assert_eq!(within, expect);
         }
+    }
+
+    #[test]
+    fn a_huge_sparse_box_needs_few_cells() {
+        let bx = SimBox { lx: 1e9, ly: 1e9 };
+        let (cx, cy) = cell_grid(&bx, 2.3, 2);
+        assert!(cx * cy <= 72, "{cx} x {cy}");
+        let pos = vec![[1.0, 1.0], [2.0, 1.0], [5e8, 5e8]];
+        let mut nl = NeighbourList::new(0.3, 1.0);
+        nl.build(&pos, &[1.0; 3], &bx);
+        assert_eq!(nl.pairs().len(), 1);
+        // an ordinary foam keeps cells of about the reach
+        let bx = SimBox { lx: 40.0, ly: 40.0 };
+        assert_eq!(cell_grid(&bx, 4.0, 144), (10, 10));
     }
 
     #[test]

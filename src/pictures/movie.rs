@@ -50,6 +50,7 @@ fn panel(r: &GsdReader, k: u64) -> Result<Panel> {
 
 /// Writes `movie.gif` (and `movie.mp4` with ffmpeg) into `out`, every `stride`-th frame.
 pub fn movie(run: &Path, out: &Path, stride: u64, delay_ms: u32) -> Result<Vec<PathBuf>> {
+    crate::pictures::plot::register_fonts()?;
     let traj = run.join("trajectory.gsd");
     let r = GsdReader::open(&traj)?;
     if r.frames() == 0 {

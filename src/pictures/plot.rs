@@ -26,8 +26,29 @@ pub(crate) fn pe<E: std::fmt::Debug>(e: E) -> anyhow::Error {
     anyhow!("drawing failed: {e:?}")
 }
 
+/// DejaVu Sans, compiled into the binary so pictures look the same on every machine and
+/// no system font library is needed (licence: `assets/fonts/DejaVu-LICENSE`).
+static FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+
+/// Registers the embedded font as every family the figures use (once per process).
+pub(crate) fn register_fonts() -> Result<()> {
+    static DONE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    let ok = *DONE.get_or_init(|| {
+        ["sans-serif", "serif", "monospace"].iter().all(|name| {
+            plotters::style::register_font(name, FontStyle::Normal, FONT).is_ok()
+                && plotters::style::register_font(name, FontStyle::Bold, FONT).is_ok()
+        })
+    });
+    if ok {
+        Ok(())
+    } else {
+        Err(anyhow!("the embedded font does not load"))
+    }
+}
+
 /// Draws `fig` into `<stem>.png` and `<stem>.svg`; returns both paths.
 pub fn save(fig: &impl Figure, stem: &Path) -> Result<[PathBuf; 2]> {
+    register_fonts()?;
     let png = stem.with_extension("png");
     let svg = stem.with_extension("svg");
     {

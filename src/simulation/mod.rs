@@ -20,6 +20,7 @@
 //! ```
 
 pub mod build;
+pub mod memory;
 pub mod outputs;
 
 use crate::dynamics::integrate::{Counters, Integrator};

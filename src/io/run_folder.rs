@@ -1,0 +1,167 @@
+//! A run folder as a whole: what it holds, and the lock a run holds on it.
+//!
+//! `foam run --out DIR` must not overwrite a run by accident: [`inspect`] says what a
+//! folder holds, and a running run holds an OS file lock on `DIR/.foam.lock` (released by
+//! the kernel when the process ends, however it ends), so a second run on the same folder
+//! is refused instead of interleaving its writes.
+
+use super::{checkpoint, summary};
+use anyhow::{bail, Context, Result};
+use std::fs::{File, OpenOptions};
+use std::io::{Read, Seek, Write};
+use std::path::Path;
+
+/// The files a run writes (removed by `--force` before a new run starts).
+pub const RUN_FILES: &[&str] = &[
+    "config.toml",
+    "start.csv",
+    "final.csv",
+    "timeseries.csv",
+    "drops.csv",
+    "t1.csv",
+    "trajectory.gsd",
+    summary::FILE,
+    checkpoint::FILE,
+];
+
+const LOCK: &str = ".foam.lock";
+
+/// What a folder holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Holds {
+    /// No run (missing, empty, or only other files).
+    Nothing,
+    Completed,
+    Failed,
+    /// A run stopped after a checkpoint: `foam run --resume` continues it.
+    Interrupted,
+    /// A run that stopped before its first checkpoint, or whose summary is unreadable.
+    Unfinished,
+}
+
+/// What `dir` holds, from its files (a running run is found by [`RunLock::acquire`]).
+pub fn inspect(dir: &Path) -> Holds {
+    if !dir.join("config.toml").is_file() {
+        return Holds::Nothing;
+    }
+    match summary::read(dir).map(|s| s.status) {
+        Ok(summary::Status::Completed) => Holds::Completed,
+        Ok(summary::Status::Failed) => Holds::Failed,
+        _ if dir.join(checkpoint::FILE).is_file() => Holds::Interrupted,
+        _ => Holds::Unfinished,
+    }
+}
+
+/// Refuses to start a new run in `dir` if it holds one, unless `force`; with `force`,
+/// removes the old run's files so nothing stale mixes with the new ones.
+pub fn prepare_fresh(dir: &Path, force: bool) -> Result<()> {
+    let holds = inspect(dir);
+    if holds != Holds::Nothing && !force {
+        let what = match holds {
+            Holds::Completed => "a finished run",
+            Holds::Failed => "a failed run",
+            Holds::Interrupted => "an interrupted run (continue it with `foam run --resume DIR`)",
+            _ => "an unfinished run",
+        };
+        bail!(
+            "{} holds {what}; pass --force to overwrite it",
+            dir.display()
+        );
+    }
+    if force {
+        for f in RUN_FILES {
+            match std::fs::remove_file(dir.join(f)) {
+                Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                    return Err(e)
+                        .with_context(|| format!("cannot remove {}", dir.join(f).display()))
+                }
+                _ => {}
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The lock a run holds on its folder while it runs.
+#[derive(Debug)]
+pub struct RunLock {
+    _file: File,
+}
+
+impl RunLock {
+    /// Locks `dir` (created if missing) for this process, or says which process has it.
+    pub fn acquire(dir: &Path) -> Result<RunLock> {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        let path = dir.join(LOCK);
+        let mut file = OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(&path)
+            .with_context(|| format!("cannot open {}", path.display()))?;
+        match file.try_lock() {
+            Ok(()) => {}
+            Err(std::fs::TryLockError::WouldBlock) => {
+                let mut holder = String::new();
+                file.read_to_string(&mut holder).ok();
+                bail!(
+                    "{} is in use by another foam run ({}); wait for it to end",
+                    dir.display(),
+                    match holder.trim() {
+                        "" => "process unknown".to_string(),
+                        h => format!("process {h}"),
+                    }
+                );
+            }
+            Err(std::fs::TryLockError::Error(e)) => {
+                return Err(e).with_context(|| format!("cannot lock {}", path.display()))
+            }
+        }
+        file.set_len(0)?;
+        file.rewind()?;
+        write!(file, "{}", std::process::id())?;
+        file.flush()?;
+        Ok(RunLock { _file: file })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_locked_folder_is_refused_and_released_with_the_lock() {
+        let d = tempfile::tempdir().unwrap();
+        let lock = RunLock::acquire(d.path()).unwrap();
+        let e = RunLock::acquire(d.path()).unwrap_err().to_string();
+        assert!(
+            e.contains("in use") && e.contains(&std::process::id().to_string()),
+            "{e}"
+        );
+        drop(lock);
+        RunLock::acquire(d.path()).unwrap();
+    }
+
+    #[test]
+    fn folders_holding_runs_are_refused_unless_forced() {
+        let d = tempfile::tempdir().unwrap();
+        assert_eq!(inspect(d.path()), Holds::Nothing);
+        prepare_fresh(d.path(), false).unwrap();
+        std::fs::write(d.path().join("config.toml"), "").unwrap();
+        assert_eq!(inspect(d.path()), Holds::Unfinished);
+        std::fs::write(d.path().join(checkpoint::FILE), "x").unwrap();
+        assert_eq!(inspect(d.path()), Holds::Interrupted);
+        let e = prepare_fresh(d.path(), false).unwrap_err().to_string();
+        assert!(e.contains("--resume") && e.contains("--force"), "{e}");
+        let s = summary::Summary::default();
+        summary::write(d.path(), &s).unwrap();
+        assert_eq!(inspect(d.path()), Holds::Completed);
+        let e = prepare_fresh(d.path(), false).unwrap_err().to_string();
+        assert!(e.contains("a finished run"), "{e}");
+        std::fs::write(d.path().join("notes.txt"), "mine").unwrap();
+        prepare_fresh(d.path(), true).unwrap();
+        assert_eq!(inspect(d.path()), Holds::Nothing);
+        assert!(d.path().join("notes.txt").is_file(), "other files stay");
+    }
+}
