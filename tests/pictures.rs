@@ -86,18 +86,94 @@ fn plot_commands_draw_png_and_svg_of_the_expected_size() {
         analyses[1].to_str().unwrap(),
     ]);
     check_pair(&out.join("rates_rate"), (800, 600));
-    // the event renders and the movie
-    foam(&["render", run.to_str().unwrap(), "--drop", "largest"]);
-    assert!(std::fs::read_dir(&run).unwrap().any(|e| e
-        .unwrap()
-        .file_name()
-        .to_string_lossy()
-        .starts_with("drop_")));
+    // the event renders (checked pixel by pixel below) and the movie
+    drop_render_shows_the_changed_bubbles(&run);
     foam(&["render", run.to_str().unwrap(), "--t1", "0"]);
     check_pair(&run.join("t1_0"), (1800, decode(&run.join("t1_0.png")).1));
     foam(&["movie", run.to_str().unwrap(), "--stride", "5"]);
     let gif = std::fs::read(run.join("movie.gif")).unwrap();
     assert!(gif.starts_with(b"GIF89a") && gif.len() > 10_000);
+}
+
+/// `render --drop largest`: the end panel shows in gray exactly the bubbles whose
+/// overlapping neighbours changed since the drop's start (found here by re-running the
+/// simulation through the library), every other bubble in its kind's colour.
+fn drop_render_shows_the_changed_bubbles(run: &Path) {
+    use foam::io::tables::{read_table, DropRow};
+    use foam::pictures::render::{changed_bubbles, kind_color, CHANGED, PANEL_WIDTH};
+    let out = common::foam(&["render", run.to_str().unwrap(), "--drop", "largest"]);
+    common::ok(&out);
+    let png = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .find(|l| l.ends_with(".png"))
+        .unwrap()
+        .to_string();
+    let k: usize = png
+        .rsplit("drop_")
+        .next()
+        .unwrap()
+        .trim_end_matches(".png")
+        .parse()
+        .unwrap();
+    let rows = read_table::<DropRow>(&run.join("drops.csv")).unwrap();
+    let drop = &rows[k];
+    assert!(drop.counted);
+    let largest = rows
+        .iter()
+        .filter(|d| d.counted)
+        .map(|d| d.delta_e_over_eb)
+        .fold(0.0, f64::max);
+    assert_eq!(drop.delta_e_over_eb, largest, "not the largest drop");
+    // the states at the drop's start and end, from the library
+    let cfg = foam::io::config::Config::load(Some(&run.join("config.toml")), &[]).unwrap();
+    let start = foam::io::files::read_foam_csv(&run.join("start.csv")).unwrap();
+    let mut sim = foam::simulation::Simulation::new(&start, &cfg).unwrap();
+    sim.start().unwrap();
+    let end = cfg.shear.transient + cfg.shear.strain;
+    let mut at = |s: f64| {
+        while sim.state.strain < s {
+            sim.step(end).unwrap();
+        }
+        (sim.state.pos.clone(), sim.model.inter.overlaps.clone())
+    };
+    let (_, ov0) = at(drop.start_strain);
+    let (pos1, ov1) = at(drop.end_strain);
+    let changed = changed_bubbles(start.len(), &ov0, &ov1);
+    assert_eq!(changed.iter().filter(|c| **c).count(), drop.n_changed);
+    let (w, h, px, ch) = decode(Path::new(&png));
+    let end_foam = Foam {
+        pos: pos1.clone(),
+        ..start.clone()
+    };
+    let panel = Panel::of(&end_foam, String::new());
+    let rgb = |c: plotters::style::RGBColor| [c.0, c.1, c.2];
+    let mut checked = 0;
+    for i in 0..start.len() {
+        // skip a centre that another disk covers
+        let covered = (0..start.len()).any(|j| {
+            let d = start.bx.separation(pos1[i], pos1[j]);
+            j != i && (d[0] * d[0] + d[1] * d[1]).sqrt() < start.radii[j] + 0.05
+        });
+        if covered {
+            continue;
+        }
+        let (x, y) = panel.pixel(pos1[i], h);
+        let x = x as usize + 2 * PANEL_WIDTH as usize;
+        let at = (y as usize * w as usize + x) * ch;
+        let expect = if changed[i] {
+            rgb(CHANGED)
+        } else {
+            rgb(kind_color(start.kinds[i]))
+        };
+        assert_eq!(
+            [px[at], px[at + 1], px[at + 2]],
+            expect,
+            "bubble {i} (changed: {})",
+            changed[i]
+        );
+        checked += 1;
+    }
+    assert!(checked > start.len() / 2, "only {checked} bubbles checked");
 }
 
 #[test]

@@ -1,12 +1,12 @@
-//! Checkpoint and exact resume: a run killed with SIGKILL after its first checkpoint and
-//! resumed ends with every output file byte-identical to an uninterrupted run.
+//! Checkpoint and exact resume: a run that crashes (aborts, at a point the test chooses)
+//! after a checkpoint and is resumed ends with every output file byte-identical to an
+//! uninterrupted run.
 
 use std::path::Path;
 mod common;
 
 use common::{comparable as read, foam};
-use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::process::Command;
 
 const FILES: [&str; 8] = [
     "config.toml",
@@ -54,27 +54,29 @@ fn killed_and_resumed_run_equals_an_uninterrupted_one() {
         "a finished run keeps no checkpoint"
     );
 
-    let mut child = Command::new(env!("CARGO_BIN_EXE_foam"))
+    // crash 500 accepted steps after the second checkpoint: the trajectory holds frames
+    // past the checkpoint that the resume must cut
+    let o = Command::new(env!("CARGO_BIN_EXE_foam"))
         .args(args(&b))
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
+        .env("FOAM_ABORT_AFTER_CHECKPOINT", "2,500")
+        .output()
         .unwrap();
-    let t0 = Instant::now();
-    while !b.join("checkpoint.json").exists() {
-        assert!(
-            t0.elapsed() < Duration::from_secs(120),
-            "no checkpoint appeared"
-        );
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    // an arbitrary point after the first checkpoint
-    std::thread::sleep(Duration::from_millis(150));
-    child.kill().unwrap();
-    let status = child.wait().unwrap();
+    assert!(!o.status.success(), "the run was not aborted");
     assert!(
-        !status.success(),
-        "the run finished before it could be killed"
+        !b.join("summary.json").exists(),
+        "an aborted run wrote its summary"
+    );
+    let text = std::fs::read_to_string(b.join("checkpoint.json")).unwrap();
+    let state: serde_json::Value = serde_json::from_str(text.split_once('\n').unwrap().1).unwrap();
+    let saved_frames = state["simulation"]["outputs"]["trajectory"][1]["frames"]
+        .as_u64()
+        .unwrap();
+    let on_disk = foam::io::gsd::GsdReader::open(&b.join("trajectory.gsd"))
+        .unwrap()
+        .frames();
+    assert!(
+        on_disk > saved_frames,
+        "no frame past the checkpoint ({on_disk} on disk, {saved_frames} saved)"
     );
     let saved = std::fs::read(b.join("checkpoint.json")).unwrap();
 

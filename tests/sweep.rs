@@ -115,3 +115,49 @@ fn bad_sweep_files_are_refused_with_the_reason() {
         assert!(err.contains(needle), "{text}: `{err}` lacks `{needle}`");
     }
 }
+
+#[test]
+fn a_killed_point_resumes_to_the_same_files_as_an_uninterrupted_one() {
+    let d = tempfile::tempdir().unwrap();
+    let sweep = |dir: &str| {
+        format!(
+            "dir = \"{dir}\"\nseeds = 1\n[base]\nsystem.n_bubbles = 36\nshear.rate = 1e-2\n\
+             shear.strain = 0.6\nshear.transient = 0.1\noutput.checkpoint_interval = 0.2\n\
+             [vary]\n\"system.phi\" = [1.0, 0.9]\n"
+        )
+    };
+    std::fs::write(d.path().join("a.toml"), sweep("a")).unwrap();
+    std::fs::write(d.path().join("b.toml"), sweep("b")).unwrap();
+    foam(d.path(), &["sweep", "a.toml", "--jobs", "1"]);
+    // point 0 of b crashes 20 steps after its first checkpoint
+    let o = Command::new(env!("CARGO_BIN_EXE_foam"))
+        .current_dir(d.path())
+        .args(["sweep", "b.toml", "--point", "0"])
+        .env("FOAM_ABORT_AFTER_CHECKPOINT", "1,20")
+        .output()
+        .unwrap();
+    assert!(!o.status.success(), "point 0 was not killed");
+    let point = d.path().join("b/phi=1/seed=1");
+    assert!(point.join("checkpoint.json").is_file());
+    let o = foam(d.path(), &["sweep", "b.toml", "--jobs", "1"]);
+    assert_eq!(
+        (lines_with(&o, ": resumed"), lines_with(&o, ": ran")),
+        (1, 1)
+    );
+    for f in [
+        "config.toml",
+        "start.csv",
+        "final.csv",
+        "timeseries.csv",
+        "drops.csv",
+        "t1.csv",
+        "trajectory.gsd",
+        "summary.json",
+    ] {
+        assert!(
+            common::comparable(&point, f)
+                == common::comparable(&d.path().join("a/phi=1/seed=1"), f),
+            "{f} differs after the resume"
+        );
+    }
+}

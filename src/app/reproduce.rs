@@ -2,7 +2,7 @@
 //! and a Markdown report with the paper's numbers (SPEC 8) beside ours.
 //!
 //! Every sweep is written as a sweep file (`<out>/<figure>/<name>.toml`) and run with
-//! [`crate::sweep`], so any part can be re-run, resumed or sent to a cluster on its own.
+//! [`crate::app::sweep`], so any part can be re-run, resumed or sent to a cluster on its own.
 
 use crate::app::sweep::{collect, run_all, Group, Sweep};
 use crate::pictures::plot::{save, Distributions, Fig1, Rates, Series};

@@ -180,8 +180,10 @@ fn shear(
     };
     sim.start()?;
     let mut next_checkpoint = next_after(sim.state.strain);
+    let mut abort = AbortHook::from_env();
     while sim.state.strain < total {
         sim.step(total)?;
+        abort.step();
         progress.shear(sim.state.strain, total);
         if sim.state.strain >= next_checkpoint && sim.state.strain < total {
             next_checkpoint = next_after(sim.state.strain);
@@ -194,9 +196,53 @@ fn shear(
                 simulation: sim.save()?,
             };
             checkpoint::write(&out_dir.join(checkpoint::FILE), &c)?;
+            abort.checkpoint();
         }
     }
     Ok(())
+}
+
+/// A crash at a chosen point, for the tests of resume: `FOAM_ABORT_AFTER_CHECKPOINT=K,S`
+/// aborts the process `S` accepted steps after writing its `K`-th checkpoint (`K` alone:
+/// right after it), as a kill would, but at a point a test can choose.
+struct AbortHook {
+    /// `(checkpoints to write, steps after the last of them)`.
+    at: Option<(u64, u64)>,
+    checkpoints: u64,
+    steps_since: u64,
+}
+
+impl AbortHook {
+    fn from_env() -> AbortHook {
+        let at = std::env::var("FOAM_ABORT_AFTER_CHECKPOINT")
+            .ok()
+            .and_then(|v| {
+                let mut it = v.split(',').map(|x| x.trim().parse::<u64>().ok());
+                Some((it.next()??, it.next().flatten().unwrap_or(0)))
+            });
+        AbortHook {
+            at,
+            checkpoints: 0,
+            steps_since: 0,
+        }
+    }
+
+    fn checkpoint(&mut self) {
+        self.checkpoints += 1;
+        self.steps_since = 0;
+        self.check();
+    }
+
+    fn step(&mut self) {
+        self.steps_since += 1;
+        self.check();
+    }
+
+    fn check(&self) {
+        if self.at == Some((self.checkpoints, self.steps_since)) {
+            std::process::abort();
+        }
+    }
 }
 
 /// Writes the remaining files; returns the summary, or the run's error after writing.
@@ -234,13 +280,13 @@ fn finish(
         n_top: start.count(Kind::Top),
         phi: info.phi,
         rate: cfg.shear.rate,
-        dissipation: cfg.dynamics.dissipation.to_string(),
+        dissipation: cfg.dynamics.dissipation,
         drag_ramp: cfg.dynamics.drag_ramp,
         seed: cfg.system.seed,
         lx: start.bx.lx,
         ly: start.bx.ly,
-        protocol: cfg.shear.protocol.to_string(),
-        method: cfg.integrator.method.to_string(),
+        protocol: cfg.shear.protocol,
+        method: cfg.integrator.method,
         proximity: cfg.proximity(),
         equilibration_iterations: info.equilibration_iterations,
         neighbour_list_builds: sim.model.nlist.builds(),

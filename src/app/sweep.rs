@@ -17,8 +17,11 @@
 
 use crate::app::analyze::{analyze, AnalyzeOptions};
 use crate::app::run::{resume, run, Silent};
+use crate::io::analysis::SweepRow;
 use crate::io::config::Config;
 use crate::io::files::write_atomic;
+use crate::io::summary;
+use crate::io::tables::to_csv;
 use anyhow::{bail, Context, Result};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
@@ -224,7 +227,7 @@ impl Point {
 
     /// `done`, or runs (fresh, or resumed from a checkpoint). Returns what happened.
     pub fn run(&self, base: &toml::Table) -> Result<&'static str> {
-        if state(&self.dir) == State::Done {
+        if summary::is_completed(&self.dir) {
             return Ok("done already");
         }
         if self.dir.join(crate::io::checkpoint::FILE).is_file() {
@@ -234,24 +237,6 @@ impl Point {
         // a pending point's folder is the sweep's own: whatever a killed task left goes
         run(&self.config(base)?, None, &self.dir, true, &mut Silent)?;
         Ok("ran")
-    }
-}
-
-#[derive(Debug, PartialEq)]
-enum State {
-    Done,
-    Pending,
-}
-
-fn state(dir: &Path) -> State {
-    let done = std::fs::read_to_string(dir.join("summary.json"))
-        .ok()
-        .and_then(|s| serde_json::from_str::<serde_json::Value>(&s).ok())
-        .is_some_and(|v| v["status"] == "completed");
-    if done {
-        State::Done
-    } else {
-        State::Pending
     }
 }
 
@@ -317,12 +302,12 @@ pub struct Group {
 pub fn collect(sweep: &Sweep) -> Result<Vec<Group>> {
     let root = sweep.dir.join("analysis");
     std::fs::create_dir_all(&root)?;
-    let mut table = String::from("group,runs,drops_counted,t1_counted,rate_drops,rate_drops_std,rate_t1,rate_t1_std,e_b,e_b_std,mean_delta_e_over_eb,slope,slope_err\n");
+    let mut table = Vec::new();
     let mut groups = Vec::new();
     for (group, dirs) in sweep.groups() {
         let done: Vec<PathBuf> = dirs
             .into_iter()
-            .filter(|d| state(d) == State::Done)
+            .filter(|d| summary::is_completed(d))
             .collect();
         if done.is_empty() {
             continue;
@@ -330,28 +315,27 @@ pub fn collect(sweep: &Sweep) -> Result<Vec<Group>> {
         let out = root.join(&group);
         std::fs::create_dir_all(&out)?;
         let r = analyze(&done, &out, &AnalyzeOptions::default())?;
-        let opt = |x: Option<f64>| x.map_or(String::new(), |v| v.to_string());
-        table.push_str(&format!(
-            "{group},{},{},{},{},{},{},{},{},{},{},{},{}\n",
-            done.len(),
-            r.drops_counted,
-            r.t1_counted,
-            opt(r.rate_drops.mean),
-            opt(r.rate_drops.std),
-            opt(r.rate_t1.mean),
-            opt(r.rate_t1.std),
-            opt(r.e_b.mean),
-            opt(r.e_b.std),
-            opt(r.mean_delta_e_over_eb),
-            opt(r.slope_fit.as_ref().map(|f| f.slope)),
-            opt(r.slope_fit.as_ref().map(|f| f.slope_err)),
-        ));
+        table.push(SweepRow {
+            group: group.clone(),
+            runs: done.len(),
+            drops_counted: r.drops_counted,
+            t1_counted: r.t1_counted,
+            rate_drops: r.rate_drops.mean,
+            rate_drops_std: r.rate_drops.std,
+            rate_t1: r.rate_t1.mean,
+            rate_t1_std: r.rate_t1.std,
+            e_b: r.e_b.mean,
+            e_b_std: r.e_b.std,
+            mean_delta_e_over_eb: r.mean_delta_e_over_eb,
+            slope: r.slope_fit.as_ref().map(|f| f.slope),
+            slope_err: r.slope_fit.as_ref().map(|f| f.slope_err),
+        });
         groups.push(Group {
             name: group,
             analysis_dir: out,
             report: r,
         });
     }
-    write_atomic(&root.join("sweep.csv"), table.as_bytes())?;
+    write_atomic(&root.join("sweep.csv"), &to_csv(&table)?)?;
     Ok(groups)
 }

@@ -22,10 +22,11 @@ pub use local::{LocalDrag, LocalSolver};
 pub use mean_field::MeanField;
 
 /// Form of the viscous drag (SPEC 4).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum DissipationForm {
     /// Paper eq. 4: drag against the affine flow.
+    #[default]
     MeanField,
     /// Paper eqs. 3, 5: drag against the overlapping neighbours (sparse solve).
     Local,
@@ -173,10 +174,27 @@ impl Model {
         }
     }
 
-    pub fn restore(&mut self, s: ModelState) {
+    /// Restores a saved state, refusing one that does not fit this model.
+    pub fn restore(&mut self, s: ModelState) -> Result<(), String> {
+        let n = self.radii.len();
+        let finite = |v: &[[f64; 2]]| v.iter().all(|p| p[0].is_finite() && p[1].is_finite());
+        if s.nlist_reference.len() != n || !finite(&s.nlist_reference) {
+            return Err(format!(
+                "neighbour-list reference of {} positions (finite: {}), the model has {n} bubbles",
+                s.nlist_reference.len(),
+                finite(&s.nlist_reference)
+            ));
+        }
+        if !(s.dissipation.is_empty() || s.dissipation.len() == n) || !finite(&s.dissipation) {
+            return Err(format!(
+                "dissipation state of {} entries, the model has {n} bubbles",
+                s.dissipation.len()
+            ));
+        }
         self.nlist
             .restore(&s.nlist_reference, &self.radii, &self.bx, s.nlist_builds);
         self.dissipation.restore_carried_state(s.dissipation);
+        Ok(())
     }
 
     /// `vel = dr/dt` at `pos`.

@@ -2,7 +2,9 @@
 //! by `foam plot`, `sweep collect` and `reproduce`.
 
 use super::tables::Table;
+use crate::dynamics::DissipationForm;
 use crate::measure::stats::{PowerLawFit, Spread};
+use crate::protocol::ProtocolKind;
 use anyhow::{anyhow, Context, Result};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -64,15 +66,51 @@ impl Table for ScatterRow {
         &["delta_e_over_eb", "n_changed", "n_over_nbub", "run"];
 }
 
+/// One row of a sweep's `analysis/sweep.csv`: one group of seeds.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SweepRow {
+    pub group: String,
+    pub runs: usize,
+    pub drops_counted: usize,
+    pub t1_counted: usize,
+    pub rate_drops: Option<f64>,
+    pub rate_drops_std: Option<f64>,
+    pub rate_t1: Option<f64>,
+    pub rate_t1_std: Option<f64>,
+    pub e_b: Option<f64>,
+    pub e_b_std: Option<f64>,
+    pub mean_delta_e_over_eb: Option<f64>,
+    pub slope: Option<f64>,
+    pub slope_err: Option<f64>,
+}
+
+impl Table for SweepRow {
+    const COLUMNS: &'static [&'static str] = &[
+        "group",
+        "runs",
+        "drops_counted",
+        "t1_counted",
+        "rate_drops",
+        "rate_drops_std",
+        "rate_t1",
+        "rate_t1_std",
+        "e_b",
+        "e_b_std",
+        "mean_delta_e_over_eb",
+        "slope",
+        "slope_err",
+    ];
+}
+
 /// What `foam analyze` found; written as `analysis.json`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct AnalysisReport {
     pub n_bubbles: usize,
     pub phi: f64,
     pub rate: f64,
-    pub dissipation: String,
+    pub dissipation: DissipationForm,
     #[serde(default)]
-    pub protocol: String,
+    pub protocol: ProtocolKind,
     pub runs: Vec<RunRates>,
     /// `S(Delta E)` across runs.
     pub rate_drops: Spread,

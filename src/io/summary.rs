@@ -5,6 +5,9 @@
 //! versions still read; the original fields are required, so a truncated file is an error
 //! that names the missing key.
 
+use crate::dynamics::integrate::Method;
+use crate::dynamics::DissipationForm;
+use crate::protocol::ProtocolKind;
 use anyhow::{anyhow, Context, Result};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -38,17 +41,17 @@ pub struct Summary {
     pub n_top: usize,
     pub phi: f64,
     pub rate: f64,
-    pub dissipation: String,
+    pub dissipation: DissipationForm,
     pub drag_ramp: f64,
     pub seed: u64,
     pub lx: f64,
     pub ly: f64,
-    /// `shear.protocol`.
+    /// `shear.protocol` (runs written before there was a choice were all `rate`).
     #[serde(default = "default_protocol")]
-    pub protocol: String,
-    /// `integrator.method`.
+    pub protocol: ProtocolKind,
+    /// `integrator.method` (likewise `bs3`).
     #[serde(default = "default_method")]
-    pub method: String,
+    pub method: Method,
     /// Strain over which statistics were gathered (after the transient).
     pub strain_measured: f64,
     /// Time average of E over the measured part divided by N_bub.
@@ -70,12 +73,12 @@ pub struct Summary {
     pub wall_seconds: f64,
 }
 
-fn default_protocol() -> String {
-    "rate".into()
+fn default_protocol() -> ProtocolKind {
+    ProtocolKind::Rate
 }
 
-fn default_method() -> String {
-    "bs3".into()
+fn default_method() -> Method {
+    Method::Bs3
 }
 
 impl Summary {
@@ -85,8 +88,8 @@ impl Summary {
             ("n_bubbles", self.n_bubbles.to_string()),
             ("phi", self.phi.to_string()),
             ("rate", self.rate.to_string()),
-            ("dissipation", self.dissipation.clone()),
-            ("protocol", self.protocol.clone()),
+            ("dissipation", self.dissipation.to_string()),
+            ("protocol", self.protocol.to_string()),
         ]
     }
 }
@@ -135,8 +138,8 @@ mod tests {
         std::fs::write(d.path().join(FILE), v.to_string()).unwrap();
         let back = read(d.path()).unwrap();
         assert_eq!(
-            (back.protocol.as_str(), back.method.as_str()),
-            ("rate", "bs3")
+            (back.protocol, back.method),
+            (ProtocolKind::Rate, Method::Bs3)
         );
         // a truncated one names the missing key
         v.as_object_mut().unwrap().remove("phi");

@@ -231,6 +231,31 @@ impl DropDetector {
     pub fn finish(self) -> Vec<Drop> {
         self.drops
     }
+
+    /// Checks a detector read back from a checkpoint against a system of `n` bubbles.
+    pub fn validate(&self, n: usize) -> Result<(), String> {
+        if self.changed.len() != n || self.changed.iter().any(|&c| c) {
+            return Err(format!(
+                "drop detector: marks for {} bubbles, not {n}",
+                self.changed.len()
+            ));
+        }
+        for e in [&self.start, &self.end] {
+            valid_pairs(&e.overlaps, n).map_err(|m| format!("drop detector: {m}"))?;
+        }
+        Ok(())
+    }
+}
+
+/// A pair list as the detectors keep it: sorted pairs `i < j < n`.
+fn valid_pairs(pairs: &[Pair], n: usize) -> Result<(), String> {
+    if !is_sorted_pairs(pairs) {
+        return Err("a pair list is not sorted pairs i < j".into());
+    }
+    match pairs.iter().find(|&&(_, j)| j as usize >= n) {
+        Some(p) => Err(format!("pair {p:?} names a bubble beyond {n}")),
+        None => Ok(()),
+    }
 }
 
 /// One T1 event (SPEC 7): neighbours `i`, `j` separated, then `k`, `l` (common neighbours of
@@ -389,6 +414,37 @@ impl T1Detector {
     /// Ends the run: the completed events; pending ones are discarded.
     pub fn finish(self) -> Vec<T1> {
         self.events
+    }
+
+    /// Checks a detector read back from a checkpoint against a system of `n` bubbles.
+    pub fn validate(&self, n: usize) -> Result<(), String> {
+        let bad = |m: String| format!("T1 detector: {m}");
+        valid_pairs(&self.prev, n).map_err(bad)?;
+        if self.adjacency.len() > n {
+            return Err(bad(format!(
+                "adjacency of {} bubbles, not {n}",
+                self.adjacency.len()
+            )));
+        }
+        // the adjacency is the previous frame's pairs, kept in step with them
+        let mut rebuilt: Vec<Vec<u32>> = Vec::new();
+        for &(i, j) in &self.prev {
+            link(&mut rebuilt, i, j);
+        }
+        let same = (0..n).all(|b| {
+            let of = |a: &Vec<Vec<u32>>| a.get(b).map_or(&[][..], |v| v.as_slice()).to_vec();
+            of(&rebuilt) == of(&self.adjacency)
+        });
+        if !same {
+            return Err(bad("adjacency does not match the previous frame".into()));
+        }
+        for p in &self.pending {
+            if p.i >= p.j || p.j as usize >= n || !p.begin.is_finite() {
+                return Err(bad(format!("pending event ({}, {}) is invalid", p.i, p.j)));
+            }
+            valid_pairs(&p.candidates, n).map_err(bad)?;
+        }
+        Ok(())
     }
 }
 
@@ -601,10 +657,17 @@ mod tests {
 
     #[test]
     fn t1_longer_than_the_cutoff_is_not_counted() {
+        // duration 2.0 reaches the cutoff: the pending event is discarded, nothing recorded
         let traj: [(f64, &[Pair]); 3] = [(0.0, BEFORE), (0.2, APART), (2.2, AFTER)];
-        assert!(t1s_of(&traj, 2.0, 0.0).iter().all(|t| !t.counted));
+        assert_eq!(t1s_of(&traj, 2.0, 0.0), vec![]);
+        // just below the cutoff it is recorded and counted, with its duration
         let traj: [(f64, &[Pair]); 3] = [(0.0, BEFORE), (0.2, APART), (2.1, AFTER)];
-        assert_eq!(t1s_of(&traj, 2.0, 0.0).len(), 1);
+        let t1s = t1s_of(&traj, 2.0, 0.0);
+        assert_eq!(t1s.len(), 1);
+        assert!(t1s[0].counted && (t1s[0].duration() - 1.9).abs() < 1e-12);
+        // the cutoff is the detector's own: a longer one keeps the first event
+        let traj: [(f64, &[Pair]); 3] = [(0.0, BEFORE), (0.2, APART), (2.2, AFTER)];
+        assert_eq!(t1s_of(&traj, 3.0, 0.0).len(), 1);
     }
 
     #[test]

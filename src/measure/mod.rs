@@ -40,6 +40,12 @@ impl Measurements {
         self.t1.observe(frame);
     }
 
+    /// Checks measurements read back from a checkpoint against `n_bubbles`.
+    pub fn validate(&self, n_bubbles: usize) -> Result<(), String> {
+        self.drops.validate(n_bubbles)?;
+        self.t1.validate(n_bubbles)
+    }
+
     /// `E_b = <E> / N_bub`, 0 before any measured interval.
     pub fn e_b(&self, n_bubbles: usize) -> f64 {
         self.energy.mean().map_or(0.0, |e| e / n_bubbles as f64)

@@ -13,10 +13,11 @@ use serde::{Deserialize, Serialize};
 use std::fmt;
 
 /// `shear.protocol`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum ProtocolKind {
     /// Constant shear rate between the plates (SPEC 5).
+    #[default]
     Rate,
 }
 

@@ -4,7 +4,7 @@
 //! an [`Integrator`], a [`Protocol`] that drives the foam, the [`Measurements`] made on every
 //! accepted state, and [`Output`]s (writers, progress reports, user observers) that run on
 //! a [`Trigger`], in the spirit of HOOMD-blue's operations and lumol's outputs. It knows no
-//! file names: [`crate::app::run`] builds a run folder from it, `render` and `bench` use it
+//! file names: `foam run` (the `app` layer) builds a run folder from it, `render` and `bench` use it
 //! directly. Each part saves and restores itself, so a checkpoint is the [`Saved`] value
 //! of [`Simulation::save`].
 //!
@@ -174,15 +174,25 @@ impl Simulation {
     /// The simulation a checkpoint saved, for `foam` (its start) and `cfg`. Outputs are
     /// added afterwards with [`Simulation::add_output`] and continue from their saved state.
     pub fn restore(foam: &Foam, cfg: &Config, saved: Saved) -> Result<Simulation> {
-        if saved.state.pos.len() != foam.len() {
+        let n = foam.len();
+        let st = &saved.state;
+        if st.pos.len() != n {
             return Err(anyhow!(
-                "the checkpoint has {} bubbles, the start configuration {}",
-                saved.state.pos.len(),
-                foam.len()
+                "the checkpoint has {} bubbles, the start configuration {n}",
+                st.pos.len()
             ));
         }
+        if !(st.t.is_finite() && st.strain.is_finite() && st.t >= 0.0 && st.strain >= 0.0)
+            || st
+                .pos
+                .iter()
+                .any(|p| !(p[0].is_finite() && p[1].is_finite()))
+        {
+            return Err(anyhow!("the checkpoint's state is not finite"));
+        }
+        saved.measurements.validate(n).map_err(|e| anyhow!(e))?;
         let mut sim = Simulation::new(foam, cfg)?;
-        sim.model.restore(saved.model);
+        sim.model.restore(saved.model).map_err(|e| anyhow!(e))?;
         sim.integrator
             .refresh(&mut sim.model, &saved.state.pos)
             .map_err(|e| anyhow!("cannot restart the integration: {e}"))?;
@@ -355,5 +365,63 @@ impl Simulation {
             }
         }
         first_error.map_or(Ok(()), Err)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn small() -> (Foam, Config) {
+        let mut cfg = Config::default();
+        cfg.system.n_bubbles = 36;
+        cfg.shear.rate = 1e-2;
+        cfg.shear.transient = 0.05;
+        let (foam, _) =
+            crate::model::packing::generate(&cfg.packing_spec(), &mut |_, _, _| {}).unwrap();
+        (foam, cfg)
+    }
+
+    #[test]
+    fn a_restored_simulation_continues_bit_identically() {
+        let (foam, cfg) = small();
+        let mut a = Simulation::new(&foam, &cfg).unwrap();
+        a.run_until(0.1).unwrap();
+        let saved = a.save().unwrap();
+        a.run_until(0.2).unwrap();
+        let mut b = Simulation::restore(&foam, &cfg, saved).unwrap();
+        b.run_until(0.2).unwrap();
+        assert_eq!(a.state, b.state);
+        assert_eq!(a.counters(), b.counters());
+        assert_eq!(a.e_b(), b.e_b());
+    }
+
+    /// Regressions found by the fuzzer (`tests/fuzz.rs`): each part of a checkpoint is
+    /// checked against the system before it is used.
+    #[test]
+    fn a_tampered_checkpoint_is_refused_with_the_part_named() {
+        let (foam, cfg) = small();
+        let mut a = Simulation::new(&foam, &cfg).unwrap();
+        a.run_until(0.1).unwrap();
+        let saved = a.save().unwrap();
+        let refused = |s: Saved, needle: &str| {
+            let e = Simulation::restore(&foam, &cfg, s).err().expect("restored");
+            assert!(format!("{e:#}").contains(needle), "{e:#}");
+        };
+        let mut s = saved.clone();
+        s.model.nlist_reference.push([0.0; 2]);
+        refused(s, "neighbour-list reference of 37");
+        let mut s = saved.clone();
+        s.state.pos.pop();
+        refused(s, "has 35 bubbles");
+        let mut s = saved.clone();
+        s.state.t = f64::NAN;
+        refused(s, "not finite");
+        let mut s = saved.clone();
+        s.measurements = Measurements::new(40, 0.05, 2.0);
+        refused(s, "drop detector");
+        let mut s = saved;
+        s.integrator = serde_json::json!({"h": "x"});
+        refused(s, "bs3 state");
     }
 }

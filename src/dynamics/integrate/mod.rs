@@ -100,10 +100,11 @@ impl fmt::Display for IntegrationError {
 impl std::error::Error for IntegrationError {}
 
 /// Integration method (`integrator.method`, SPEC 10).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum Method {
     /// Bogacki–Shampine 3(2), explicit.
+    #[default]
     Bs3,
 }
 
