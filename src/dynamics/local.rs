@@ -90,8 +90,9 @@ impl Direct {
         }
         let m = bubble.len();
         let mut rows: Vec<Vec<(usize, usize)>> = (0..m).map(|c| vec![(c, usize::MAX)]).collect();
-        for (p, c) in nlist.pairs().iter().enumerate() {
-            let (a, b) = (column[c.i as usize], column[c.j as usize]);
+        for p in 0..nlist.len() {
+            let (i, j) = nlist.pair(p);
+            let (a, b) = (column[i as usize], column[j as usize]);
             if a != u32::MAX && b != u32::MAX {
                 let (col, row) = (a.min(b) as usize, a.max(b) as usize);
                 rows[col].push((row, p));
@@ -100,7 +101,7 @@ impl Direct {
         let mut col_ptr = Vec::with_capacity(m + 1);
         let mut row_idx = Vec::new();
         let mut diag_pos = vec![0; m];
-        let mut candidate_pos = vec![usize::MAX; nlist.pairs().len()];
+        let mut candidate_pos = vec![usize::MAX; nlist.len()];
         col_ptr.push(0);
         for (c, list) in rows.iter_mut().enumerate() {
             list.sort_unstable();
@@ -245,6 +246,10 @@ fn dot(a: &[[f64; 2]], b: &[[f64; 2]]) -> [f64; 2] {
 }
 
 impl Dissipation for LocalDrag {
+    fn needs_pair_weights(&self) -> bool {
+        true
+    }
+
     fn carried_state(&self) -> Vec<[f64; 2]> {
         self.x.clone()
     }
@@ -263,6 +268,14 @@ impl Dissipation for LocalDrag {
         vel: &mut [[f64; 2]],
     ) -> Result<(), DynamicsError> {
         let n = pos.len();
+        let v_top = shear.plate_velocity(true);
+        for (v, k) in vel.iter_mut().zip(kinds) {
+            match k {
+                Kind::Bottom => *v = [0.0, 0.0],
+                Kind::Top => *v = [v_top, 0.0],
+                Kind::Interior => {}
+            }
+        }
         self.diag.clear();
         self.diag.extend_from_slice(&inter.drag);
         self.rhs.clear();
@@ -278,12 +291,12 @@ impl Dissipation for LocalDrag {
         self.anchored.clear();
         self.anchored.resize(n, false);
         self.edges.clear();
-        for ((&(i, j), &w), &p) in inter
-            .overlaps
-            .iter()
-            .zip(&inter.weights)
-            .zip(&inter.candidate)
-        {
+        for (p, &w) in inter.pair_weights.iter().enumerate() {
+            if w <= 0.0 {
+                continue;
+            }
+            let (i, j) = nlist.pair(p);
+            let p = p as u32;
             let (iu, ju) = (i as usize, j as usize);
             match (kinds[iu] == Kind::Interior, kinds[ju] == Kind::Interior) {
                 (true, true) => {
@@ -394,7 +407,7 @@ impl Dissipation for LocalDrag {
                 vel[i][1] -= c[1] / c[2];
             }
         }
-        Ok(())
+        super::check_finite(vel)
     }
 }
 
@@ -492,12 +505,25 @@ mod tests {
         model_with(LocalSolver::Cholesky, foam, rate, ramp)
     }
 
+    /// The overlapping pairs of the last evaluation with their drag weights.
+    fn contacts(m: &Model) -> Vec<(usize, usize, f64)> {
+        m.inter
+            .pair_weights
+            .iter()
+            .enumerate()
+            .filter(|(_, w)| **w > 0.0)
+            .map(|(p, &w)| {
+                let (i, j) = m.nlist.pair(p);
+                (i as usize, j as usize, w)
+            })
+            .collect()
+    }
+
     /// `b sum_j w_ij (v_i - v_j) + sum_p w_p (v_i - V_p) - F_i`, the local equations' residual.
     fn residual(m: &Model, v: &[[f64; 2]]) -> f64 {
         let inter = &m.inter;
         let mut res: Vec<[f64; 2]> = inter.force.iter().map(|f| [-f[0], -f[1]]).collect();
-        for (&(i, j), &w) in inter.overlaps.iter().zip(&inter.weights) {
-            let (i, j) = (i as usize, j as usize);
+        for (i, j, w) in contacts(m) {
             for c in 0..2 {
                 res[i][c] += w * (v[i][c] - v[j][c]);
                 res[j][c] += w * (v[j][c] - v[i][c]);
@@ -534,7 +560,7 @@ mod tests {
                 let mut m = model_with(method, &foam, 1e-3, 1e-3);
                 let mut v = vec![[0.0; 2]; foam.len()];
                 m.eval(&pos, &mut v).unwrap();
-                let fmax = m.inter.max_interior_force(&m.kinds);
+                let fmax = m.inter.max_interior_force;
                 assert!(
                     residual(&m, &v) < 1e-9 * fmax.max(1.0),
                     "seed {seed} {method:?}"
@@ -665,9 +691,9 @@ mod tests {
                 m.inter.force[i][1],
             ];
         }
-        for (&(i, j), &w) in m.inter.overlaps.iter().zip(&m.inter.weights) {
-            a[i as usize][j as usize] -= w;
-            a[j as usize][i as usize] -= w;
+        for (i, j, w) in contacts(m) {
+            a[i][j] -= w;
+            a[j][i] -= w;
         }
         for i in 0..n {
             if m.kinds[i] != Kind::Interior {
@@ -680,8 +706,7 @@ mod tests {
             }
         }
         // move known boundary columns to the right-hand side
-        for (&(i, j), &w) in m.inter.overlaps.iter().zip(&m.inter.weights) {
-            let (i, j) = (i as usize, j as usize);
+        for (i, j, w) in contacts(m) {
             if m.kinds[i] == Kind::Interior && m.kinds[j] != Kind::Interior {
                 b[i][0] += w * v_known[j][0];
                 b[i][1] += w * v_known[j][1];

@@ -11,7 +11,30 @@ use crate::model::Kind;
 #[derive(Debug, Clone, Copy, Default)]
 pub struct MeanField;
 
+/// The mean-field velocity of one bubble of kind `kind` at height `y` with total force `f`
+/// and weighted neighbour count `n`; boundary bubbles move with their plates.
+#[inline(always)]
+pub fn velocity(kind: Kind, y: f64, f: [f64; 2], n: f64, shear: Shear) -> [f64; 2] {
+    match kind {
+        Kind::Bottom => [0.0, 0.0],
+        Kind::Top => [shear.plate_velocity(true), 0.0],
+        Kind::Interior => {
+            let a = shear.affine(y);
+            if n > 0.0 {
+                let inv = 1.0 / n;
+                [a + f[0] * inv, f[1] * inv]
+            } else {
+                [a, 0.0]
+            }
+        }
+    }
+}
+
 impl Dissipation for MeanField {
+    fn pointwise(&self) -> bool {
+        true
+    }
+
     fn velocities(
         &mut self,
         pos: &[[f64; 2]],
@@ -22,17 +45,8 @@ impl Dissipation for MeanField {
         vel: &mut [[f64; 2]],
     ) -> Result<(), DynamicsError> {
         for i in 0..pos.len() {
-            if kinds[i] != Kind::Interior {
-                continue;
-            }
-            let n = inter.drag[i];
-            let f = inter.force[i];
-            vel[i] = if n > 0.0 {
-                [shear.affine(pos[i][1]) + f[0] / n, f[1] / n]
-            } else {
-                [shear.affine(pos[i][1]), 0.0]
-            };
+            vel[i] = velocity(kinds[i], pos[i][1], inter.force[i], inter.drag[i], shear);
         }
-        Ok(())
+        super::check_finite(vel)
     }
 }

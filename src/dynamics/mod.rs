@@ -12,7 +12,7 @@ pub mod local;
 pub mod mean_field;
 
 use crate::model::contacts::NeighbourList;
-use crate::model::forces::{self, Interactions};
+use crate::model::forces::{self, Interactions, Want};
 use crate::model::geometry::SimBox;
 use crate::model::{Foam, Kind};
 use serde::{Deserialize, Serialize};
@@ -95,9 +95,21 @@ impl Shear {
     }
 }
 
-/// A form of the viscous drag: interior velocities from the interactions.
-/// Boundary velocities are set by [`Model`] before the call.
+/// A form of the viscous drag: velocities from the interactions. Sets every bubble's
+/// velocity (boundary bubbles move with their plates) and fails on a non-finite one.
 pub trait Dissipation {
+    /// Whether it needs [`Interactions::pair_weights`].
+    fn needs_pair_weights(&self) -> bool {
+        false
+    }
+
+    /// Whether each velocity follows from that bubble's force and drag count alone, by
+    /// [`mean_field::velocity`]: then [`Model`] applies it inside the force pass, while the
+    /// bubble's data are still in cache, instead of calling [`Dissipation::velocities`].
+    fn pointwise(&self) -> bool {
+        false
+    }
+
     /// `nlist` is the candidate list `inter` was computed from.
     fn velocities(
         &mut self,
@@ -197,44 +209,96 @@ impl Model {
         Ok(())
     }
 
-    /// `vel = dr/dt` at `pos`.
+    /// `vel = dr/dt` at `pos`, for an intermediate stage of an integrator: forces and
+    /// velocities only.
     pub fn eval(&mut self, pos: &[[f64; 2]], vel: &mut [[f64; 2]]) -> Result<(), DynamicsError> {
-        if let Some(i) = pos
-            .iter()
-            .position(|p| !(p[0].is_finite() && p[1].is_finite()))
-        {
-            return Err(DynamicsError::NonFinite(format!("position of bubble {i}")));
-        }
-        self.nlist.update(pos, &self.radii, &self.bx);
-        forces::compute(
-            pos,
-            &self.radii,
-            &self.kinds,
-            &self.bx,
-            self.nlist.pairs(),
-            self.drag_ramp,
-            &mut self.inter,
-        );
-        if self.inter.max_overlap_ratio > MAX_OVERLAP_RATIO {
-            return Err(DynamicsError::RunawayOverlap(self.inter.max_overlap_ratio));
-        }
-        let v_top = self.shear.plate_velocity(true);
-        for (v, k) in vel.iter_mut().zip(&self.kinds) {
-            match k {
-                Kind::Bottom => *v = [0.0, 0.0],
-                Kind::Top => *v = [v_top, 0.0],
-                Kind::Interior => {}
+        self.eval_with(pos, vel, false)
+    }
+
+    /// `vel = dr/dt` at a point that may become the observed state: also the energies,
+    /// stress and overlap list in [`Model::inter`], and checks for a blow-up.
+    pub fn eval_observed(
+        &mut self,
+        pos: &[[f64; 2]],
+        vel: &mut [[f64; 2]],
+    ) -> Result<(), DynamicsError> {
+        self.eval_with(pos, vel, true)
+    }
+
+    fn eval_with(
+        &mut self,
+        pos: &[[f64; 2]],
+        vel: &mut [[f64; 2]],
+        observed: bool,
+    ) -> Result<(), DynamicsError> {
+        // a stage's NaN shows in its velocities; an observed state checks the positions too
+        if observed {
+            if let Some(i) = pos
+                .iter()
+                .position(|p| !(p[0].is_finite() && p[1].is_finite()))
+            {
+                return Err(DynamicsError::NonFinite(format!("position of bubble {i}")));
             }
         }
-        self.dissipation
-            .velocities(pos, &self.kinds, &self.nlist, &self.inter, self.shear, vel)?;
-        if let Some(i) = vel
-            .iter()
-            .position(|v| !(v[0].is_finite() && v[1].is_finite()))
-        {
-            return Err(DynamicsError::NonFinite(format!("velocity of bubble {i}")));
+        self.nlist.update(pos, &self.radii, &self.bx);
+        let want = Want {
+            pair_weights: self.dissipation.needs_pair_weights(),
+            energy: observed,
+            overlaps: observed,
+        };
+        let (kinds, shear) = (&self.kinds, self.shear);
+        if self.dissipation.pointwise() {
+            let mut finite = true;
+            forces::compute_with(
+                pos,
+                &self.radii,
+                kinds,
+                &self.bx,
+                &self.nlist,
+                self.drag_ramp,
+                want,
+                &mut self.inter,
+                |i, f, n| {
+                    let v = mean_field::velocity(kinds[i], pos[i][1], f, n, shear);
+                    finite &= v[0].is_finite() & v[1].is_finite();
+                    vel[i] = v;
+                },
+            );
+            if !finite {
+                check_finite(vel)?;
+            }
+        } else {
+            forces::compute(
+                pos,
+                &self.radii,
+                kinds,
+                &self.bx,
+                &self.nlist,
+                self.drag_ramp,
+                want,
+                &mut self.inter,
+            );
         }
-        Ok(())
+        if observed && self.inter.max_overlap_ratio > MAX_OVERLAP_RATIO {
+            return Err(DynamicsError::RunawayOverlap(self.inter.max_overlap_ratio));
+        }
+        if self.dissipation.pointwise() {
+            Ok(())
+        } else {
+            self.dissipation
+                .velocities(pos, &self.kinds, &self.nlist, &self.inter, self.shear, vel)
+        }
+    }
+}
+
+/// The first bubble whose velocity is not finite, as an error.
+pub(crate) fn check_finite(vel: &[[f64; 2]]) -> Result<(), DynamicsError> {
+    match vel
+        .iter()
+        .position(|v| !(v[0].is_finite() && v[1].is_finite()))
+    {
+        Some(i) => Err(DynamicsError::NonFinite(format!("velocity of bubble {i}"))),
+        None => Ok(()),
     }
 }
 
@@ -300,10 +364,18 @@ mod tests {
         let (mut m, mut pos) = pair(1.0, 1.0, 0.1, 1e-3);
         let mut v = vec![[0.0; 2]; 2];
         assert!(matches!(
-            m.eval(&pos, &mut v),
+            m.eval_observed(&pos, &mut v),
             Err(DynamicsError::RunawayOverlap(_))
         ));
+        // a stage may not see a NaN position (a pair with no finite distance is not a
+        // contact); the state the integrator accepts always does
         pos[1][0] = f64::NAN;
+        assert!(matches!(
+            m.eval_observed(&pos, &mut v),
+            Err(DynamicsError::NonFinite(_))
+        ));
+        // a non-finite velocity is caught in any evaluation
+        pos[1] = [20.5, f64::INFINITY];
         assert!(matches!(
             m.eval(&pos, &mut v),
             Err(DynamicsError::NonFinite(_))

@@ -1,34 +1,34 @@
-//! Candidate pairs: a Verlet list with skin, built with a cell list periodic in x (O(N)).
+//! Candidate pairs: a Verlet list with skin, built with a cell list periodic in x (O(N)),
+//! and the spatial order of bubbles that keeps neighbours close in memory.
 //!
 //! The list holds every pair with `d_ij < a (R_i + R_j) + skin` at build time (`a >= 1` the
-//! reach, the T1 proximity coefficient of SPEC 7), as `(i, j)` with `i < j` in lexicographic
-//! order. It is rebuilt when some bubble has moved more than `skin / 2` since the last
-//! build, so no pair closer than `a (R_i + R_j)` is ever missing. Because the order
-//! is canonical and non-overlapping pairs contribute exact zeros, every sum over the list is
-//! bit-identical whenever the list happens to be rebuilt (runs are reproducible and resumable).
+//! reach), as rows: row `i` holds its partners `j > i` in increasing order, stored as
+//! parallel arrays (structure of arrays) with the constants of each pair's interaction,
+//! `R_i + R_j` and `k_ij = 1 / (R_i + R_j)`, so the force loop streams them and divides once.
+//! It is rebuilt when some bubble has moved more than `skin / 2` since the last build, so no
+//! pair closer than `a (R_i + R_j)` is ever missing. Because the order is canonical and
+//! pairs not overlapping contribute exact zeros, every sum over the list is bit-identical
+//! whenever the list happens to be rebuilt (runs are reproducible and resumable).
 
 use super::geometry::SimBox;
-
-/// A candidate pair with the constants of its interaction, so the force loop loads one
-/// stream and divides once: `sum_r = R_i + R_j`, `k = F0 / (R_i + R_j)`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Candidate {
-    pub i: u32,
-    pub j: u32,
-    pub sum_r: f64,
-    pub k: f64,
-}
+use std::ops::Range;
 
 #[derive(Debug, Clone)]
 pub struct NeighbourList {
     skin: f64,
     reach: f64,
-    pairs: Vec<Candidate>,
+    /// Row `i` is `row_start[i]..row_start[i + 1]`.
+    row_start: Vec<u32>,
+    /// First and second bubble of each pair, `i < j`.
+    pi: Vec<u32>,
+    pj: Vec<u32>,
+    /// `R_i + R_j`.
+    sum_r: Vec<f64>,
+    /// `k_ij = F0 / (R_i + R_j)`.
+    k: Vec<f64>,
     reference: Vec<[f64; 2]>,
     builds: u64,
-    cell_of: Vec<u32>,
-    cell_start: Vec<u32>,
-    cell_members: Vec<u32>,
+    cells: CellGrid,
     scratch: Vec<u32>,
 }
 
@@ -38,12 +38,14 @@ impl NeighbourList {
         NeighbourList {
             skin,
             reach,
-            pairs: Vec::new(),
+            row_start: Vec::new(),
+            pi: Vec::new(),
+            pj: Vec::new(),
+            sum_r: Vec::new(),
+            k: Vec::new(),
             reference: Vec::new(),
             builds: 0,
-            cell_of: Vec::new(),
-            cell_start: Vec::new(),
-            cell_members: Vec::new(),
+            cells: CellGrid::default(),
             scratch: Vec::new(),
         }
     }
@@ -52,9 +54,46 @@ impl NeighbourList {
         self.skin
     }
 
-    /// The candidate pairs of the last build.
-    pub fn pairs(&self) -> &[Candidate] {
-        &self.pairs
+    /// Number of candidate pairs.
+    pub fn len(&self) -> usize {
+        self.pi.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.pi.is_empty()
+    }
+
+    /// The pairs of row `i` (all `j > i`), as indices into the pair arrays.
+    #[inline(always)]
+    pub fn row(&self, i: usize) -> Range<usize> {
+        self.row_start[i] as usize..self.row_start[i + 1] as usize
+    }
+
+    /// Number of rows (bubbles) of the last build.
+    pub fn rows(&self) -> usize {
+        self.row_start.len().saturating_sub(1)
+    }
+
+    /// Pair `p` as `(i, j)`, `i < j`.
+    #[inline(always)]
+    pub fn pair(&self, p: usize) -> (u32, u32) {
+        (self.pi[p], self.pj[p])
+    }
+
+    pub fn first(&self) -> &[u32] {
+        &self.pi
+    }
+
+    pub fn second(&self) -> &[u32] {
+        &self.pj
+    }
+
+    pub fn sum_r(&self) -> &[f64] {
+        &self.sum_r
+    }
+
+    pub fn stiffness(&self) -> &[f64] {
+        &self.k
     }
 
     /// Number of builds so far.
@@ -77,12 +116,12 @@ impl NeighbourList {
     /// Rebuilds the list if a bubble moved more than `skin / 2` since the last build.
     /// Returns whether it rebuilt.
     pub fn update(&mut self, pos: &[[f64; 2]], radii: &[f64], bx: &SimBox) -> bool {
-        let half = 0.5 * self.skin;
+        let half2 = 0.25 * self.skin * self.skin;
         let stale = self.reference.len() != pos.len()
             || pos.iter().zip(&self.reference).any(|(p, r)| {
                 let dx = p[0] - r[0];
                 let dy = p[1] - r[1];
-                dx * dx + dy * dy > half * half
+                dx * dx + dy * dy > half2
             });
         if stale {
             self.build(pos, radii, bx);
@@ -95,57 +134,36 @@ impl NeighbourList {
         let n = pos.len();
         let r_max = radii.iter().cloned().fold(0.0, f64::max);
         let reach = 2.0 * r_max * self.reach + self.skin;
-        let (ncx, ncy) = cell_grid(bx, reach, n);
-        let cw = bx.lx / ncx as f64;
-        let ch = bx.ly / ncy as f64;
-        self.cell_of.clear();
-        self.cell_of.extend(pos.iter().map(|p| {
-            let cx = ((bx.wrap_x(p[0]) / cw) as usize).min(ncx - 1);
-            let cy = ((p[1] / ch).max(0.0) as usize).min(ncy - 1);
-            (cy * ncx + cx) as u32
-        }));
-        // counting sort of bubbles by cell
-        let ncell = ncx * ncy;
-        self.cell_start.clear();
-        self.cell_start.resize(ncell + 1, 0);
-        for &c in &self.cell_of {
-            self.cell_start[c as usize + 1] += 1;
-        }
-        for c in 0..ncell {
-            self.cell_start[c + 1] += self.cell_start[c];
-        }
-        self.cell_members.clear();
-        self.cell_members.resize(n, 0);
-        let mut fill = self.cell_start.clone();
-        for (i, &c) in self.cell_of.iter().enumerate() {
-            self.cell_members[fill[c as usize] as usize] = i as u32;
-            fill[c as usize] += 1;
-        }
+        self.cells.fill(pos, bx, reach);
+        let g = &self.cells;
         // distinct neighbouring columns (fewer than three when the box is narrow)
-        let mut cols: Vec<isize> = vec![-1, 0, 1];
-        if ncx < 3 {
-            cols = (0..ncx as isize).collect();
-        }
-        self.pairs.clear();
+        let cols: Vec<isize> = if g.ncx < 3 {
+            (0..g.ncx as isize).collect()
+        } else {
+            vec![-1, 0, 1]
+        };
+        self.row_start.clear();
+        self.pi.clear();
+        self.pj.clear();
+        self.sum_r.clear();
+        self.k.clear();
+        self.row_start.push(0);
         for i in 0..n {
-            let ci = self.cell_of[i] as usize;
-            let (cxi, cyi) = ((ci % ncx) as isize, (ci / ncx) as isize);
+            let ci = g.cell_of[i] as usize;
+            let (cxi, cyi) = ((ci % g.ncx) as isize, (ci / g.ncx) as isize);
             self.scratch.clear();
             for dy in -1isize..=1 {
                 let cy = cyi + dy;
-                if cy < 0 || cy >= ncy as isize {
+                if cy < 0 || cy >= g.ncy as isize {
                     continue;
                 }
                 for &dc in &cols {
-                    let cx = if ncx < 3 {
+                    let cx = if g.ncx < 3 {
                         dc
                     } else {
-                        (cxi + dc).rem_euclid(ncx as isize)
+                        (cxi + dc).rem_euclid(g.ncx as isize)
                     };
-                    let c = cy as usize * ncx + cx as usize;
-                    for &j in &self.cell_members
-                        [self.cell_start[c] as usize..self.cell_start[c + 1] as usize]
-                    {
+                    for &j in g.members(cy as usize * g.ncx + cx as usize) {
                         if (j as usize) <= i {
                             continue;
                         }
@@ -158,15 +176,14 @@ impl NeighbourList {
                 }
             }
             self.scratch.sort_unstable();
-            self.pairs.extend(self.scratch.iter().map(|&j| {
-                let sum_r = radii[i] + radii[j as usize];
-                Candidate {
-                    i: i as u32,
-                    j,
-                    sum_r,
-                    k: 1.0 / sum_r,
-                }
-            }));
+            for &j in &self.scratch {
+                let s = radii[i] + radii[j as usize];
+                self.pi.push(i as u32);
+                self.pj.push(j);
+                self.sum_r.push(s);
+                self.k.push(1.0 / s);
+            }
+            self.row_start.push(self.pi.len() as u32);
         }
         self.reference.clear();
         self.reference.extend_from_slice(pos);
@@ -174,9 +191,57 @@ impl NeighbourList {
     }
 }
 
+/// Bubbles sorted into square-ish cells of at least `reach`, row-major.
+#[derive(Debug, Clone, Default)]
+struct CellGrid {
+    ncx: usize,
+    ncy: usize,
+    cell_of: Vec<u32>,
+    start: Vec<u32>,
+    members: Vec<u32>,
+}
+
+impl CellGrid {
+    fn fill(&mut self, pos: &[[f64; 2]], bx: &SimBox, reach: f64) {
+        let n = pos.len();
+        let (ncx, ncy) = cell_grid(bx, reach, n);
+        let cw = bx.lx / ncx as f64;
+        let ch = bx.ly / ncy as f64;
+        self.ncx = ncx;
+        self.ncy = ncy;
+        self.cell_of.clear();
+        self.cell_of.extend(pos.iter().map(|p| {
+            let cx = ((bx.wrap_x(p[0]) / cw) as usize).min(ncx - 1);
+            // y may leave [0, L_y] slightly (wall overlap): the end rows absorb it
+            let cy = ((p[1] / ch).max(0.0) as usize).min(ncy - 1);
+            (cy * ncx + cx) as u32
+        }));
+        // counting sort of bubbles by cell
+        let ncell = ncx * ncy;
+        self.start.clear();
+        self.start.resize(ncell + 1, 0);
+        for &c in &self.cell_of {
+            self.start[c as usize + 1] += 1;
+        }
+        for c in 0..ncell {
+            self.start[c + 1] += self.start[c];
+        }
+        self.members.clear();
+        self.members.resize(n, 0);
+        let mut fill = self.start.clone();
+        for (i, &c) in self.cell_of.iter().enumerate() {
+            self.members[fill[c as usize] as usize] = i as u32;
+            fill[c as usize] += 1;
+        }
+    }
+
+    fn members(&self, c: usize) -> &[u32] {
+        &self.members[self.start[c] as usize..self.start[c + 1] as usize]
+    }
+}
+
 /// Cells per row and column: at least `reach` wide, and no more of them than a few per
 /// bubble, so that a sparse foam in a huge box needs no memory for empty cells.
-/// y may leave `[0, L_y]` slightly (wall overlap): the end rows absorb it.
 fn cell_grid(bx: &SimBox, reach: f64, n: usize) -> (usize, usize) {
     let fit = |l: f64| (l / reach).floor().clamp(1.0, 1e9);
     let (mut cx, mut cy) = (fit(bx.lx), fit(bx.ly));
@@ -189,20 +254,51 @@ fn cell_grid(bx: &SimBox, reach: f64, n: usize) -> (usize, usize) {
     (cx as usize, cy as usize)
 }
 
-/// Pairs `i < j` with `d_ij < a (R_i + R_j)` among `candidates`, sorted like them.
+/// A spatial order of the bubbles: sorted along a Morton (Z-order) curve through cells of
+/// about `cell` (units `<R>`), so that bubbles near in space are near in memory, and a
+/// contiguous range of indices is a compact patch (good for caches and for splitting work
+/// between threads). Returns `order` with `order[new] = old`. Deterministic: ties keep the
+/// old order.
+pub fn spatial_order(pos: &[[f64; 2]], bx: &SimBox, cell: f64) -> Vec<u32> {
+    let nx = ((bx.lx / cell).floor() as u64).clamp(1, 1 << 20);
+    let ny = ((bx.ly / cell).floor() as u64).clamp(1, 1 << 20);
+    let key = |p: &[f64; 2]| {
+        let cx = ((bx.wrap_x(p[0]) / bx.lx * nx as f64) as u64).min(nx - 1);
+        let cy = ((p[1] / bx.ly * ny as f64).max(0.0) as u64).min(ny - 1);
+        spread_bits(cx) | (spread_bits(cy) << 1)
+    };
+    let mut order: Vec<u32> = (0..pos.len() as u32).collect();
+    order.sort_by_key(|&i| key(&pos[i as usize]));
+    order
+}
+
+/// The bits of `v` (below 2^32) moved to the even positions of a u64.
+fn spread_bits(v: u64) -> u64 {
+    let mut x = v & 0xffff_ffff;
+    x = (x | (x << 16)) & 0x0000_ffff_0000_ffff;
+    x = (x | (x << 8)) & 0x00ff_00ff_00ff_00ff;
+    x = (x | (x << 4)) & 0x0f0f_0f0f_0f0f_0f0f;
+    x = (x | (x << 2)) & 0x3333_3333_3333_3333;
+    (x | (x << 1)) & 0x5555_5555_5555_5555
+}
+
+/// Pairs `i < j` with `d_ij < a (R_i + R_j)` among the candidates, sorted like them.
 pub fn pairs_within(
     pos: &[[f64; 2]],
     bx: &SimBox,
-    candidates: &[Candidate],
+    list: &NeighbourList,
     a: f64,
     out: &mut Vec<(u32, u32)>,
 ) {
     out.clear();
-    out.extend(candidates.iter().filter_map(|c| {
-        let d = bx.separation(pos[c.i as usize], pos[c.j as usize]);
-        let cut = a * c.sum_r;
-        (d[0] * d[0] + d[1] * d[1] < cut * cut).then_some((c.i, c.j))
-    }));
+    for p in 0..list.len() {
+        let (i, j) = list.pair(p);
+        let d = bx.separation(pos[i as usize], pos[j as usize]);
+        let cut = a * list.sum_r[p];
+        if d[0] * d[0] + d[1] * d[1] < cut * cut {
+            out.push((i, j));
+        }
+    }
 }
 
 #[cfg(test)]
@@ -229,6 +325,10 @@ mod tests {
         v
     }
 
+    fn all_pairs(nl: &NeighbourList) -> Vec<(u32, u32)> {
+        (0..nl.len()).map(|p| nl.pair(p)).collect()
+    }
+
     #[test]
     fn cell_list_matches_brute_force_including_narrow_boxes() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
@@ -246,14 +346,16 @@ mod tests {
                 .collect();
             let mut nl = NeighbourList::new(0.3, 1.0);
             nl.build(&pos, &radii, &bx);
-            let ij: Vec<(u32, u32)> = nl.pairs().iter().map(|c| (c.i, c.j)).collect();
-            assert_eq!(ij, brute_force(&pos, &radii, &bx, 0.3));
+            assert_eq!(all_pairs(&nl), brute_force(&pos, &radii, &bx, 0.3));
+            for i in 0..n {
+                assert!(nl.row(i).all(|p| nl.pair(p).0 == i as u32));
+            }
             let mut within = Vec::new();
-            pairs_within(&pos, &bx, nl.pairs(), 1.0, &mut within);
+            pairs_within(&pos, &bx, &nl, 1.0, &mut within);
             assert_eq!(within, brute_force(&pos, &radii, &bx, 0.0));
             let mut wide = NeighbourList::new(0.3, 1.2);
             wide.build(&pos, &radii, &bx);
-            pairs_within(&pos, &bx, wide.pairs(), 1.2, &mut within);
+            pairs_within(&pos, &bx, &wide, 1.2, &mut within);
             let expect: Vec<(u32, u32)> = brute_force(&pos, &radii, &bx, 2.0)
                 .into_iter()
                 .filter(|&(i, j)| {
@@ -274,7 +376,7 @@ mod tests {
         let pos = vec![[1.0, 1.0], [2.0, 1.0], [5e8, 5e8]];
         let mut nl = NeighbourList::new(0.3, 1.0);
         nl.build(&pos, &[1.0; 3], &bx);
-        assert_eq!(nl.pairs().len(), 1);
+        assert_eq!(nl.len(), 1);
         // an ordinary foam keeps cells of about the reach
         let bx = SimBox { lx: 40.0, ly: 40.0 };
         assert_eq!(cell_grid(&bx, 4.0, 144), (10, 10));
@@ -292,5 +394,39 @@ mod tests {
         pos[0][0] += 0.02;
         assert!(nl.update(&pos, &radii, &bx));
         assert_eq!(nl.builds(), 2);
+    }
+
+    #[test]
+    fn spatial_order_is_a_permutation_that_keeps_neighbours_close() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let bx = SimBox {
+            lx: 100.0,
+            ly: 100.0,
+        };
+        let pos: Vec<[f64; 2]> = (0..5000)
+            .map(|_| [rng.gen_range(0.0..100.0), rng.gen_range(0.0..100.0)])
+            .collect();
+        let order = spatial_order(&pos, &bx, 2.0);
+        let mut seen = order.clone();
+        seen.sort_unstable();
+        assert_eq!(seen, (0..5000).collect::<Vec<u32>>());
+        // consecutive bubbles of the new order are close in space, unlike the old order
+        let mean_gap = |ix: &[u32]| {
+            ix.windows(2)
+                .map(|w| {
+                    let d = bx.separation(pos[w[0] as usize], pos[w[1] as usize]);
+                    (d[0] * d[0] + d[1] * d[1]).sqrt()
+                })
+                .sum::<f64>()
+                / (ix.len() - 1) as f64
+        };
+        let old: Vec<u32> = (0..5000).collect();
+        assert!(
+            mean_gap(&order) < 0.1 * mean_gap(&old),
+            "{} vs {}",
+            mean_gap(&order),
+            mean_gap(&old)
+        );
+        assert_eq!(spread_bits(0b1011), 0b1000101);
     }
 }

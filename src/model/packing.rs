@@ -1,8 +1,8 @@
 //! The initial packing (SPEC 5): radii, box, random placement, equilibration at zero shear
 //! with repulsive plates, then the boundary bubbles.
 
-use super::contacts::NeighbourList;
-use super::forces::{self, Interactions};
+use super::contacts::{spatial_order, NeighbourList};
+use super::forces::{self, Interactions, Want};
 use super::geometry::SimBox;
 use super::{Foam, Kind};
 use rand::{Rng, SeedableRng};
@@ -99,10 +99,17 @@ pub struct Equilibration {
     pub converged: bool,
 }
 
-/// Relaxes `foam` at zero shear to `max_i |F_i| < force_tol` with FIRE (Bitzek et al.,
-/// PRL 97, 170201 (2006)) on the total potential `E + E_wall`, made monotone: a trial move
-/// that raises the energy is undone, the velocities zeroed and the step halved, so the
-/// energy never rises. `on_iter(iteration, energy, max_force)` sees each accepted move.
+/// Relaxes `foam` at zero shear to `max_i |F_i| < force_tol` with FIRE 2.0 (Bitzek et al.,
+/// PRL 97, 170201 (2006); Guénolé et al., Comput. Mater. Sci. 175, 109584 (2020)) on the
+/// total potential `E + E_wall`, unit masses: semi-implicit Euler steps, velocity mixed
+/// toward the force, the step grown while the power `F.v` stays positive and, when it turns
+/// negative, halved, the half step undone and the velocity zeroed.
+///
+/// An earlier variant also undid every move that raised the energy. Near convergence the
+/// energy changes by less than its round-off (a force of 1e-7 moves E by ~1e-16 of itself),
+/// so that test rejected good moves at random, halved the step without end and stalled just
+/// above the tolerance (576 bubbles, seed 1: 3.9e-7 after 2e6 iterations); FIRE's own power
+/// test needs no energy differences. `on_iter(iteration, energy, max_force)` sees each step.
 pub fn equilibrate(
     foam: &mut Foam,
     force_tol: f64,
@@ -110,102 +117,123 @@ pub fn equilibrate(
     skin: f64,
     on_iter: &mut dyn FnMut(u64, f64, f64),
 ) -> Equilibration {
+    // Stable explicit steps are below ~2/sqrt(k_max z) ~ 0.35 for the stiffest (smallest)
+    // bubbles; FIRE's power test catches the occasional overshoot of a longer step.
+    const DT_START: f64 = 0.05;
     const DT_MAX: f64 = 0.5;
-    const N_MIN: u32 = 5;
+    const DT_MIN: f64 = 1e-3;
+    const N_DELAY: u32 = 5;
     const F_INC: f64 = 1.1;
     const F_DEC: f64 = 0.5;
     const ALPHA0: f64 = 0.1;
     const F_ALPHA: f64 = 0.99;
-    let n = foam.len();
+    // bubbles are renumbered in spatial order now and then, so neighbours sit close in
+    // memory (a random packing starts in random order); the packing's order is arbitrary
+    const REORDER_EVERY: u64 = 500;
     let mut nl = NeighbourList::new(skin, 1.0);
     let mut inter = Interactions::default();
-    let eval = |pos: &[[f64; 2]], nl: &mut NeighbourList, inter: &mut Interactions| {
-        nl.update(pos, &foam.radii, &foam.bx);
+    let evaluate = |foam: &Foam, nl: &mut NeighbourList, inter: &mut Interactions| {
+        nl.update(&foam.pos, &foam.radii, &foam.bx);
+        let want = Want {
+            energy: true,
+            ..Want::default()
+        };
         forces::compute(
-            pos,
+            &foam.pos,
             &foam.radii,
             &foam.kinds,
             &foam.bx,
-            nl.pairs(),
+            nl,
             0.0,
+            want,
             inter,
         );
         inter.energy + inter.wall_energy
     };
-    let mut energy = eval(&foam.pos, &mut nl, &mut inter);
-    let mut force = inter.force.clone();
-    let mut vel = vec![[0.0f64; 2]; n];
-    let mut trial = foam.pos.clone();
-    let (mut dt, mut alpha, mut n_pos) = (0.05, ALPHA0, 0u32);
-    let mut max_force = inter.max_interior_force(&foam.kinds);
+    let mut vel = vec![[0.0f64; 2]; foam.len()];
+    reorder(foam, &mut vel);
+    let mut energy = evaluate(foam, &mut nl, &mut inter);
+    let (mut dt, mut alpha, mut n_pos) = (DT_START, ALPHA0, 0u32);
+    let mut max_force = inter.max_interior_force;
     let mut it = 0;
     while it < max_iterations && max_force >= force_tol {
         it += 1;
-        for (v, f) in vel.iter_mut().zip(&force) {
-            v[0] += dt * f[0];
-            v[1] += dt * f[1];
-        }
         let power: f64 = vel
             .iter()
-            .zip(&force)
+            .zip(&inter.force)
             .map(|(v, f)| v[0] * f[0] + v[1] * f[1])
             .sum();
         if power > 0.0 {
-            let vnorm = vel
-                .iter()
-                .map(|v| v[0] * v[0] + v[1] * v[1])
-                .sum::<f64>()
-                .sqrt();
-            let fnorm = force
-                .iter()
-                .map(|f| f[0] * f[0] + f[1] * f[1])
-                .sum::<f64>()
-                .sqrt();
-            let mix = alpha * vnorm / fnorm.max(f64::MIN_POSITIVE);
-            for (v, f) in vel.iter_mut().zip(&force) {
-                v[0] = (1.0 - alpha) * v[0] + mix * f[0];
-                v[1] = (1.0 - alpha) * v[1] + mix * f[1];
-            }
             n_pos += 1;
-            if n_pos > N_MIN {
+            if n_pos > N_DELAY {
                 dt = (dt * F_INC).min(DT_MAX);
                 alpha *= F_ALPHA;
             }
         } else {
-            vel.iter_mut().for_each(|v| *v = [0.0; 2]);
-            dt *= F_DEC;
-            alpha = ALPHA0;
             n_pos = 0;
-        }
-        for ((t, p), v) in trial.iter_mut().zip(&foam.pos).zip(&vel) {
-            *t = [p[0] + dt * v[0], p[1] + dt * v[1]];
-        }
-        let e_trial = eval(&trial, &mut nl, &mut inter);
-        if e_trial > energy || !e_trial.is_finite() {
-            vel.iter_mut().for_each(|v| *v = [0.0; 2]);
-            dt *= 0.5;
+            dt = (dt * F_DEC).max(DT_MIN);
             alpha = ALPHA0;
-            n_pos = 0;
-            if dt < 1e-14 {
-                break;
+            // undo half of the step that went uphill
+            for (p, v) in foam.pos.iter_mut().zip(&vel) {
+                p[0] -= 0.5 * dt * v[0];
+                p[1] -= 0.5 * dt * v[1];
             }
-            continue;
+            vel.iter_mut().for_each(|v| *v = [0.0; 2]);
         }
-        std::mem::swap(&mut foam.pos, &mut trial);
-        energy = e_trial;
-        force.copy_from_slice(&inter.force);
-        max_force = inter.max_interior_force(&foam.kinds);
+        for (v, f) in vel.iter_mut().zip(&inter.force) {
+            v[0] += dt * f[0];
+            v[1] += dt * f[1];
+        }
+        let norm = |x: &[[f64; 2]]| {
+            x.iter()
+                .map(|v| v[0] * v[0] + v[1] * v[1])
+                .sum::<f64>()
+                .sqrt()
+        };
+        let (vnorm, fnorm) = (norm(&vel), norm(&inter.force));
+        if fnorm > 0.0 {
+            let mix = alpha * vnorm / fnorm;
+            for (v, f) in vel.iter_mut().zip(&inter.force) {
+                v[0] = (1.0 - alpha) * v[0] + mix * f[0];
+                v[1] = (1.0 - alpha) * v[1] + mix * f[1];
+            }
+        }
+        for (p, v) in foam.pos.iter_mut().zip(&vel) {
+            p[0] += dt * v[0];
+            p[1] += dt * v[1];
+        }
+        if it % REORDER_EVERY == 0 {
+            reorder(foam, &mut vel);
+            // the list names bubbles by their old numbers
+            nl.build(&foam.pos, &foam.radii, &foam.bx);
+        }
+        energy = evaluate(foam, &mut nl, &mut inter);
+        max_force = inter.max_interior_force;
+        if !energy.is_finite() {
+            break;
+        }
         on_iter(it, energy, max_force);
     }
     for p in foam.pos.iter_mut() {
         p[0] = foam.bx.wrap_x(p[0]);
     }
+    reorder(foam, &mut vel);
     Equilibration {
         iterations: it,
         max_force,
         energy,
         converged: max_force < force_tol,
     }
+}
+
+/// Renumbers the bubbles (and their velocities) along [`spatial_order`].
+fn reorder(foam: &mut Foam, vel: &mut Vec<[f64; 2]>) {
+    let order = spatial_order(&foam.pos, &foam.bx, 2.0);
+    let take = |v: &mut Vec<[f64; 2]>| *v = order.iter().map(|&o| v[o as usize]).collect();
+    take(&mut foam.pos);
+    take(vel);
+    foam.radii = order.iter().map(|&o| foam.radii[o as usize]).collect();
+    foam.kinds = order.iter().map(|&o| foam.kinds[o as usize]).collect();
 }
 
 /// SPEC 5 steps 1-3: a random foam, equilibrated, with its boundary bubbles assigned.
@@ -270,14 +298,13 @@ mod tests {
     }
 
     #[test]
-    fn equilibration_ends_below_tolerance_and_energy_never_rises() {
+    fn equilibration_ends_force_balanced_and_is_reproducible() {
         let mut foam = random_foam(&test_spec(64)).unwrap();
         let mut energies = Vec::new();
         let eq = equilibrate(&mut foam, 1e-8, 1_000_000, 0.3, &mut |_, e, _| {
             energies.push(e)
         });
         assert!(eq.converged && eq.max_force < 1e-8, "{eq:?}");
-        assert!(energies.windows(2).all(|w| w[1] <= w[0]));
         assert!(energies[0] > 10.0 * eq.energy);
         // the result is a force-balanced configuration: recompute independently
         let mut nl = NeighbourList::new(0.3, 1.0);
@@ -288,11 +315,26 @@ mod tests {
             &foam.radii,
             &foam.kinds,
             &foam.bx,
-            nl.pairs(),
+            &nl,
             0.0,
+            Want::OBSERVED,
             &mut inter,
         );
-        assert!(inter.max_interior_force(&foam.kinds) < 1e-8);
+        assert!(inter.max_interior_force < 1e-8);
+        // same seed, same packing, bit for bit
+        let mut again = random_foam(&test_spec(64)).unwrap();
+        equilibrate(&mut again, 1e-8, 1_000_000, 0.3, &mut |_, _, _| {});
+        assert_eq!(again, foam);
+    }
+
+    /// The stall of the energy-monotone variant (576 bubbles, seed 1, stuck at 3.9e-7 after
+    /// 2e6 iterations) is gone, and 10^4 bubbles converge in a bounded number of iterations.
+    #[test]
+    fn packings_that_stalled_converge_in_bounded_iterations() {
+        let (_, eq) = generate(&test_spec(576), &mut |_, _, _| {}).unwrap();
+        assert!(eq.converged && eq.iterations < 10_000, "{eq:?}");
+        let (_, eq) = generate(&test_spec(10_000), &mut |_, _, _| {}).unwrap();
+        assert!(eq.converged && eq.iterations < 10_000, "{eq:?}");
     }
 
     #[test]

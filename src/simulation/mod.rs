@@ -269,7 +269,7 @@ impl Simulation {
             pairs_within(
                 &self.state.pos,
                 &m.bx,
-                m.nlist.pairs(),
+                &m.nlist,
                 self.proximity,
                 &mut self.neighbours,
             );

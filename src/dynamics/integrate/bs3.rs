@@ -101,7 +101,7 @@ impl Integrator for Bs3 {
     fn refresh(&mut self, model: &mut Model, y: &[V2]) -> Result<(), IntegrationError> {
         self.counters.rhs_evaluations += 1;
         model
-            .eval(y, &mut self.k1)
+            .eval_observed(y, &mut self.k1)
             .map_err(IntegrationError::Dynamics)
     }
 
@@ -192,8 +192,9 @@ impl Bs3 {
             y,
             &[(h * B1, &self.k1), (h * B2, &self.k2), (h * B3, &self.k3)],
         );
+        // the end point may be accepted: it is the state the run observes
         self.counters.rhs_evaluations += 1;
-        model.eval(&self.y_new, &mut self.k4)?;
+        model.eval_observed(&self.y_new, &mut self.k4)?;
         let mut err: f64 = 0.0;
         for i in 0..y.len() {
             for c in 0..2 {
