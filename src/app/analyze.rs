@@ -351,6 +351,8 @@ mod tests {
         Drop {
             start_strain: 1.0,
             end_strain: 1.0 + duration,
+            start_time: 1e3,
+            end_time: 1e3 * (1.0 + duration),
             e_start: 10.0,
             e_end: 10.0 - delta_e,
             delta_e,
@@ -507,7 +509,7 @@ mod tests {
         let bad: Vec<&str> = text.lines().collect();
         fs::write(
             &drops,
-            format!("{}\n{}\n0.1,0.2,0.1,x,y,3,true\n", bad[0], bad[1]),
+            format!("{}\n{}\n0.1,0.2,0.1,100,x,y,3,true\n", bad[0], bad[1]),
         )
         .unwrap();
         let err = analyze(&dirs, &out, &opts).unwrap_err().to_string();

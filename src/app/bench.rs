@@ -27,8 +27,29 @@ pub struct BenchArgs {
     #[arg(long, value_delimiter = ',', default_values_t = vec![144usize])]
     pub run_sizes: Vec<usize>,
     /// Drag ramps of the sheared-run benchmark.
-    #[arg(long, value_delimiter = ',', default_values_t = vec![1e-3f64, 0.0])]
+    #[arg(long, value_delimiter = ',', default_values_t = vec![1e-4f64])]
     pub ramps: Vec<f64>,
+    /// Shear rates of the sheared-run benchmark.
+    #[arg(long, value_delimiter = ',', default_values_t = vec![1e-3f64])]
+    pub rates: Vec<f64>,
+    /// Integrators of the sheared-run benchmark: bs3, rkc, ros2.
+    #[arg(long, value_delimiter = ',', default_values = ["bs3"])]
+    pub methods: Vec<String>,
+    /// Absolute tolerances (`integrator.tol`) of the sheared-run benchmark.
+    #[arg(long, value_delimiter = ',', default_values_t = vec![1e-5f64])]
+    pub tols: Vec<f64>,
+    /// Tolerances per unit strain (`integrator.tol_strain`) of the sheared-run benchmark.
+    #[arg(long, value_delimiter = ',', default_values_t = vec![0.0f64])]
+    pub tol_strains: Vec<f64>,
+    /// Background drags (`dynamics.background_drag`) of the sheared-run benchmark.
+    #[arg(long, value_delimiter = ',', default_values_t = vec![0.0f64])]
+    pub eps: Vec<f64>,
+    /// Largest step (`integrator.h_max`, units tau_d) of the sheared-run benchmark.
+    #[arg(long, default_value_t = 2.0)]
+    pub h_max: f64,
+    /// Strain sheared before the clock starts (from the packing into steady shear).
+    #[arg(long, default_value_t = 0.2)]
+    pub warmup: f64,
     /// Seconds to spend per right-hand-side measurement.
     #[arg(long, default_value_t = 2.0)]
     pub seconds: f64,
@@ -113,40 +134,85 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         }
     }
     if args.strain > 0.0 {
-        println!();
-        println!("| N | phi | rate | dissipation | drag_ramp | strain | steps/strain | rejected | RHS/strain | strain/s | bubble-steps/s |");
-        println!("|---|---|---|---|---|---|---|---|---|---|---|");
-        for d in &args.dissipation {
-            for &n in &args.run_sizes {
-                for &ramp in &args.ramps {
-                    let mut cfg = Config::default();
-                    cfg.system.n_bubbles = n;
-                    cfg.shear.transient = 0.0;
-                    cfg.shear.strain = args.strain;
-                    cfg.dynamics.drag_ramp = ramp;
-                    set_form(&mut cfg, d)?;
-                    // time the shear only: the packing is made once, outside the clock
-                    let (foam, _) = packing::generate(&cfg.packing_spec(), &mut |_, _, _| {})
-                        .map_err(|e| anyhow!(e))?;
-                    let mut sim = Simulation::new(&foam, &cfg)?;
-                    let clock = Instant::now();
-                    sim.run_until(args.strain)?;
-                    let wall = clock.elapsed().as_secs_f64();
-                    let c = sim.counters();
-                    println!(
-                        "| {n} | {} | {} | {d} | {ramp} | {} | {:.0} | {} | {:.0} | {:.3} | {:.3e} |",
-                        cfg.system.phi,
-                        cfg.shear.rate,
-                        args.strain,
-                        c.accepted as f64 / args.strain,
-                        c.rejected,
-                        c.rhs_evaluations as f64 / args.strain,
-                        args.strain / wall,
-                        c.accepted as f64 * n as f64 / wall
-                    );
+        runs(args)?;
+    }
+    Ok(())
+}
+
+/// The sheared-run benchmark: every combination of the run options, each from its own
+/// packing, timed over `strain` after `warmup`.
+fn runs(args: &BenchArgs) -> Result<()> {
+    println!();
+    println!("| N | phi | rate | dissipation | method | tol | tol_strain | drag_ramp | eps | strain | steps/strain | rejected/strain | RHS/strain | s/strain | bubble-RHS/s |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for d in &args.dissipation {
+        for &n in &args.run_sizes {
+            for &rate in &args.rates {
+                for method in &args.methods {
+                    for &ramp in &args.ramps {
+                        for &tol in &args.tols {
+                            for (&tol_strain, &eps) in args
+                                .tol_strains
+                                .iter()
+                                .flat_map(|t| args.eps.iter().map(move |e| (t, e)))
+                            {
+                                let mut cfg = Config::default();
+                                cfg.system.n_bubbles = n;
+                                cfg.shear.transient = 0.0;
+                                cfg.shear.rate = rate;
+                                cfg.dynamics.drag_ramp = ramp;
+                                cfg.integrator.tol = tol;
+                                cfg.integrator.tol_strain = tol_strain;
+                                cfg.integrator.h_max = args.h_max;
+                                cfg.dynamics.background_drag = eps;
+                                cfg.integrator.method = method
+                                    .parse()
+                                    .map_err(|e: String| anyhow!("--methods: {e}"))?;
+                                set_form(&mut cfg, d)?;
+                                cfg.validate()?;
+                                let r = one_run(&cfg, args.warmup, args.strain)?;
+                                println!(
+                                    "| {n} | {} | {rate:e} | {d} | {method} | {tol:e} | {tol_strain:e} | {ramp:e} | {eps:e} | {} | {:.0} | {:.0} | {:.0} | {:.3e} | {:.3e} |",
+                                    cfg.system.phi,
+                                    args.strain,
+                                    r.accepted / args.strain,
+                                    r.rejected / args.strain,
+                                    r.rhs / args.strain,
+                                    r.wall / args.strain,
+                                    r.rhs * n as f64 / r.wall,
+                                );
+                            }
+                        }
+                    }
                 }
             }
         }
     }
     Ok(())
+}
+
+/// Work and time of one timed stretch of a run.
+struct RunCost {
+    accepted: f64,
+    rejected: f64,
+    rhs: f64,
+    wall: f64,
+}
+
+fn one_run(cfg: &Config, warmup: f64, strain: f64) -> Result<RunCost> {
+    let (foam, _) =
+        packing::generate(&cfg.packing_spec(), &mut |_, _, _| {}).map_err(|e| anyhow!(e))?;
+    let mut sim = Simulation::new(&foam, cfg)?;
+    sim.run_until(warmup)?;
+    let before = sim.counters();
+    let clock = Instant::now();
+    sim.run_until(warmup + strain)?;
+    let wall = clock.elapsed().as_secs_f64();
+    let c = sim.counters();
+    Ok(RunCost {
+        accepted: (c.accepted - before.accepted) as f64,
+        rejected: (c.rejected - before.rejected) as f64,
+        rhs: (c.rhs_evaluations - before.rhs_evaluations) as f64,
+        wall,
+    })
 }

@@ -7,14 +7,18 @@ use crate::io::config::Config;
 use crate::io::files::{foam_csv, read_foam_csv, write_atomic};
 use crate::io::run_folder::{self, Holds, RunLock};
 use crate::io::summary::{self, Status, Summary};
+use crate::io::tables::Table;
 use crate::io::tables::{to_csv, DropRow, T1Row};
 use crate::measure::stats::event_rate;
 use crate::model::{packing, Foam, Kind};
-use crate::simulation::outputs::{TimeSeries, Trajectory};
-use crate::simulation::{Saved, Simulation};
+use crate::protocol::ProtocolKind;
+use crate::simulation::outputs::{aqs_row, timeseries_row, CsvOutput, Trajectory};
+use crate::simulation::{Output, Saved, Simulation, StepView, Trigger};
 use anyhow::{anyhow, bail, Context, Result};
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::path::Path;
+use std::path::PathBuf;
 use std::time::Instant;
 
 /// Where a run reports how far it got (a progress bar in the CLI).
@@ -84,18 +88,7 @@ pub fn run(
         wall_seconds: 0.0,
     };
     let mut sim = Simulation::new(&foam, cfg)?;
-    sim.add_output(Box::new(TimeSeries::create(
-        &out_dir.join("timeseries.csv"),
-        cfg.output.interval,
-    )?));
-    if cfg.output.trajectory_interval > 0.0 {
-        sim.add_output(Box::new(Trajectory::create(
-            &out_dir.join("trajectory.gsd"),
-            cfg.output.trajectory_interval,
-            &foam.radii,
-            &foam.kinds,
-        )?));
-    }
+    add_outputs(&mut sim, cfg, out_dir, &foam, None)?;
     let result = shear(&mut sim, cfg, out_dir, info, &clock, progress);
     finish(sim, cfg, out_dir, foam, info, &clock, result)
 }
@@ -130,33 +123,71 @@ pub fn resume(out_dir: &Path, progress: &mut dyn Progress) -> Result<Summary> {
     }
     let mut sim = Simulation::restore(&foam, &cfg, c.simulation)
         .with_context(|| format!("{}", path.display()))?;
-    let saved = |name: &str| {
-        sim.saved_output(name)
-            .cloned()
-            .with_context(|| format!("{}: no state for {name}", path.display()))
-    };
-    let ts = TimeSeries::resume(
-        &out_dir.join("timeseries.csv"),
-        cfg.output.interval,
-        &saved(TimeSeries::NAME)?,
-    )?;
-    let traj = if cfg.output.trajectory_interval > 0.0 {
-        Some(Trajectory::resume(
-            &out_dir.join("trajectory.gsd"),
-            cfg.output.trajectory_interval,
-            &foam.radii,
-            &foam.kinds,
-            &saved(Trajectory::NAME)?,
-        )?)
-    } else {
-        None
-    };
-    sim.add_output(Box::new(ts));
-    if let Some(t) = traj {
-        sim.add_output(Box::new(t));
-    }
+    let saved = sim
+        .saved_outputs()
+        .with_context(|| format!("{}", path.display()))?;
+    add_outputs(&mut sim, &cfg, out_dir, &foam, Some(&saved))
+        .with_context(|| format!("{}", path.display()))?;
     let result = shear(&mut sim, &cfg, out_dir, c.info, &clock, progress);
     finish(sim, &cfg, out_dir, foam, c.info, &clock, result)
+}
+
+/// The run folder's outputs: `timeseries.csv`, `trajectory.gsd` (if wanted), `aqs.csv`
+/// (quasistatic runs); continued from their `saved` states after a resume.
+fn add_outputs(
+    sim: &mut Simulation,
+    cfg: &Config,
+    dir: &Path,
+    foam: &Foam,
+    saved: Option<&BTreeMap<String, serde_json::Value>>,
+) -> Result<()> {
+    let state = |name: &str| -> Result<Option<&serde_json::Value>> {
+        match saved {
+            None => Ok(None),
+            Some(m) => m
+                .get(name)
+                .map(Some)
+                .with_context(|| format!("the checkpoint has no state for {name}")),
+        }
+    };
+    fn table<R: Table + 'static>(
+        name: &'static str,
+        path: PathBuf,
+        trigger: Trigger,
+        row: fn(&StepView) -> Option<R>,
+        saved: Option<&serde_json::Value>,
+    ) -> Result<Box<dyn Output>> {
+        Ok(Box::new(match saved {
+            None => CsvOutput::create(name, &path, trigger, row)?,
+            Some(s) => CsvOutput::resume(name, &path, trigger, row, s)?,
+        }))
+    }
+    sim.add_output(table(
+        "timeseries",
+        dir.join("timeseries.csv"),
+        Trigger::Every(cfg.output.interval),
+        timeseries_row,
+        state("timeseries")?,
+    )?);
+    if cfg.shear.protocol == ProtocolKind::Aqs {
+        sim.add_output(table(
+            "aqs",
+            dir.join("aqs.csv"),
+            Trigger::EveryStep,
+            aqs_row,
+            state("aqs")?,
+        )?);
+    }
+    if cfg.output.trajectory_interval > 0.0 {
+        let path = dir.join("trajectory.gsd");
+        let interval = cfg.output.trajectory_interval;
+        let t = match state(Trajectory::NAME)? {
+            None => Trajectory::create(&path, interval, &foam.radii, &foam.kinds)?,
+            Some(s) => Trajectory::resume(&path, interval, &foam.radii, &foam.kinds, s)?,
+        };
+        sim.add_output(Box::new(t));
+    }
+    Ok(())
 }
 
 /// Shears to the end, writing a checkpoint every `output.checkpoint_interval` of strain.
@@ -279,7 +310,10 @@ fn finish(
         n_bottom: start.count(Kind::Bottom),
         n_top: start.count(Kind::Top),
         phi: info.phi,
-        rate: cfg.shear.rate,
+        rate: match cfg.shear.protocol {
+            ProtocolKind::Rate => cfg.shear.rate,
+            ProtocolKind::Aqs => 0.0,
+        },
         dissipation: cfg.dynamics.dissipation,
         drag_ramp: cfg.dynamics.drag_ramp,
         seed: cfg.system.seed,

@@ -36,6 +36,9 @@ pub enum LocalSolver {
 /// The local drag with its scratch space (sized on first use, reused after).
 pub struct LocalDrag {
     pub method: LocalSolver,
+    /// `eps` (`dynamics.background_drag`): a drag `eps b (v_i - v_affine)` on every interior
+    /// bubble; with `eps > 0` no component floats.
+    pub background_drag: f64,
     /// Conjugate gradients: relative residual `|b - A v| / |b|` at which the solve stops.
     pub tol: f64,
     /// Iterations of the last solve.
@@ -202,6 +205,7 @@ impl LocalDrag {
     pub fn new(method: LocalSolver, tol: f64) -> LocalDrag {
         LocalDrag {
             method,
+            background_drag: 0.0,
             tol,
             last_iterations: 0,
             diag: Vec::new(),
@@ -277,15 +281,17 @@ impl Dissipation for LocalDrag {
             }
         }
         self.diag.clear();
-        self.diag.extend_from_slice(&inter.drag);
+        let eps = self.background_drag;
+        self.diag.extend(inter.drag.iter().map(|&n| n + eps));
         self.rhs.clear();
-        self.rhs.extend(inter.force.iter().zip(kinds).map(|(f, k)| {
-            if *k == Kind::Interior {
-                *f
-            } else {
-                [0.0; 2]
-            }
-        }));
+        self.rhs
+            .extend(inter.force.iter().zip(kinds).zip(pos).map(|((f, k), p)| {
+                if *k == Kind::Interior {
+                    [f[0] + eps * shear.affine(p[1]), f[1]]
+                } else {
+                    [0.0; 2]
+                }
+            }));
         self.parent.clear();
         self.parent.extend(0..n as u32);
         self.anchored.clear();
@@ -324,10 +330,11 @@ impl Dissipation for LocalDrag {
             self.rhs[i][0] += wc.weight * shear.plate_velocity(wc.top);
             self.anchored[i] = true;
         }
-        // per component root: anchored?, and sums for the floating ones
+        // per component root: anchored?, and sums for the floating ones; the background
+        // drag anchors every bubble
         for i in 0..n {
             let root = find(&mut self.parent, i as u32) as usize;
-            if self.anchored[i] {
+            if self.anchored[i] || eps > 0.0 {
                 self.anchored[root] = true;
             }
         }
@@ -642,7 +649,7 @@ mod tests {
         assert!((v_local[2][0] - (v_plate + f[0] / 2.0)).abs() < 1e-12);
         assert!((v_local[2][1] - f[1] / 2.0).abs() < 1e-12);
         // mean field with the plate's velocity as the affine flow at this height agrees
-        let mut mf = Model::new(&foam, rate, 1e-3, 0.3, 1.0, Box::new(MeanField));
+        let mut mf = Model::new(&foam, rate, 1e-3, 0.3, 1.0, Box::new(MeanField::default()));
         let mut v_mf = vec![[0.0; 2]; 3];
         mf.eval(&foam.pos, &mut v_mf).unwrap();
         assert!((v_mf[2][1] - v_local[2][1]).abs() < 1e-12);

@@ -7,6 +7,7 @@
 //! Boundary bubbles always move with their plates: bottom at rest, top at
 //! `V = gamma_dot L_y` in +x. Uses the model layer only.
 
+pub mod implicit;
 pub mod integrate;
 pub mod local;
 pub mod mean_field;
@@ -103,11 +104,11 @@ pub trait Dissipation {
         false
     }
 
-    /// Whether each velocity follows from that bubble's force and drag count alone, by
-    /// [`mean_field::velocity`]: then [`Model`] applies it inside the force pass, while the
-    /// bubble's data are still in cache, instead of calling [`Dissipation::velocities`].
-    fn pointwise(&self) -> bool {
-        false
+    /// The mean-field law, if this is it: each velocity follows from that bubble's force and
+    /// drag count alone, so [`Model`] applies it inside the force pass, while the bubble's
+    /// data are still in cache, instead of calling [`Dissipation::velocities`].
+    fn as_mean_field(&self) -> Option<MeanField> {
+        None
     }
 
     /// `nlist` is the candidate list `inter` was computed from.
@@ -136,6 +137,8 @@ pub struct ModelState {
     pub nlist_reference: Vec<[f64; 2]>,
     pub nlist_builds: u64,
     pub dissipation: Vec<[f64; 2]>,
+    pub contact_changes: u64,
+    pub contact_hash: u64,
 }
 
 /// The right-hand side of the equations of motion, with its scratch space sized once.
@@ -149,6 +152,12 @@ pub struct Model {
     /// The interactions of the last evaluation (after an accepted step: at its end point).
     pub inter: Interactions,
     dissipation: Box<dyn Dissipation + Send>,
+    /// Changes of the contact network seen at observed evaluations, and the last network's
+    /// hash: with the neighbour-list builds, what [`Model::structure_version`] counts.
+    contact_changes: u64,
+    contact_hash: u64,
+    /// `M + c H` of the linearly implicit integrator, built on first use.
+    implicit: Option<Box<implicit::ImplicitMeanField>>,
 }
 
 impl Model {
@@ -172,7 +181,16 @@ impl Model {
             nlist: NeighbourList::new(skin, reach),
             inter: Interactions::default(),
             dissipation,
+            contact_changes: 0,
+            contact_hash: 0,
+            implicit: None,
         }
+    }
+
+    /// Changes whenever the Jacobian may have jumped: the neighbour list was rebuilt, or
+    /// the contacts at an observed state differ from those at the previous one.
+    pub fn structure_version(&self) -> u64 {
+        self.nlist.builds() + self.contact_changes
     }
 
     /// What a checkpoint needs to make the next evaluation bit-identical: the positions the
@@ -183,6 +201,8 @@ impl Model {
             nlist_reference: self.nlist.reference().to_vec(),
             nlist_builds: self.nlist.builds(),
             dissipation: self.dissipation.carried_state(),
+            contact_changes: self.contact_changes,
+            contact_hash: self.contact_hash,
         }
     }
 
@@ -206,6 +226,8 @@ impl Model {
         self.nlist
             .restore(&s.nlist_reference, &self.radii, &self.bx, s.nlist_builds);
         self.dissipation.restore_carried_state(s.dissipation);
+        self.contact_changes = s.contact_changes;
+        self.contact_hash = s.contact_hash;
         Ok(())
     }
 
@@ -247,7 +269,8 @@ impl Model {
             overlaps: observed,
         };
         let (kinds, shear) = (&self.kinds, self.shear);
-        if self.dissipation.pointwise() {
+        let pointwise = self.dissipation.as_mean_field();
+        if let Some(law) = pointwise {
             let mut finite = true;
             forces::compute_with(
                 pos,
@@ -259,7 +282,7 @@ impl Model {
                 want,
                 &mut self.inter,
                 |i, f, n| {
-                    let v = mean_field::velocity(kinds[i], pos[i][1], f, n, shear);
+                    let v = law.velocity(kinds[i], pos[i][1], f, n, shear);
                     finite &= v[0].is_finite() & v[1].is_finite();
                     vel[i] = v;
                 },
@@ -279,16 +302,30 @@ impl Model {
                 &mut self.inter,
             );
         }
-        if observed && self.inter.max_overlap_ratio > MAX_OVERLAP_RATIO {
-            return Err(DynamicsError::RunawayOverlap(self.inter.max_overlap_ratio));
+        if observed {
+            if self.inter.max_overlap_ratio > MAX_OVERLAP_RATIO {
+                return Err(DynamicsError::RunawayOverlap(self.inter.max_overlap_ratio));
+            }
+            let h = contact_hash(&self.inter.overlaps);
+            if h != self.contact_hash {
+                self.contact_hash = h;
+                self.contact_changes += 1;
+            }
         }
-        if self.dissipation.pointwise() {
+        if pointwise.is_some() {
             Ok(())
         } else {
             self.dissipation
                 .velocities(pos, &self.kinds, &self.nlist, &self.inter, self.shear, vel)
         }
     }
+}
+
+/// A hash of a contact list (order-sensitive, so equal lists give equal hashes).
+fn contact_hash(pairs: &[(u32, u32)]) -> u64 {
+    pairs.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &(i, j)| {
+        (h ^ ((i as u64) << 32 | j as u64)).wrapping_mul(0x100_0000_01b3)
+    })
 }
 
 /// The first bubble whose velocity is not finite, as an error.
@@ -313,7 +350,14 @@ mod tests {
             radii: vec![r1, r2],
             kinds: vec![Kind::Interior; 2],
         };
-        let m = Model::new(&foam, 0.0, drag_ramp, 0.3, 1.0, Box::new(MeanField));
+        let m = Model::new(
+            &foam,
+            0.0,
+            drag_ramp,
+            0.3,
+            1.0,
+            Box::new(MeanField::default()),
+        );
         (m, foam.pos)
     }
 
@@ -338,7 +382,7 @@ mod tests {
             radii: vec![1.0, 1.0, 1.0],
             kinds: vec![Kind::Interior, Kind::Bottom, Kind::Top],
         };
-        let mut m = Model::new(&foam, 0.01, 1e-3, 0.3, 1.0, Box::new(MeanField));
+        let mut m = Model::new(&foam, 0.01, 1e-3, 0.3, 1.0, Box::new(MeanField::default()));
         let mut v = vec![[9.0; 2]; 3];
         m.eval(&foam.pos, &mut v).unwrap();
         assert_eq!(v, vec![[0.07, 0.0], [0.0, 0.0], [0.2, 0.0]]);
@@ -352,7 +396,7 @@ mod tests {
             radii: vec![1.0],
             kinds: vec![Kind::Interior],
         };
-        let mut m = Model::new(&foam, 0.0, 1e-3, 0.3, 1.0, Box::new(MeanField));
+        let mut m = Model::new(&foam, 0.0, 1e-3, 0.3, 1.0, Box::new(MeanField::default()));
         let mut v = vec![[0.0; 2]];
         m.eval(&foam.pos, &mut v).unwrap();
         // wall force (R - y)/R = 0.2 over one plate neighbour

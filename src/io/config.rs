@@ -67,6 +67,13 @@ pub struct Shear {
     pub rate: f64,
     pub strain: f64,
     pub transient: f64,
+    // Keys of one protocol each: absent unless that protocol is chosen (PROTOCOL_KEYS).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub aqs_step: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub aqs_force_tol: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub aqs_max_relax: Option<f64>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -74,6 +81,7 @@ pub struct Shear {
 pub struct Dynamics {
     pub dissipation: DissipationForm,
     pub drag_ramp: f64,
+    pub background_drag: f64,
     pub local_solver: LocalSolver,
     pub solver_tol: f64,
 }
@@ -83,6 +91,7 @@ pub struct Dynamics {
 pub struct Integrator {
     pub method: Method,
     pub tol: f64,
+    pub tol_strain: f64,
     pub h_init: f64,
     pub h_min: f64,
     pub h_max: f64,
@@ -189,6 +198,9 @@ impl Default for Shear {
             rate: 1e-3,
             strain: 5.0,
             transient: 1.0,
+            aqs_step: None,
+            aqs_force_tol: None,
+            aqs_max_relax: None,
         }
     }
 }
@@ -198,6 +210,7 @@ impl Default for Dynamics {
         Dynamics {
             dissipation: DissipationForm::MeanField,
             drag_ramp: 1e-4,
+            background_drag: 0.0,
             local_solver: LocalSolver::Cholesky,
             solver_tol: 1e-10,
         }
@@ -209,6 +222,7 @@ impl Default for Integrator {
         Integrator {
             method: Method::Bs3,
             tol: 1e-5,
+            tol_strain: 0.0,
             h_init: 1e-2,
             h_min: 1e-12,
             h_max: 2.0,
@@ -278,7 +292,7 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     (
         "shear",
         "protocol",
-        "rate (constant shear rate between the plates)",
+        "rate (constant shear rate between the plates) | aqs (athermal quasistatic: affine strain steps of aqs_step, each relaxed at fixed strain)",
     ),
     (
         "shear",
@@ -307,6 +321,11 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     ),
     (
         "dynamics",
+        "background_drag",
+        "eps: an extra drag eps b (v_i - v_affine) on every bubble (SPEC 10); 0 = the paper's model; in [0, 1]",
+    ),
+    (
+        "dynamics",
         "local_solver",
         "local-dissipation solver: cholesky (sparse direct) | cg (conjugate gradients)",
     ),
@@ -318,12 +337,17 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     (
         "integrator",
         "method",
-        "time integrator: bs3 (Bogacki-Shampine 3(2), explicit)",
+        "time integrator: bs3 (Bogacki-Shampine 3(2), explicit) | rkc (Runge-Kutta-Chebyshev, stabilised explicit) | ros2 (Rosenbrock-W, linearly implicit; mean-field only)",
     ),
     (
         "integrator",
         "tol",
-        "local error tolerance on positions (units <R>), > 0",
+        "absolute part of the local error allowed per step (units <R>), >= 0",
+    ),
+    (
+        "integrator",
+        "tol_strain",
+        "error allowed per unit of strain (units <R>): a step of strain d may err by tol + tol_strain d, the same at every rate; >= 0, tol + tol_strain > 0",
     ),
     ("integrator", "h_init", "first step size (units tau_d), > 0"),
     (
@@ -370,6 +394,72 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     ),
 ];
 
+/// The keys of `[shear]` that belong to one protocol: `(key, protocol, default, comment)`.
+/// A key of another protocol than the chosen one is refused; the chosen one's keys get
+/// their defaults.
+pub const PROTOCOL_KEYS: &[(&str, ProtocolKind, f64, &str)] = &[
+    (
+        "aqs_step",
+        ProtocolKind::Aqs,
+        1e-4,
+        "strain of each affine step, > 0; default from the convergence study in docs/VALIDATION.md",
+    ),
+    (
+        "aqs_force_tol",
+        ProtocolKind::Aqs,
+        1e-6,
+        "a step is relaxed when the largest interior force is below this (units F0), > 0",
+    ),
+    (
+        "aqs_max_relax",
+        ProtocolKind::Aqs,
+        1e7,
+        "limit on the relaxation time of one step (units tau_d), > 0",
+    ),
+];
+
+impl Shear {
+    fn protocol_key(&mut self, key: &str) -> &mut Option<f64> {
+        match key {
+            "aqs_step" => &mut self.aqs_step,
+            "aqs_force_tol" => &mut self.aqs_force_tol,
+            "aqs_max_relax" => &mut self.aqs_max_relax,
+            _ => unreachable!("PROTOCOL_KEYS names only fields of Shear"),
+        }
+    }
+
+    /// Refuses keys of other protocols and fills in the chosen protocol's defaults.
+    fn resolve_protocol_keys(&mut self) -> Result<(), ConfigError> {
+        for &(key, owner, default, _) in PROTOCOL_KEYS {
+            let protocol = self.protocol;
+            let v = self.protocol_key(key);
+            match (owner == protocol, *v) {
+                (false, Some(_)) => {
+                    return Err(ConfigError(format!(
+                        "shear.{key} belongs to shear.protocol = \"{owner}\", not \"{protocol}\""
+                    )))
+                }
+                (true, None) => *v = Some(default),
+                _ => {}
+            }
+        }
+        Ok(())
+    }
+
+    /// `shear.aqs_step` (its default when not resolved).
+    pub fn aqs_step(&self) -> f64 {
+        self.aqs_step.unwrap_or(1e-4)
+    }
+
+    pub fn aqs_force_tol(&self) -> f64 {
+        self.aqs_force_tol.unwrap_or(1e-6)
+    }
+
+    pub fn aqs_max_relax(&self) -> f64 {
+        self.aqs_max_relax.unwrap_or(1e7)
+    }
+}
+
 /// The default configuration as a TOML file with a comment on every key.
 pub fn commented_default() -> String {
     let table = toml::Table::try_from(Config::default()).expect("default config serialises");
@@ -386,6 +476,13 @@ pub fn commented_default() -> String {
             section = sec;
         }
         out.push_str(&format!("{key} = {value}  # {doc}\n"));
+        if *sec == "shear" && *key == "transient" {
+            for (k, owner, default, doc) in PROTOCOL_KEYS {
+                out.push_str(&format!(
+                    "# {k} = {default:e}  # protocol = \"{owner}\" only: {doc}\n"
+                ));
+            }
+        }
     }
     out
 }
@@ -421,7 +518,7 @@ impl Config {
         for o in overrides {
             apply_override(&mut table, o)?;
         }
-        let cfg: Config = serde_path_to_error::deserialize(table).map_err(|e| {
+        let mut cfg: Config = serde_path_to_error::deserialize(table).map_err(|e| {
             let path = e.path().to_string();
             let msg = clean_de_error(e.into_inner());
             // name the key, unless the message already does (unknown fields)
@@ -431,6 +528,7 @@ impl Config {
                 format!("{path}: {msg}")
             })
         })?;
+        cfg.shear.resolve_protocol_keys()?;
         cfg.validate()?;
         Ok(cfg)
     }
@@ -522,6 +620,15 @@ impl Config {
             "must be in (0, 10]",
         )?;
         finite_positive("shear.strain", sh.strain)?;
+        for (key, v) in [
+            ("shear.aqs_step", sh.aqs_step),
+            ("shear.aqs_force_tol", sh.aqs_force_tol),
+            ("shear.aqs_max_relax", sh.aqs_max_relax),
+        ] {
+            if let Some(v) = v {
+                finite_positive(key, v)?;
+            }
+        }
         check(
             sh.transient.is_finite() && sh.transient >= 0.0,
             "shear.transient",
@@ -536,13 +643,41 @@ impl Config {
             "must be in [0, 0.5]",
         )?;
         check(
+            d.background_drag.is_finite() && (0.0..=1.0).contains(&d.background_drag),
+            "dynamics.background_drag",
+            d.background_drag,
+            "must be in [0, 1]",
+        )?;
+        check(
             d.solver_tol > 0.0 && d.solver_tol <= 1e-3,
             "dynamics.solver_tol",
             d.solver_tol,
             "must be in (0, 1e-3]",
         )?;
         let i = &self.integrator;
-        finite_positive("integrator.tol", i.tol)?;
+        for (key, v) in [
+            ("integrator.tol", i.tol),
+            ("integrator.tol_strain", i.tol_strain),
+        ] {
+            check(
+                v.is_finite() && v >= 0.0,
+                key,
+                v,
+                "must be a finite number >= 0",
+            )?;
+        }
+        check(
+            i.tol + i.tol_strain > 0.0,
+            "integrator.tol",
+            i.tol,
+            "integrator.tol and integrator.tol_strain cannot both be 0",
+        )?;
+        check(
+            !(i.method == Method::Ros2 && d.dissipation == DissipationForm::Local),
+            "integrator.method",
+            "\"ros2\"",
+            "ros2 needs dynamics.dissipation = \"mean-field\" (use rkc or bs3 for local dissipation)",
+        )?;
         finite_positive("integrator.h_init", i.h_init)?;
         finite_positive("integrator.h_min", i.h_min)?;
         check(

@@ -196,12 +196,41 @@ impl Table for TimeseriesRow {
     ];
 }
 
+/// `aqs.csv`: one row per quasistatic step, at its relaxed state.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AqsRow {
+    pub strain: f64,
+    pub energy: f64,
+    pub stress_xy: f64,
+    /// Relaxation time of the step (units tau_d).
+    pub relax_time: f64,
+    pub integration_steps: u64,
+    pub rhs_evaluations: u64,
+    /// Largest interior force at the relaxed state.
+    pub max_force: f64,
+}
+
+impl Table for AqsRow {
+    const COLUMNS: &'static [&'static str] = &[
+        "strain",
+        "energy",
+        "stress_xy",
+        "relax_time",
+        "integration_steps",
+        "rhs_evaluations",
+        "max_force",
+    ];
+}
+
 /// `drops.csv`: every energy drop of SPEC 7.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DropRow {
     pub start_strain: f64,
     pub end_strain: f64,
     pub duration: f64,
+    /// Duration in time (units tau_d).
+    #[serde(default)]
+    pub duration_tau: f64,
     pub delta_e: f64,
     pub delta_e_over_eb: f64,
     pub n_changed: usize,
@@ -209,10 +238,20 @@ pub struct DropRow {
 }
 
 impl Table for DropRow {
+    const REQUIRED: &'static [&'static str] = &[
+        "start_strain",
+        "end_strain",
+        "duration",
+        "delta_e",
+        "delta_e_over_eb",
+        "n_changed",
+        "counted",
+    ];
     const COLUMNS: &'static [&'static str] = &[
         "start_strain",
         "end_strain",
         "duration",
+        "duration_tau",
         "delta_e",
         "delta_e_over_eb",
         "n_changed",
@@ -227,6 +266,7 @@ impl DropRow {
             start_strain: d.start_strain,
             end_strain: d.end_strain,
             duration: d.duration(),
+            duration_tau: d.duration_tau(),
             delta_e: d.delta_e,
             delta_e_over_eb: d.delta_e_over_eb(e_b),
             n_changed: d.n_changed,
@@ -316,6 +356,7 @@ mod tests {
             start_strain: 0.1 + 0.2,
             end_strain: 1.0 / 3.0,
             duration: 1e-300,
+            duration_tau: 2.0,
             delta_e: 5e-324,
             delta_e_over_eb: 2.5,
             n_changed: 7,

@@ -20,6 +20,9 @@ pub const MIN_COUNTED_N: usize = 3;
 pub struct Frame<'a> {
     /// `gamma = rate * t`, cumulative from the start of shear.
     pub strain: f64,
+    /// Time since shear started (units tau_d; under quasistatic shear the relaxation
+    /// times summed).
+    pub time: f64,
     /// Total elastic energy `E` of the bubble-bubble pairs.
     pub energy: f64,
     /// Pairs `i < j` with `d_ij < R_i + R_j`, sorted lexicographically.
@@ -71,6 +74,9 @@ pub struct Drop {
     pub start_strain: f64,
     /// Strain of the next local minimum, where it ends.
     pub end_strain: f64,
+    /// Times of the start and end (units tau_d).
+    pub start_time: f64,
+    pub end_time: f64,
     /// Energy at the start.
     pub e_start: f64,
     /// Energy at the end.
@@ -89,6 +95,11 @@ impl Drop {
         self.end_strain - self.start_strain
     }
 
+    /// Duration in time (units tau_d).
+    pub fn duration_tau(&self) -> f64 {
+        self.end_time - self.start_time
+    }
+
     /// `Delta E / E_b`, with `E_b` the mean energy per bubble over the measured part.
     pub fn delta_e_over_eb(&self, e_b: f64) -> f64 {
         self.delta_e / e_b
@@ -99,6 +110,7 @@ impl Drop {
 #[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 struct Extremum {
     strain: f64,
+    time: f64,
     energy: f64,
     overlaps: Vec<Pair>,
 }
@@ -107,6 +119,7 @@ impl Extremum {
     /// Reuses the buffer: after the first few frames this never allocates.
     fn set(&mut self, f: &Frame) {
         self.strain = f.strain;
+        self.time = f.time;
         self.energy = f.energy;
         self.overlaps.clear();
         self.overlaps.extend_from_slice(f.overlaps);
@@ -214,6 +227,8 @@ impl DropDetector {
         self.drops.push(Drop {
             start_strain: self.start.strain,
             end_strain: self.end.strain,
+            start_time: self.start.time,
+            end_time: self.end.time,
             e_start: self.start.energy,
             e_end: self.end.energy,
             delta_e: self.start.energy - self.end.energy,
@@ -512,6 +527,7 @@ mod tests {
         for (n, &energy) in energies.iter().enumerate() {
             d.observe(&Frame {
                 strain: n as f64 * dstrain,
+                time: n as f64,
                 energy,
                 overlaps: &[],
                 neighbours: &[],
@@ -596,6 +612,7 @@ mod tests {
         for (n, (energy, overlaps)) in frames.iter().enumerate() {
             d.observe(&Frame {
                 strain: n as f64,
+                time: n as f64,
                 energy: *energy,
                 overlaps,
                 neighbours: overlaps,
@@ -613,6 +630,7 @@ mod tests {
         for &(strain, neighbours) in traj {
             d.observe(&Frame {
                 strain,
+                time: strain,
                 energy: 0.0,
                 overlaps: neighbours,
                 neighbours,

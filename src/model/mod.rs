@@ -8,6 +8,7 @@
 pub mod contacts;
 pub mod forces;
 pub mod geometry;
+pub mod hessian;
 pub mod packing;
 
 mod foam;

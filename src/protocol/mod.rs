@@ -5,6 +5,7 @@
 //! schedules its outputs: the protocol never passes the `limit` it is given and lands
 //! exactly on it when it would. Uses the dynamics and model layers.
 
+pub mod aqs;
 pub mod rate;
 
 use crate::dynamics::integrate::{IntegrationError, Integrator, V2};
@@ -19,12 +20,15 @@ pub enum ProtocolKind {
     /// Constant shear rate between the plates (SPEC 5).
     #[default]
     Rate,
+    /// Athermal quasistatic shear: affine strain steps, each relaxed (SPEC 10).
+    Aqs,
 }
 
 impl fmt::Display for ProtocolKind {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(match self {
             ProtocolKind::Rate => "rate",
+            ProtocolKind::Aqs => "aqs",
         })
     }
 }
@@ -45,10 +49,25 @@ pub struct State {
 /// What one advance did.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Advance {
-    /// Size of the time step that led to the new state (units tau_d).
+    /// Time that led to the new state (units tau_d): the integration step, or a
+    /// quasistatic step's relaxation time.
     pub h: f64,
     /// The new state lies exactly on the limit.
     pub landed: bool,
+    /// The relaxation of a quasistatic step.
+    pub relaxation: Option<Relaxation>,
+}
+
+/// How a quasistatic step relaxed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Relaxation {
+    /// Relaxation time (units tau_d): the zero-rate duration of the step's events.
+    pub time: f64,
+    /// Integration steps and right-hand-side evaluations it took.
+    pub steps: u64,
+    pub rhs_evaluations: u64,
+    /// Largest interior force at the end (below the tolerance).
+    pub max_force: f64,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -56,6 +75,13 @@ pub enum ProtocolError {
     Integration {
         strain: f64,
         source: IntegrationError,
+    },
+    /// A quasistatic step did not relax within its time limit.
+    NotRelaxed {
+        strain: f64,
+        time: f64,
+        max_force: f64,
+        force_tol: f64,
     },
 }
 
@@ -65,6 +91,17 @@ impl fmt::Display for ProtocolError {
             ProtocolError::Integration { strain, source } => {
                 write!(f, "integration failed at strain {strain:.6}: {source}")
             }
+            ProtocolError::NotRelaxed {
+                strain,
+                time,
+                max_force,
+                force_tol,
+            } => write!(
+                f,
+                "the quasistatic step to strain {strain:.6} did not relax: after {time:.4e} tau_d \
+                 (shear.aqs_max_relax) the largest force is {max_force:.3e} > shear.aqs_force_tol \
+                 = {force_tol:e}"
+            ),
         }
     }
 }

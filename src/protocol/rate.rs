@@ -38,6 +38,10 @@ impl Protocol for Rate {
             state.strain = self.rate * state.t;
         }
         state.steps += 1;
-        Ok(Advance { h, landed })
+        Ok(Advance {
+            h,
+            landed,
+            relaxation: None,
+        })
     }
 }

@@ -4,6 +4,7 @@ use crate::dynamics::integrate::{Settings, Tolerance};
 use crate::dynamics::{Dissipation, DissipationForm, LocalDrag, MeanField, Model};
 use crate::io::config::Config;
 use crate::model::Foam;
+use crate::protocol::aqs::Aqs;
 use crate::protocol::rate::Rate;
 use crate::protocol::{Protocol, ProtocolKind};
 
@@ -11,15 +12,23 @@ use crate::protocol::{Protocol, ProtocolKind};
 /// that reaches the T1 proximity `a` (T1 neighbours must lie inside the candidate list).
 pub fn model(foam: &Foam, cfg: &Config) -> Model {
     let dissipation: Box<dyn Dissipation + Send> = match cfg.dynamics.dissipation {
-        DissipationForm::MeanField => Box::new(MeanField),
-        DissipationForm::Local => Box::new(LocalDrag::new(
-            cfg.dynamics.local_solver,
-            cfg.dynamics.solver_tol,
-        )),
+        DissipationForm::MeanField => Box::new(MeanField {
+            background_drag: cfg.dynamics.background_drag,
+        }),
+        DissipationForm::Local => {
+            let mut d = LocalDrag::new(cfg.dynamics.local_solver, cfg.dynamics.solver_tol);
+            d.background_drag = cfg.dynamics.background_drag;
+            Box::new(d)
+        }
+    };
+    // quasistatic steps relax at fixed strain: no imposed flow
+    let rate = match cfg.shear.protocol {
+        ProtocolKind::Rate => cfg.shear.rate,
+        ProtocolKind::Aqs => 0.0,
     };
     Model::new(
         foam,
-        cfg.shear.rate,
+        rate,
         cfg.dynamics.drag_ramp,
         cfg.integrator.skin,
         cfg.proximity(),
@@ -37,16 +46,29 @@ pub fn integrator_settings(cfg: &Config) -> Settings {
     }
 }
 
-/// The error allowed per integration step.
+/// The error allowed per integration step: `tol + tol_strain * (strain of the step)`.
 pub fn tolerance(cfg: &Config) -> Tolerance {
-    Tolerance::absolute(cfg.integrator.tol)
+    Tolerance {
+        abs: cfg.integrator.tol,
+        per_time: cfg.integrator.tol_strain * cfg.shear.rate,
+    }
 }
 
 pub fn protocol(cfg: &Config) -> Box<dyn Protocol> {
-    match cfg.shear.protocol {
+    let sh = &cfg.shear;
+    match sh.protocol {
         ProtocolKind::Rate => Box::new(Rate {
-            rate: cfg.shear.rate,
+            rate: sh.rate,
             tol: tolerance(cfg),
+        }),
+        ProtocolKind::Aqs => Box::new(Aqs {
+            step: sh.aqs_step(),
+            force_tol: sh.aqs_force_tol(),
+            max_relax: sh.aqs_max_relax(),
+            // a strain step of aqs_step may err by tol + tol_strain aqs_step in all
+            tol: Tolerance::absolute(
+                cfg.integrator.tol + cfg.integrator.tol_strain * sh.aqs_step(),
+            ),
         }),
     }
 }

@@ -30,7 +30,7 @@ use crate::measure::events::{Frame, Pair};
 use crate::measure::Measurements;
 use crate::model::contacts::pairs_within;
 use crate::model::Foam;
-use crate::protocol::{Protocol, State};
+use crate::protocol::{Protocol, Relaxation, State};
 use anyhow::{anyhow, Result};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -47,6 +47,8 @@ pub struct StepView<'a> {
     pub step: u64,
     pub pos: &'a [[f64; 2]],
     pub model: &'a Model,
+    /// How the step to this state relaxed, for a quasistatic protocol.
+    pub relaxation: Option<Relaxation>,
 }
 
 /// When an output runs.
@@ -210,7 +212,7 @@ impl Simulation {
     }
 
     /// Adds an output. After [`Simulation::restore`], an output with a saved state must be
-    /// built from that state (see [`Simulation::saved_output`]) and continues its grid.
+    /// built from that state (see [`Simulation::saved_outputs`]) and continues its grid.
     pub fn add_output(&mut self, output: Box<dyn Output>) {
         let next = self
             .saved_outputs
@@ -220,9 +222,16 @@ impl Simulation {
         self.outputs.push(Scheduled { output, next });
     }
 
-    /// The state a checkpoint saved for the output named `name`, if any.
-    pub fn saved_output(&self, name: &str) -> Option<&serde_json::Value> {
-        self.saved_outputs.as_ref()?.get(name).map(|(_, v)| v)
+    /// The outputs' states a checkpoint saved, by name, after [`Simulation::restore`].
+    pub fn saved_outputs(&self) -> Result<BTreeMap<String, serde_json::Value>> {
+        let saved = self
+            .saved_outputs
+            .as_ref()
+            .ok_or_else(|| anyhow!("not a restored simulation"))?;
+        Ok(saved
+            .iter()
+            .map(|(k, (_, v))| (k.clone(), v.clone()))
+            .collect())
     }
 
     /// Saves every part; outputs flush first.
@@ -261,7 +270,7 @@ impl Simulation {
     }
 
     /// Measures the current state and runs the outputs that are due.
-    fn observe(&mut self, h: f64) -> Result<()> {
+    fn observe(&mut self, h: f64, relaxation: Option<Relaxation>) -> Result<()> {
         let m = &self.model;
         let neighbours = if self.proximity == 1.0 {
             m.inter.overlaps.as_slice()
@@ -277,6 +286,7 @@ impl Simulation {
         };
         let frame = Frame {
             strain: self.state.strain,
+            time: self.state.t,
             energy: m.inter.energy,
             overlaps: &m.inter.overlaps,
             neighbours,
@@ -290,6 +300,7 @@ impl Simulation {
             step: self.state.steps,
             pos: &self.state.pos,
             model: &self.model,
+            relaxation,
         };
         for s in &mut self.outputs {
             if s.is_due(strain) {
@@ -321,7 +332,7 @@ impl Simulation {
             self.integrator
                 .refresh(&mut self.model, &self.state.pos)
                 .map_err(|e| anyhow!("cannot start the integration: {e}"))?;
-            self.observe(0.0)?;
+            self.observe(0.0, None)?;
         }
         Ok(())
     }
@@ -336,7 +347,7 @@ impl Simulation {
             self.integrator.as_mut(),
             limit,
         )?;
-        self.observe(adv.h)
+        self.observe(adv.h, adv.relaxation)
     }
 
     /// Advances until the strain reaches `until` (a state lands on it).
@@ -357,6 +368,7 @@ impl Simulation {
             step: self.state.steps,
             pos: &self.state.pos,
             model: &self.model,
+            relaxation: None,
         };
         let mut first_error = None;
         for s in &mut self.outputs {

@@ -3,7 +3,7 @@
 
 use super::{Output, StepView, Trigger};
 use crate::io::gsd::{GsdWriter, HoomdFrame};
-use crate::io::tables::{Counting, TableWriter, TimeseriesRow};
+use crate::io::tables::{AqsRow, Counting, Table, TableWriter, TimeseriesRow};
 use crate::model::Kind;
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
@@ -11,36 +11,48 @@ use std::fs::{File, OpenOptions};
 use std::io::{BufWriter, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 
-/// `timeseries.csv` rows on the strain grid `interval`, streamed.
-pub struct TimeSeries {
+/// A table of the run folder streamed row by row: `timeseries.csv` on the strain grid,
+/// `aqs.csv` on every quasistatic step. `row` makes a state's row (or none).
+pub struct CsvOutput<R: Table> {
+    name: &'static str,
     path: PathBuf,
-    interval: f64,
-    out: TableWriter<TimeseriesRow, Counting<BufWriter<File>>>,
-    contact_count: Vec<u32>,
+    trigger: Trigger,
+    row: fn(&StepView) -> Option<R>,
+    out: TableWriter<R, Counting<BufWriter<File>>>,
 }
 
 #[derive(Serialize, Deserialize)]
-struct TimeSeriesState {
+struct CsvState {
     bytes: u64,
 }
 
-impl TimeSeries {
-    pub const NAME: &'static str = "timeseries";
-
-    pub fn create(path: &Path, interval: f64) -> Result<TimeSeries> {
+impl<R: Table> CsvOutput<R> {
+    pub fn create(
+        name: &'static str,
+        path: &Path,
+        trigger: Trigger,
+        row: fn(&StepView) -> Option<R>,
+    ) -> Result<Self> {
         let f = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
-        Ok(TimeSeries {
+        Ok(CsvOutput {
+            name,
             path: path.to_path_buf(),
-            interval,
+            trigger,
+            row,
             out: TableWriter::new(Counting::new(BufWriter::new(f), 0))?,
-            contact_count: Vec::new(),
         })
     }
 
     /// Continues the file a checkpoint saw: rows written after it are cut.
-    pub fn resume(path: &Path, interval: f64, saved: &serde_json::Value) -> Result<TimeSeries> {
-        let s: TimeSeriesState =
-            serde_json::from_value(saved.clone()).context("timeseries state in checkpoint")?;
+    pub fn resume(
+        name: &'static str,
+        path: &Path,
+        trigger: Trigger,
+        row: fn(&StepView) -> Option<R>,
+        saved: &serde_json::Value,
+    ) -> Result<Self> {
+        let s: CsvState = serde_json::from_value(saved.clone())
+            .with_context(|| format!("{name} state in checkpoint"))?;
         let mut f = OpenOptions::new()
             .write(true)
             .open(path)
@@ -50,60 +62,38 @@ impl TimeSeries {
         }
         f.set_len(s.bytes)?;
         f.seek(SeekFrom::End(0))?;
-        Ok(TimeSeries {
+        Ok(CsvOutput {
+            name,
             path: path.to_path_buf(),
-            interval,
+            trigger,
+            row,
             out: TableWriter::append(Counting::new(BufWriter::new(f), s.bytes)),
-            contact_count: Vec::new(),
         })
     }
 }
 
-impl Output for TimeSeries {
+impl<R: Table> Output for CsvOutput<R> {
     fn name(&self) -> &'static str {
-        Self::NAME
+        self.name
     }
 
     fn trigger(&self) -> Trigger {
-        Trigger::Every(self.interval)
+        self.trigger
     }
 
     fn write(&mut self, s: &StepView) -> Result<()> {
-        let m = s.model;
-        let n = m.radii.len();
-        self.contact_count.clear();
-        self.contact_count.resize(n, 0);
-        for &(i, j) in &m.inter.overlaps {
-            self.contact_count[i as usize] += 1;
-            self.contact_count[j as usize] += 1;
+        match (self.row)(s) {
+            Some(r) => self
+                .out
+                .write(&r)
+                .with_context(|| format!("cannot write {}", self.path.display())),
+            None => Ok(()),
         }
-        // rattlers: interior bubbles with fewer than d + 1 = 3 contacts
-        let rattlers = self
-            .contact_count
-            .iter()
-            .zip(&m.kinds)
-            .filter(|(c, k)| **k == Kind::Interior && **c < 3)
-            .count();
-        let contacts = m.inter.contacts();
-        self.out
-            .write(&TimeseriesRow {
-                t: s.t,
-                strain: s.strain,
-                energy: m.inter.energy,
-                energy_per_bubble: m.inter.energy / n as f64,
-                wall_energy: m.inter.wall_energy,
-                stress_xy: m.inter.stress_xy(&m.bx),
-                contacts,
-                coordination: 2.0 * contacts as f64 / n as f64,
-                rattlers,
-                step_size: s.h,
-            })
-            .with_context(|| format!("cannot write {}", self.path.display()))
     }
 
     fn save(&mut self) -> Result<serde_json::Value> {
         let bytes = self.out.flushed()?.bytes();
-        Ok(serde_json::to_value(TimeSeriesState { bytes })?)
+        Ok(serde_json::to_value(CsvState { bytes })?)
     }
 
     fn finish(&mut self, _s: &StepView) -> Result<()> {
@@ -111,6 +101,51 @@ impl Output for TimeSeries {
             .flush()
             .with_context(|| format!("cannot write {}", self.path.display()))
     }
+}
+
+/// A row of `timeseries.csv`: the state's energies, stress and contact numbers.
+pub fn timeseries_row(s: &StepView) -> Option<TimeseriesRow> {
+    let m = s.model;
+    let n = m.radii.len();
+    let mut contact_count = vec![0u32; n];
+    for &(i, j) in &m.inter.overlaps {
+        contact_count[i as usize] += 1;
+        contact_count[j as usize] += 1;
+    }
+    // rattlers: interior bubbles with fewer than d + 1 = 3 contacts
+    let rattlers = contact_count
+        .iter()
+        .zip(&m.kinds)
+        .filter(|(c, k)| **k == Kind::Interior && **c < 3)
+        .count();
+    let contacts = m.inter.contacts();
+    Some(TimeseriesRow {
+        t: s.t,
+        strain: s.strain,
+        energy: m.inter.energy,
+        energy_per_bubble: m.inter.energy / n as f64,
+        wall_energy: m.inter.wall_energy,
+        stress_xy: m.inter.stress_xy(&m.bx),
+        contacts,
+        coordination: 2.0 * contacts as f64 / n as f64,
+        rattlers,
+        step_size: s.h,
+    })
+}
+
+/// A row of `aqs.csv`: how a quasistatic step relaxed (none for the initial state).
+pub fn aqs_row(s: &StepView) -> Option<AqsRow> {
+    let r = s.relaxation?;
+    let m = s.model;
+    Some(AqsRow {
+        strain: s.strain,
+        energy: m.inter.energy,
+        stress_xy: m.inter.stress_xy(&m.bx),
+        relax_time: r.time,
+        integration_steps: r.steps,
+        rhs_evaluations: r.rhs_evaluations,
+        max_force: r.max_force,
+    })
 }
 
 /// Particle types of the trajectory: interior bubbles and the two plates' bubbles

@@ -1,11 +1,17 @@
-//! Time integration of `dr/dt = v(r)` (SPEC 6, 10): the [`Integrator`] trait and its methods.
+//! Time integration of `dr/dt = v(r)` (SPEC 6, 10): the [`Integrator`] trait and its methods,
+//! Bogacki–Shampine 3(2) ([`bs3`]), Runge–Kutta–Chebyshev ([`rkc`]) and the Rosenbrock-W
+//! method ROS2 ([`ros2`]).
 //!
 //! Every method is adaptive, with local error control in the max norm over all coordinates
 //! against a [`Tolerance`] that may grow with the step (error per unit step), and counts its
 //! work in [`Counters`]. After an accepted step the model's last evaluation was at the new
-//! point, so its by-products (energy, contacts) describe the accepted state.
+//! point ([`System::eval_final`]), so its by-products (energy, contacts) describe the
+//! accepted state.
 
 pub mod bs3;
+mod control;
+pub mod rkc;
+pub mod ros2;
 
 use super::{DynamicsError, Model};
 use serde::{Deserialize, Serialize};
@@ -17,13 +23,53 @@ pub type V2 = [f64; 2];
 /// The right-hand side of an autonomous system `dy/dt = f(y)` as the integrators see it.
 pub trait System {
     type Error: fmt::Debug + Clone;
+
+    /// `dy/dt` at an intermediate point of a step.
     fn eval(&mut self, y: &[V2], dydt: &mut [V2]) -> Result<(), Self::Error>;
+
+    /// `dy/dt` at a point that becomes the new state if the step is accepted (and at the
+    /// state itself after a refresh): there the system may compute what the run observes.
+    fn eval_final(&mut self, y: &[V2], dydt: &mut [V2]) -> Result<(), Self::Error> {
+        self.eval(y, dydt)
+    }
+
+    /// A number that changes whenever the Jacobian may have changed by more than the smooth
+    /// drift of `y` explains (contacts made or broken, a neighbour list rebuilt), as seen by
+    /// the evaluations themselves. RKC then re-estimates its spectral radius, ROS2
+    /// refactorises. A change made from outside needs the integrator's `refresh` instead.
+    fn structure_version(&self) -> u64 {
+        0
+    }
+
+    /// A cheap upper bound on the spectral radius of `df/dy` at `y`, if the system knows
+    /// one. RKC never uses a spectral radius above it.
+    fn spectral_bound(&mut self, _y: &[V2]) -> Option<f64> {
+        None
+    }
+}
+
+/// A system that can solve with `W = I - c J`, `J` an approximation of the Jacobian at `y`
+/// (for Rosenbrock-W methods).
+pub trait LinearlyImplicit: System {
+    /// Prepare `W = I - c J` at `y` (factorise). Called when `y`'s Jacobian or `c` changed.
+    fn prepare(&mut self, y: &[V2], c: f64) -> Result<(), Self::Error>;
+    /// `b <- W^{-1} b`.
+    fn solve(&mut self, b: &mut [V2]) -> Result<(), Self::Error>;
 }
 
 impl System for Model {
     type Error = DynamicsError;
+
     fn eval(&mut self, y: &[V2], dydt: &mut [V2]) -> Result<(), DynamicsError> {
         Model::eval(self, y, dydt)
+    }
+
+    fn eval_final(&mut self, y: &[V2], dydt: &mut [V2]) -> Result<(), DynamicsError> {
+        Model::eval_observed(self, y, dydt)
+    }
+
+    fn structure_version(&self) -> u64 {
+        Model::structure_version(self)
     }
 }
 
@@ -37,8 +83,19 @@ pub struct Tolerance {
 }
 
 impl Tolerance {
+    /// Accepts every step whose error estimate is finite: with `h_cap` the integrators
+    /// take fixed steps.
+    pub const FIXED: Tolerance = Tolerance {
+        abs: f64::INFINITY,
+        per_time: 0.0,
+    };
+
     pub fn absolute(abs: f64) -> Tolerance {
         Tolerance { abs, per_time: 0.0 }
+    }
+
+    pub fn per_unit_time(per_time: f64) -> Tolerance {
+        Tolerance { abs: 0.0, per_time }
     }
 
     /// The error allowed for a step of size `h`.
@@ -58,12 +115,17 @@ pub struct Settings {
     pub max_steps: u64,
 }
 
-/// Work done so far.
+/// Work done so far. Evaluations spent on spectral-radius estimates are included in
+/// `rhs_evaluations`.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Counters {
     pub accepted: u64,
     pub rejected: u64,
     pub rhs_evaluations: u64,
+    #[serde(default)]
+    pub factorizations: u64,
+    #[serde(default)]
+    pub spectral_estimates: u64,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -99,6 +161,55 @@ impl fmt::Display for IntegrationError {
 
 impl std::error::Error for IntegrationError {}
 
+/// Why a step of the generic integrators ([`rkc`], [`ros2`]) gave up. In every case `t`
+/// and `y` are still the last accepted point.
+#[derive(Clone, Debug, PartialEq)]
+pub enum StepError<E> {
+    /// Rejections drove the proposed step below `h_min`; `last_error` is the last failure of
+    /// the system during this call, if any (a failing stage counts as a rejection).
+    StepSizeUnderflow {
+        t: f64,
+        h: f64,
+        last_error: Option<E>,
+    },
+    /// `max_steps` accepted plus rejected steps have been taken.
+    TooManySteps { t: f64, steps: u64 },
+    /// The system failed at the accepted point itself, where a shorter step cannot help.
+    System { t: f64, error: E },
+}
+
+impl From<StepError<DynamicsError>> for IntegrationError {
+    fn from(e: StepError<DynamicsError>) -> IntegrationError {
+        match e {
+            StepError::StepSizeUnderflow { t, h, last_error } => IntegrationError::StepUnderflow {
+                t,
+                h,
+                cause: last_error,
+            },
+            StepError::TooManySteps { steps, .. } => IntegrationError::TooManySteps(steps),
+            StepError::System { error, .. } => IntegrationError::Dynamics(error),
+        }
+    }
+}
+
+/// Largest absolute value, NaN if any value is NaN (so that a blown-up step is rejected;
+/// `f64::max` would silently skip the NaN).
+#[inline]
+pub(crate) fn max_abs(values: impl Iterator<Item = f64>) -> f64 {
+    let mut m = 0.0f64;
+    let mut nan = false;
+    for v in values {
+        let a = v.abs();
+        nan |= a.is_nan();
+        m = m.max(a);
+    }
+    if nan {
+        f64::NAN
+    } else {
+        m
+    }
+}
+
 /// Integration method (`integrator.method`, SPEC 10).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
@@ -106,12 +217,30 @@ pub enum Method {
     /// Bogacki–Shampine 3(2), explicit.
     #[default]
     Bs3,
+    /// Runge–Kutta–Chebyshev, second order, explicit with a stability interval ~0.65 s^2.
+    Rkc,
+    /// Rosenbrock-W, second order, linearly implicit with the sparse Hessian.
+    Ros2,
+}
+
+impl std::str::FromStr for Method {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Method, String> {
+        match s {
+            "bs3" => Ok(Method::Bs3),
+            "rkc" => Ok(Method::Rkc),
+            "ros2" => Ok(Method::Ros2),
+            _ => Err(format!("unknown integrator `{s}` (bs3, rkc or ros2)")),
+        }
+    }
 }
 
 impl fmt::Display for Method {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(match self {
             Method::Bs3 => "bs3",
+            Method::Rkc => "rkc",
+            Method::Ros2 => "ros2",
         })
     }
 }
@@ -145,11 +274,104 @@ pub trait Integrator: Send {
     fn restore(&mut self, state: serde_json::Value) -> Result<(), String>;
 }
 
+impl Integrator for rkc::Rkc {
+    fn step(
+        &mut self,
+        model: &mut Model,
+        t: &mut f64,
+        y: &mut Vec<V2>,
+        h_cap: f64,
+        tol: Tolerance,
+    ) -> Result<f64, IntegrationError> {
+        rkc::Rkc::step(self, model, t, y, h_cap, tol).map_err(IntegrationError::from)
+    }
+
+    fn refresh(&mut self, model: &mut Model, y: &[V2]) -> Result<(), IntegrationError> {
+        rkc::Rkc::refresh(self, model, y).map_err(IntegrationError::Dynamics)
+    }
+
+    fn velocity(&self) -> &[V2] {
+        rkc::Rkc::velocity(self)
+    }
+
+    fn counters(&self) -> Counters {
+        rkc::Rkc::counters(self)
+    }
+
+    fn save(&self) -> serde_json::Value {
+        serde_json::to_value(self.state()).expect("state serialises")
+    }
+
+    fn restore(&mut self, state: serde_json::Value) -> Result<(), String> {
+        let s: rkc::State = serde_json::from_value(state).map_err(|e| format!("rkc state: {e}"))?;
+        self.check_restorable(&s)?;
+        rkc::Rkc::restore(self, &s);
+        Ok(())
+    }
+}
+
+impl Integrator for ros2::Ros2 {
+    fn step(
+        &mut self,
+        model: &mut Model,
+        t: &mut f64,
+        y: &mut Vec<V2>,
+        h_cap: f64,
+        tol: Tolerance,
+    ) -> Result<f64, IntegrationError> {
+        ros2::Ros2::step(self, model, t, y, h_cap, tol).map_err(IntegrationError::from)
+    }
+
+    fn refresh(&mut self, model: &mut Model, y: &[V2]) -> Result<(), IntegrationError> {
+        ros2::Ros2::refresh(self, model, y).map_err(IntegrationError::Dynamics)
+    }
+
+    fn velocity(&self) -> &[V2] {
+        ros2::Ros2::velocity(self)
+    }
+
+    fn counters(&self) -> Counters {
+        ros2::Ros2::counters(self)
+    }
+
+    fn save(&self) -> serde_json::Value {
+        serde_json::to_value(self.state()).expect("state serialises")
+    }
+
+    fn restore(&mut self, state: serde_json::Value) -> Result<(), String> {
+        let s: ros2::State =
+            serde_json::from_value(state).map_err(|e| format!("ros2 state: {e}"))?;
+        self.check_restorable(&s)?;
+        ros2::Ros2::restore(self, &s);
+        Ok(())
+    }
+}
+
 /// A new integrator of `method` for `n` bubbles; [`Integrator::refresh`] evaluates its first
 /// stage.
 pub fn new(method: Method, settings: Settings, n: usize) -> Box<dyn Integrator> {
     match method {
         Method::Bs3 => Box::new(bs3::Bs3::new(settings, n)),
+        Method::Rkc => Box::new(rkc::Rkc::new(
+            n,
+            rkc::Settings {
+                h_init: settings.h_init,
+                h_min: settings.h_min,
+                h_max: settings.h_max,
+                max_steps: settings.max_steps,
+                ..rkc::Settings::default()
+            },
+        )),
+        Method::Ros2 => Box::new(ros2::Ros2::new(
+            n,
+            ros2::Settings {
+                h_init: settings.h_init,
+                h_min: settings.h_min,
+                h_max: settings.h_max,
+                max_steps: settings.max_steps,
+                ..ros2::Settings::default()
+            },
+        )),
     }
 }
 
@@ -210,6 +432,112 @@ pub(crate) mod tests {
             h_cap: f64,
         ) -> Result<f64, IntegrationError> {
             self.it.step(model, t, y, h_cap, self.tol)
+        }
+    }
+
+    use crate::dynamics::MeanField;
+    use crate::model::geometry::SimBox;
+    use crate::model::{Foam, Kind};
+
+    const METHODS: [Method; 3] = [Method::Bs3, Method::Rkc, Method::Ros2];
+
+    fn pair(d0: f64, r: [f64; 2]) -> Foam {
+        Foam {
+            bx: SimBox { lx: 40.0, ly: 40.0 },
+            pos: vec![[20.0, 20.0], [20.0 + d0, 20.0]],
+            radii: r.to_vec(),
+            kinds: vec![Kind::Interior; 2],
+        }
+    }
+
+    /// Two free bubbles, overlap above the ramp: `delta(t) = delta_0 exp(-2 k t)`, with
+    /// every method, to within its tolerance (RKC and ROS2 make global errors of about
+    /// `tol^(2/3)` and `tol^(1/2)` under absolute control, BS3 about `tol`).
+    #[test]
+    fn pair_overlap_decays_exponentially_under_mean_field() {
+        let (r1, r2, d0) = (1.0, 0.6, 1.2);
+        let foam = pair(d0, [r1, r2]);
+        let k = 1.0 / (r1 + r2);
+        let delta0 = r1 + r2 - d0;
+        for method in METHODS {
+            for (ramp, tol, bound) in [(1e-3, 1e-10, 1e-6), (0.0, 1e-12, 1e-7)] {
+                let mut m = Model::new(&foam, 0.0, ramp, 0.3, 1.0, Box::new(MeanField::default()));
+                let mut y = foam.pos.clone();
+                let mut it = Stepper::new(method, settings(), tol, &mut m, &y);
+                let mut t = 0.0;
+                let mut worst: f64 = 0.0;
+                // until the overlap reaches 5x the ramp
+                while t < 2.5 {
+                    let cap = 2.5 - t;
+                    it.step(&mut m, &mut t, &mut y, cap).unwrap();
+                    let delta = r1 + r2 - (y[1][0] - y[0][0]);
+                    worst = worst.max((delta - delta0 * (-2.0 * k * t).exp()).abs());
+                }
+                assert!(worst < bound, "{method} ramp {ramp}: deviation {worst}");
+                let drift = (y[0][0] + y[1][0] - 2.0 * 20.0 - d0).abs();
+                assert!(drift < 1e-11, "{method}: centre moved by {drift}");
+            }
+        }
+    }
+
+    /// Below the ramp the pair separates in finite time at relative speed `2 k delta_w`.
+    #[test]
+    fn pair_below_the_ramp_separates_in_finite_time() {
+        let ramp = 1e-3;
+        let foam = pair(2.0 - 0.8 * ramp, [1.0, 1.0]);
+        for method in METHODS {
+            let mut m = Model::new(&foam, 0.0, ramp, 0.3, 1.0, Box::new(MeanField::default()));
+            let mut y = foam.pos.clone();
+            let mut it = Stepper::new(method, settings(), 1e-10, &mut m, &y);
+            let mut t = 0.0;
+            // exact separation time 0.8 delta_w / (2 k delta_w) = 0.8
+            while t < 0.85 {
+                let cap = 0.85 - t;
+                it.step(&mut m, &mut t, &mut y, cap).unwrap();
+            }
+            assert!(y[1][0] - y[0][0] > 2.0, "{method}: still overlapping");
+            assert!(m.inter.overlaps.is_empty());
+        }
+    }
+
+    /// The right-hand side has kinks where contacts change, so a single halving of the
+    /// tolerance is noisy (which kinks a step straddles changes). Per decade of tolerance,
+    /// the change of E(t) that halving tol makes must shrink at least fourfold, and E
+    /// converge, with every method.
+    #[test]
+    fn halving_the_tolerance_changes_the_energy_less_and_less() {
+        let spec = crate::model::packing::test_spec(36);
+        let (foam, _) = crate::model::packing::generate(&spec, &mut |_, _, _| {}).unwrap();
+        for method in METHODS {
+            let energies = |tol: f64| {
+                let mut m = Model::new(&foam, 1e-2, 1e-3, 0.3, 1.0, Box::new(MeanField::default()));
+                let mut y = foam.pos.clone();
+                let mut it = Stepper::new(method, settings(), tol, &mut m, &y);
+                let mut t = 0.0;
+                let mut e = Vec::new();
+                for k in 1..=20 {
+                    while t < k as f64 {
+                        let cap = k as f64 - t;
+                        it.step(&mut m, &mut t, &mut y, cap).unwrap();
+                    }
+                    t = k as f64;
+                    e.push(m.inter.energy);
+                }
+                e
+            };
+            let change = |tol: f64| {
+                energies(tol)
+                    .iter()
+                    .zip(&energies(tol / 2.0))
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max)
+            };
+            let d: Vec<f64> = [1e-6, 1e-7, 1e-8].iter().map(|&t| change(t)).collect();
+            assert!(
+                d[1] < d[0] && d[2] < d[1] && d[2] < 0.1 * d[0],
+                "{method}: {d:?}"
+            );
+            assert!(d[2] < 1e-7, "{method}: {d:?}");
         }
     }
 }
