@@ -3,7 +3,7 @@
 
 use crate::dynamics::{DissipationForm, LocalSolver};
 use crate::io::config::Config;
-use crate::model::packing;
+use crate::model::{packing, Foam};
 use crate::simulation::{build, Simulation};
 use anyhow::{anyhow, Result};
 use clap::Args;
@@ -53,6 +53,10 @@ pub struct BenchArgs {
     /// Seconds to spend per right-hand-side measurement.
     #[arg(long, default_value_t = 2.0)]
     pub seconds: f64,
+    /// Threads of the right-hand-side benchmark (large foams split their force pass
+    /// between them).
+    #[arg(long, value_delimiter = ',', default_values_t = vec![1usize])]
+    pub threads: Vec<usize>,
 }
 
 /// Sets the dissipation form (and local solver) named `name` in `cfg`.
@@ -77,7 +81,12 @@ fn set_form(cfg: &mut Config, name: &str) -> Result<()> {
 pub fn rhs_ns_per_bubble(cfg: &Config, seconds: f64) -> Result<RhsBench> {
     let (foam, _) =
         packing::generate(&cfg.packing_spec(), &mut |_, _, _| {}).map_err(|e| anyhow!(e))?;
-    let mut model = build::model(&foam, cfg);
+    rhs_ns_per_bubble_on(&foam, cfg, seconds)
+}
+
+/// [`rhs_ns_per_bubble`] on a given packing, on the threads of the current rayon pool.
+pub fn rhs_ns_per_bubble_on(foam: &Foam, cfg: &Config, seconds: f64) -> Result<RhsBench> {
+    let mut model = build::model(foam, cfg);
     let mut vel = vec![[0.0; 2]; foam.len()];
     let mut pos = foam.pos.clone();
     model.eval(&pos, &mut vel)?;
@@ -112,8 +121,8 @@ pub struct RhsBench {
 }
 
 pub fn run(args: &BenchArgs) -> Result<()> {
-    println!("| N | phi | dissipation | ns / bubble / RHS | bubble-RHS / s | candidate pairs / bubble | contacts / bubble |");
-    println!("|---|---|---|---|---|---|---|");
+    println!("| N | phi | dissipation | threads | ns / bubble / RHS | bubble-RHS / s | candidate pairs / bubble | contacts / bubble |");
+    println!("|---|---|---|---|---|---|---|---|");
     for d in &args.dissipation {
         for &n in &args.sizes {
             for &phi in &args.phis {
@@ -122,14 +131,22 @@ pub fn run(args: &BenchArgs) -> Result<()> {
                 cfg.system.phi = phi;
                 cfg.packing.force_tol = 1e-4;
                 set_form(&mut cfg, d)?;
-                let b = rhs_ns_per_bubble(&cfg, args.seconds)?;
-                println!(
-                    "| {n} | {phi} | {d} | {:.1} | {:.3e} | {:.2} | {:.2} |",
-                    b.ns_per_bubble,
-                    1e9 / b.ns_per_bubble,
-                    b.candidates_per_bubble,
-                    b.contacts_per_bubble
-                );
+                let (foam, _) = packing::generate(&cfg.packing_spec(), &mut |_, _, _| {})
+                    .map_err(|e| anyhow!(e))?;
+                for &t in &args.threads {
+                    let pool = rayon::ThreadPoolBuilder::new()
+                        .num_threads(t)
+                        .build()
+                        .map_err(|e| anyhow!(e))?;
+                    let b = pool.install(|| rhs_ns_per_bubble_on(&foam, &cfg, args.seconds))?;
+                    println!(
+                        "| {n} | {phi} | {d} | {t} | {:.1} | {:.3e} | {:.2} | {:.2} |",
+                        b.ns_per_bubble,
+                        1e9 / b.ns_per_bubble,
+                        b.candidates_per_bubble,
+                        b.contacts_per_bubble
+                    );
+                }
             }
         }
     }

@@ -271,8 +271,7 @@ impl Model {
         let (kinds, shear) = (&self.kinds, self.shear);
         let pointwise = self.dissipation.as_mean_field();
         if let Some(law) = pointwise {
-            let mut finite = true;
-            forces::compute_with(
+            let finite = forces::compute_into(
                 pos,
                 &self.radii,
                 kinds,
@@ -281,11 +280,10 @@ impl Model {
                 self.drag_ramp,
                 want,
                 &mut self.inter,
-                |i, f, n| {
-                    let v = law.velocity(kinds[i], pos[i][1], f, n, shear);
-                    finite &= v[0].is_finite() & v[1].is_finite();
-                    vel[i] = v;
-                },
+                vel,
+                Some(|i: usize, f: [f64; 2], n: f64| {
+                    law.velocity(kinds[i], pos[i][1], f, n, shear)
+                }),
             );
             if !finite {
                 check_finite(vel)?;

@@ -28,6 +28,8 @@ pub struct NeighbourList {
     k: Vec<f64>,
     reference: Vec<[f64; 2]>,
     builds: u64,
+    /// Unique to each build of any list (caches of derived data key on it).
+    build_id: u64,
     cells: CellGrid,
     scratch: Vec<u32>,
 }
@@ -45,6 +47,7 @@ impl NeighbourList {
             k: Vec::new(),
             reference: Vec::new(),
             builds: 0,
+            build_id: 0,
             cells: CellGrid::default(),
             scratch: Vec::new(),
         }
@@ -67,6 +70,12 @@ impl NeighbourList {
     #[inline(always)]
     pub fn row(&self, i: usize) -> Range<usize> {
         self.row_start[i] as usize..self.row_start[i + 1] as usize
+    }
+
+    /// Where each row starts in the pair arrays, and the end of the last (`rows() + 1`
+    /// entries).
+    pub fn row_starts(&self) -> &[u32] {
+        &self.row_start
     }
 
     /// Number of rows (bubbles) of the last build.
@@ -96,6 +105,12 @@ impl NeighbourList {
         &self.k
     }
 
+    /// An identifier unique to the last build of this list among all builds of all lists
+    /// in this process (0 before the first build).
+    pub fn build_id(&self) -> u64 {
+        self.build_id
+    }
+
     /// Number of builds so far.
     pub fn builds(&self) -> u64 {
         self.builds
@@ -117,12 +132,20 @@ impl NeighbourList {
     /// Returns whether it rebuilt.
     pub fn update(&mut self, pos: &[[f64; 2]], radii: &[f64], bx: &SimBox) -> bool {
         let half2 = 0.25 * self.skin * self.skin;
+        // in runs of bubbles without an early exit, so that the test vectorises
         let stale = self.reference.len() != pos.len()
-            || pos.iter().zip(&self.reference).any(|(p, r)| {
-                let dx = p[0] - r[0];
-                let dy = p[1] - r[1];
-                dx * dx + dy * dy > half2
-            });
+            || pos
+                .chunks(256)
+                .zip(self.reference.chunks(256))
+                .any(|(ps, rs)| {
+                    let mut far = false;
+                    for (p, r) in ps.iter().zip(rs) {
+                        let dx = p[0] - r[0];
+                        let dy = p[1] - r[1];
+                        far |= dx * dx + dy * dy > half2;
+                    }
+                    far
+                });
         if stale {
             self.build(pos, radii, bx);
         }
@@ -188,6 +211,8 @@ impl NeighbourList {
         self.reference.clear();
         self.reference.extend_from_slice(pos);
         self.builds += 1;
+        static BUILDS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+        self.build_id = BUILDS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     }
 }
 

@@ -10,10 +10,13 @@
 //!
 //! Units: `<R> = F0 = b = 1`.
 
+mod kernel;
+
 use super::contacts::NeighbourList;
-use super::geometry::{round_fast, SimBox};
+use super::geometry::SimBox;
 use super::Kind;
-use std::ops::Range;
+pub use kernel::Isa;
+use kernel::{Chunk, Ctx, FnSink, Outs, Sent, VelSink, Q};
 
 /// A plate that an interior bubble overlaps: enters the drag as one more neighbour.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -72,7 +75,16 @@ pub struct Interactions {
     /// Per-row energy and virial sums, added in row order so the totals do not depend on
     /// how rows are split between threads.
     row_sums: Vec<[f64; 2]>,
-    block: PairBlock,
+    /// Negated lower sums `-(F_x, F_y), N` of each bubble, a dummy slot per chunk after.
+    nlow: Vec<Q>,
+    /// Whether `nlow` is all zero (a pass leaves it so when it completes).
+    nlow_clean: bool,
+    chunks: Vec<Chunk>,
+    sent: Vec<Sent>,
+    /// The pairs of each chunk whose partner is in a later chunk, for the list build and
+    /// split `outgoing_key` (build id, bubbles, chunks).
+    outgoing: Vec<Vec<u32>>,
+    outgoing_key: Option<(u64, usize, usize)>,
 }
 
 impl Interactions {
@@ -123,7 +135,9 @@ impl Ramp {
 
 /// Evaluates all interactions at `pos` over the candidate pairs of `list` (SPEC 3):
 /// `F_ij = k_ij [(R_i + R_j) - d_ij] r_hat_ij`, `k_ij = 1/(R_i + R_j)`, and on interior
-/// bubbles the wall force `(1/R_i)(R_i - y_i) y_hat` (mirrored at the top).
+/// bubbles the wall force `(1/R_i)(R_i - y_i) y_hat` (mirrored at the top). Runs on the
+/// threads of the current rayon pool when the foam is large enough to gain from them, with
+/// the same results for any number of threads.
 ///
 /// # Panics
 /// If `list` was not built for `pos.len()` bubbles.
@@ -138,7 +152,7 @@ pub fn compute(
     want: Want,
     out: &mut Interactions,
 ) {
-    compute_with(
+    compute_into(
         pos,
         radii,
         kinds,
@@ -147,15 +161,14 @@ pub fn compute(
         drag_ramp,
         want,
         out,
-        |_, _, _| {},
-    )
+        &mut [],
+        None::<fn(usize, [f64; 2], f64) -> [f64; 2]>,
+    );
 }
 
 /// [`compute`], calling `finish(i, F_i, N_i)` as soon as bubble i's force and drag count
 /// are final, in index order, so that a drag law local to each bubble (mean-field) runs in
-/// the same pass over memory. On x86-64 with AVX2 the whole pass is compiled a second time
-/// for those instructions and chosen at run time; the results are the same to the bit (the
-/// same IEEE operations in the same order, no fused multiply-add).
+/// the same pass over memory. One thread.
 #[allow(clippy::too_many_arguments)]
 pub fn compute_with<F: FnMut(usize, [f64; 2], f64)>(
     pos: &[[f64; 2]],
@@ -168,288 +181,234 @@ pub fn compute_with<F: FnMut(usize, [f64; 2], f64)>(
     out: &mut Interactions,
     finish: F,
 ) {
-    let n = pos.len();
-    assert!(
-        list.rows() == n && radii.len() == n && kinds.len() == n,
-        "neighbour list of {} rows for {n} bubbles",
-        list.rows()
-    );
-    let ramp = Ramp::new(drag_ramp);
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU has AVX2, checked just above.
-            return unsafe { pass_avx2(pos, radii, kinds, bx, list, ramp, want, out, finish) };
-        }
-    }
-    pass(pos, radii, kinds, bx, list, ramp, want, out, finish)
+    compute_with_isa(
+        Isa::best(),
+        pos,
+        radii,
+        kinds,
+        bx,
+        list,
+        drag_ramp,
+        want,
+        out,
+        finish,
+    )
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+/// [`compute_with`] with the pair pass in instruction set `isa` (for tests: every one gives
+/// the same bits).
+///
+/// # Panics
+/// If the CPU lacks `isa`.
 #[allow(clippy::too_many_arguments)]
-unsafe fn pass_avx2<F: FnMut(usize, [f64; 2], f64)>(
+pub fn compute_with_isa<F: FnMut(usize, [f64; 2], f64)>(
+    isa: Isa,
     pos: &[[f64; 2]],
     radii: &[f64],
     kinds: &[Kind],
     bx: &SimBox,
     list: &NeighbourList,
-    ramp: Ramp,
+    drag_ramp: f64,
     want: Want,
     out: &mut Interactions,
     finish: F,
 ) {
-    pass(pos, radii, kinds, bx, list, ramp, want, out, finish)
+    assert!(isa.available(), "this CPU cannot run {isa:?}");
+    let cx = Ctx::new(pos, radii, kinds, bx, list, Ramp::new(drag_ramp), want);
+    let n = pos.len();
+    let outs = Outs::prepare(out, want, n, list.len(), 1);
+    let mut ch = std::mem::take(&mut out.chunks[0]);
+    kernel::reset(&mut ch);
+    // SAFETY: `outs` was sized for this list, one chunk owns everything
+    unsafe {
+        kernel::run_chunk(isa, &cx, 0..n, n, n, outs, &mut ch, &mut FnSink(finish));
+    }
+    out.chunks[0] = ch;
+    gather(out, want, 1);
 }
 
-/// The pass over all bubbles, in blocks of rows: the pair pass of a block, then each row's
-/// sums, its wall, and `finish`.
-#[inline(always)]
+/// Bubbles per thread below which a pass runs on one thread (the threads' start-up and
+/// synchronisation cost more than they save).
+pub const PARALLEL_MIN: usize = 20_000;
+
+/// [`compute`], setting `vel[i] = v(i, F_i, N_i)` for every bubble (a drag law local to
+/// each bubble, in the same pass over memory), on the threads of the current rayon pool
+/// when the foam is large enough; the same results for any number of threads. Returns
+/// whether every velocity is finite. `v = None` sets no velocities (`vel` may be empty).
 #[allow(clippy::too_many_arguments)]
-fn pass<F: FnMut(usize, [f64; 2], f64)>(
+pub fn compute_into<V: Fn(usize, [f64; 2], f64) -> [f64; 2] + Sync>(
     pos: &[[f64; 2]],
     radii: &[f64],
     kinds: &[Kind],
     bx: &SimBox,
     list: &NeighbourList,
-    ramp: Ramp,
+    drag_ramp: f64,
     want: Want,
     out: &mut Interactions,
-    mut finish: F,
-) {
+    vel: &mut [[f64; 2]],
+    v: Option<V>,
+) -> bool {
     let n = pos.len();
-    out.force.clear();
-    out.force.resize(n, [0.0; 2]);
-    out.drag.clear();
-    out.drag.resize(n, 0.0);
-    out.walls.clear();
-    if want.pair_weights {
-        out.pair_weights.clear();
-        out.pair_weights.resize(list.len(), 0.0);
-    }
-    if want.overlaps {
-        out.overlaps.clear();
-    }
-    if want.energy {
-        out.row_sums.clear();
-        out.row_sums.resize(n, [0.0; 2]);
-    }
-    let (mut max_ratio, mut max_f2, mut wall_energy) = (0.0f64, 0.0f64, 0.0);
-    let mut block = std::mem::take(&mut out.block);
-    let mut rows = 0..0;
-    while rows.end < n {
-        // rows whose pairs fill at most one block (a row longer than a block alone)
-        rows = rows.end..rows.end + 1;
-        while rows.end < n && list.row(rows.end).end - list.row(rows.start).start <= BLOCK {
-            rows.end += 1;
-        }
-        let pairs = list.row(rows.start).start..list.row(rows.end - 1).end;
-        block.resize(pairs.len());
-        pair_pass(pos, bx, list, ramp, pairs.clone(), &mut block);
-        for i in rows.clone() {
-            max_ratio = max_ratio.max(accumulate_row(list, want, i, pairs.start, &block, out));
-        }
-        // every row up to this block's last has its pair sums now (later rows only add to
-        // partners after them): walls and `finish` while the block is in cache
-        for i in rows.clone() {
-            if kinds[i] == Kind::Interior {
-                wall_energy += wall(pos[i][1], radii[i], bx.ly, ramp, i, out);
-                if want.energy {
-                    let f = out.force[i];
-                    max_f2 = max_f2.max(f[0] * f[0] + f[1] * f[1]);
+    let threads = rayon::current_num_threads();
+    let chunks = (n / PARALLEL_MIN).clamp(1, threads);
+    compute_chunked(
+        Isa::best(),
+        chunks,
+        pos,
+        radii,
+        kinds,
+        bx,
+        list,
+        drag_ramp,
+        want,
+        out,
+        vel,
+        v,
+    )
+}
+
+/// [`compute_into`] in `chunks` chunks of rows with instruction set `isa` (for tests).
+#[allow(clippy::too_many_arguments)]
+pub fn compute_chunked<V: Fn(usize, [f64; 2], f64) -> [f64; 2] + Sync>(
+    isa: Isa,
+    chunks: usize,
+    pos: &[[f64; 2]],
+    radii: &[f64],
+    kinds: &[Kind],
+    bx: &SimBox,
+    list: &NeighbourList,
+    drag_ramp: f64,
+    want: Want,
+    out: &mut Interactions,
+    vel: &mut [[f64; 2]],
+    v: Option<V>,
+) -> bool {
+    use rayon::prelude::*;
+    assert!(isa.available(), "this CPU cannot run {isa:?}");
+    let n = pos.len();
+    assert!(
+        v.is_none() || vel.len() == n,
+        "{} velocities for {n} bubbles",
+        vel.len()
+    );
+    let cx = Ctx::new(pos, radii, kinds, bx, list, Ramp::new(drag_ramp), want);
+    let chunks = chunks.clamp(1, n.max(1));
+    let outs = Outs::prepare(out, want, n, list.len(), chunks);
+    let vel_ptr = SendPtr(vel.as_mut_ptr());
+    let bounds = |c: usize| c * n / chunks..(c + 1) * n / chunks;
+    let run = |c: usize, ch: &mut Chunk, sent: &[Sent]| {
+        let rows = bounds(c);
+        kernel::reset(ch);
+        // SAFETY: chunk c alone writes the lower sums of its rows and its dummy (zero
+        // before the pass: each pass leaves them so)
+        unsafe {
+            for s in &sent[..c] {
+                for &(j, g) in s {
+                    if rows.contains(&(j as usize)) {
+                        let low = &mut (*outs.nlow.add(j as usize)).0;
+                        for k in 0..4 {
+                            low[k] += g.0[k];
+                        }
+                    }
                 }
             }
-            finish(i, out.force[i], out.drag[i]);
+        }
+        let (owned, dummy) = (rows.end, n + c);
+        // SAFETY: as above; `vel` has a slot for every bubble when `v` is given
+        unsafe {
+            match &v {
+                Some(v) => {
+                    let mut sink = VelSink {
+                        v,
+                        vel: { vel_ptr }.0,
+                    };
+                    kernel::run_chunk(isa, &cx, rows, owned, dummy, outs, ch, &mut sink);
+                }
+                None => {
+                    let mut sink = FnSink(|_, _, _| {});
+                    kernel::run_chunk(isa, &cx, rows, owned, dummy, outs, ch, &mut sink);
+                }
+            }
+        }
+    };
+    let mut states = std::mem::take(&mut out.chunks);
+    let mut sent = std::mem::take(&mut out.sent);
+    if chunks == 1 {
+        run(0, &mut states[0], &[]);
+    } else {
+        // which pairs cross into later chunks: once per list build and split
+        let key = (list.build_id(), n, chunks);
+        if out.outgoing_key != Some(key) {
+            out.outgoing.resize(chunks, Vec::new());
+            out.outgoing[..chunks]
+                .par_iter_mut()
+                .enumerate()
+                .for_each(|(c, o)| kernel::outgoing(list, bounds(c), bounds(c).end, o));
+            out.outgoing_key = Some(key);
+        }
+        let outgoing = &out.outgoing;
+        sent[..chunks]
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(c, s)| kernel::run_sent(isa, &cx, &outgoing[c], s));
+        let sent_ref = &sent[..chunks];
+        states[..chunks]
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(c, ch)| run(c, ch, sent_ref));
+    }
+    out.chunks = states;
+    out.sent = sent;
+    gather(out, want, chunks)
+}
+
+/// A pointer the chunks share (each writes its own indices).
+#[derive(Clone, Copy)]
+struct SendPtr<T>(*mut T);
+// SAFETY: chunks write disjoint indices.
+unsafe impl<T> Send for SendPtr<T> {}
+unsafe impl<T> Sync for SendPtr<T> {}
+
+/// The totals of a pass from its chunks' results, in chunk order. Returns whether every
+/// velocity was finite.
+fn gather(out: &mut Interactions, want: Want, chunks: usize) -> bool {
+    out.nlow_clean = true;
+    let states = &mut out.chunks[..chunks];
+    if chunks == 1 {
+        std::mem::swap(&mut out.walls, &mut states[0].walls);
+        if want.overlaps {
+            std::mem::swap(&mut out.overlaps, &mut states[0].overlaps);
+        }
+    } else {
+        out.walls.clear();
+        out.overlaps.clear();
+        for ch in states.iter() {
+            out.walls.extend_from_slice(&ch.walls);
+            if want.overlaps {
+                out.overlaps.extend_from_slice(&ch.overlaps);
+            }
         }
     }
-    out.block = block;
+    let states = &out.chunks[..chunks];
     if want.energy {
         let (mut energy, mut virial) = (0.0, 0.0);
         for r in &out.row_sums {
             energy += r[0];
             virial += r[1];
         }
+        let mut wall_energy = 0.0;
+        for ch in states {
+            for &e in &ch.wall_e {
+                wall_energy += e;
+            }
+        }
         out.energy = energy;
         out.virial_xy = virial;
         out.wall_energy = wall_energy;
-        out.max_overlap_ratio = max_ratio;
-        out.max_interior_force = max_f2.sqrt();
+        out.max_overlap_ratio = states.iter().fold(0.0, |m, ch| m.max(ch.max_ratio));
+        out.max_interior_force = states.iter().fold(0.0f64, |m, ch| m.max(ch.max_f2)).sqrt();
     }
-}
-
-/// Pairs per block: the per-pair results of a block stay in the L1 cache between the two
-/// passes.
-const BLOCK: usize = 256;
-
-/// Per-pair results of the pair pass for one block of rows (zero for pairs not
-/// overlapping): force on the first bubble `(fx, fy)`, drag weight, and the energy terms.
-#[derive(Debug, Clone, Default)]
-struct PairBlock {
-    fx: Vec<f64>,
-    fy: Vec<f64>,
-    w: Vec<f64>,
-    /// `k_ij delta_ij^2 / 2`.
-    e: Vec<f64>,
-    /// `x_ij F_ij,y`.
-    vir: Vec<f64>,
-    /// `delta_ij / (R_i + R_j)`.
-    ratio: Vec<f64>,
-}
-
-impl PairBlock {
-    fn resize(&mut self, len: usize) {
-        for v in [
-            &mut self.fx,
-            &mut self.fy,
-            &mut self.w,
-            &mut self.e,
-            &mut self.vir,
-            &mut self.ratio,
-        ] {
-            v.resize(len, 0.0);
-        }
-    }
-}
-
-/// The pair pass over `pairs`: every candidate pair's force, weight and energy terms,
-/// without branches, so that the compiler vectorises it.
-#[inline(always)]
-fn pair_pass(
-    pos: &[[f64; 2]],
-    bx: &SimBox,
-    list: &NeighbourList,
-    ramp: Ramp,
-    pairs: Range<usize>,
-    out: &mut PairBlock,
-) {
-    let (lx, inv_lx) = (bx.lx, 1.0 / bx.lx);
-    let (ramp_on, inv_ramp) = (ramp.inv > 0.0, ramp.inv);
-    let len = pairs.len();
-    let (pi, pj) = (&list.first()[pairs.clone()], &list.second()[pairs.clone()]);
-    let (sums, ks) = (&list.sum_r()[pairs.clone()], &list.stiffness()[pairs]);
-    let (fxs, fys, ws) = (&mut out.fx[..len], &mut out.fy[..len], &mut out.w[..len]);
-    let (es, virs, ratios) = (
-        &mut out.e[..len],
-        &mut out.vir[..len],
-        &mut out.ratio[..len],
-    );
-    for q in 0..len {
-        // SAFETY: the list was built for `pos.len()` bubbles (asserted by `compute`), so
-        // both indices are in range; no bounds checks in the loop.
-        let (a, b) = unsafe {
-            (
-                *pos.get_unchecked(pi[q] as usize),
-                *pos.get_unchecked(pj[q] as usize),
-            )
-        };
-        let (sum_r, k) = (sums[q], ks[q]);
-        let mut dx = a[0] - b[0];
-        dx -= lx * round_fast(dx * inv_lx);
-        let dy = a[1] - b[1];
-        let d2 = dx * dx + dy * dy;
-        let d = d2.sqrt();
-        // k overlap / d = 1/d - k: one division per pair; coincident centres get no force
-        let s = if d2 > 0.0 { 1.0 / d - k } else { 0.0 };
-        let contact = d2 < sum_r * sum_r;
-        let overlap = sum_r - d;
-        let s = if contact { s } else { 0.0 };
-        let w = if ramp_on {
-            (overlap * inv_ramp).min(1.0)
-        } else {
-            1.0
-        };
-        let (fx, fy) = (s * dx, s * dy);
-        fxs[q] = fx;
-        fys[q] = fy;
-        ws[q] = if contact { w } else { 0.0 };
-        es[q] = if contact {
-            0.5 * k * overlap * overlap
-        } else {
-            0.0
-        };
-        virs[q] = dx * fy;
-        ratios[q] = if contact { overlap * k } else { 0.0 };
-    }
-}
-
-/// Row `i` of the accumulation: bubble i's sums over its row in order (in registers), the
-/// partners' shares added to them; the row's energy terms. Returns the row's largest overlap
-/// ratio. Pairs not overlapping add exact zeros, so the sums are those of the contacts alone.
-#[inline(always)]
-fn accumulate_row(
-    list: &NeighbourList,
-    want: Want,
-    i: usize,
-    block_start: usize,
-    block: &PairBlock,
-    out: &mut Interactions,
-) -> f64 {
-    let r = list.row(i);
-    let (q0, q1) = (r.start - block_start, r.end - block_start);
-    let js = &list.second()[r.clone()];
-    let mut acc = [0.0f64; 3];
-    for (q, &j) in (q0..q1).zip(js) {
-        let (fx, fy, w) = (block.fx[q], block.fy[q], block.w[q]);
-        acc[0] += fx;
-        acc[1] += fy;
-        acc[2] += w;
-        let ju = j as usize;
-        // SAFETY: `ju < pos.len() == force.len() == drag.len()` (list built for them).
-        unsafe {
-            let f = out.force.get_unchecked_mut(ju);
-            f[0] -= fx;
-            f[1] -= fy;
-            *out.drag.get_unchecked_mut(ju) += w;
-        }
-    }
-    let f = &mut out.force[i];
-    f[0] += acc[0];
-    f[1] += acc[1];
-    out.drag[i] += acc[2];
-    if want.pair_weights {
-        out.pair_weights[r.clone()].copy_from_slice(&block.w[q0..q1]);
-    }
-    if want.overlaps {
-        for (q, &j) in (q0..q1).zip(js) {
-            if block.w[q] > 0.0 {
-                out.overlaps.push((i as u32, j));
-            }
-        }
-    }
-    let mut max_ratio = 0.0f64;
-    if want.energy {
-        let (mut e_row, mut v_row) = (0.0, 0.0);
-        for q in q0..q1 {
-            e_row += block.e[q];
-            v_row += block.vir[q];
-            max_ratio = max_ratio.max(block.ratio[q]);
-        }
-        out.row_sums[i] = [e_row, v_row];
-    }
-    max_ratio
-}
-
-/// The plates' repulsion on interior bubble `i` at height `y`, radius `r`: adds the force
-/// and drag weight, records the contact, returns the wall energy.
-#[inline(always)]
-fn wall(y: f64, r: f64, ly: f64, ramp: Ramp, i: usize, out: &mut Interactions) -> f64 {
-    let (depth, top) = if y < r {
-        (r - y, false)
-    } else if y > ly - r {
-        (y - (ly - r), true)
-    } else {
-        return 0.0;
-    };
-    let f = depth / r;
-    out.force[i][1] += if top { -f } else { f };
-    let w = ramp.weight(depth);
-    out.drag[i] += w;
-    out.walls.push(WallContact {
-        i: i as u32,
-        top,
-        weight: w,
-    });
-    0.5 * depth * depth / r
+    states.iter().all(|ch| ch.finite)
 }
 
 #[cfg(test)]
@@ -585,6 +544,191 @@ pub(crate) mod tests {
                 .map(|p| nl.pair(p))
                 .collect();
             assert_eq!(weighted, ov);
+        }
+    }
+
+    /// Every result of an evaluation, as bits.
+    fn bits(out: &Interactions, vel: &[[f64; 2]]) -> Vec<u64> {
+        let mut b: Vec<u64> = Vec::new();
+        b.extend(out.force.iter().flatten().map(|x| x.to_bits()));
+        b.extend(out.drag.iter().map(|x| x.to_bits()));
+        b.extend(out.pair_weights.iter().map(|x| x.to_bits()));
+        b.extend(vel.iter().flatten().map(|x| x.to_bits()));
+        for x in [
+            out.energy,
+            out.wall_energy,
+            out.virial_xy,
+            out.max_overlap_ratio,
+            out.max_interior_force,
+        ] {
+            b.push(x.to_bits());
+        }
+        b.extend(
+            out.overlaps
+                .iter()
+                .map(|&(i, j)| ((i as u64) << 32) | j as u64),
+        );
+        for w in &out.walls {
+            b.extend([w.i as u64, w.top as u64, w.weight.to_bits()]);
+        }
+        b
+    }
+
+    /// A foam of `n` random bubbles with every kind, its list, and a velocity law.
+    fn case(n: usize, seed: u64) -> (Vec<[f64; 2]>, Vec<f64>, Vec<Kind>, SimBox, NeighbourList) {
+        let (pos, radii, bx) = random_foam(n, seed);
+        let kinds: Vec<Kind> = (0..n)
+            .map(|i| {
+                [
+                    Kind::Interior,
+                    Kind::Interior,
+                    Kind::Interior,
+                    Kind::Bottom,
+                    Kind::Top,
+                ][i % 5]
+            })
+            .collect();
+        let mut nl = NeighbourList::new(0.3, 1.0 + 0.1 * (seed % 3) as f64);
+        nl.build(&pos, &radii, &bx);
+        (pos, radii, kinds, bx, nl)
+    }
+
+    fn law(i: usize, f: [f64; 2], n: f64) -> [f64; 2] {
+        let inv = if n > 0.0 { 1.0 / n } else { 0.0 };
+        [1e-3 * i as f64 + f[0] * inv, f[1] * inv]
+    }
+
+    #[test]
+    fn every_instruction_set_gives_the_same_bits() {
+        let isas: Vec<Isa> = [Isa::Plain, Isa::Avx2, Isa::Avx512]
+            .into_iter()
+            .filter(|i| i.available())
+            .collect();
+        for (n, seed) in [(1, 0), (7, 1), (150, 2), (1000, 3), (3000, 4)] {
+            let (pos, radii, kinds, bx, nl) = case(n, seed);
+            for ramp in [1e-3, 0.0, 0.05] {
+                for want in [ALL, Want::default(), Want::OBSERVED] {
+                    let mut reference = None;
+                    for &isa in &isas {
+                        let mut out = Interactions::default();
+                        let mut vel = vec![[0.0; 2]; n];
+                        // twice: the second pass starts from the first's scratch space
+                        for _ in 0..2 {
+                            compute_with_isa(
+                                isa,
+                                &pos,
+                                &radii,
+                                &kinds,
+                                &bx,
+                                &nl,
+                                ramp,
+                                want,
+                                &mut out,
+                                |i, f, d| vel[i] = law(i, f, d),
+                            );
+                        }
+                        let b = bits(&out, &vel);
+                        match &reference {
+                            None => reference = Some(b),
+                            Some(r) => assert!(*r == b, "{isa:?} differs, n {n} ramp {ramp}"),
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn any_number_of_threads_gives_the_same_bits() {
+        for (n, seed) in [(5, 0), (900, 1), (4000, 2), (2 * PARALLEL_MIN + 123, 3)] {
+            let (pos, radii, kinds, bx, nl) = case(n, seed);
+            for want in [ALL, Want::default()] {
+                let run = |isa: Isa, chunks: usize| {
+                    let mut out = Interactions::default();
+                    let mut vel = vec![[0.0; 2]; n];
+                    for _ in 0..2 {
+                        let finite = compute_chunked(
+                            isa,
+                            chunks,
+                            &pos,
+                            &radii,
+                            &kinds,
+                            &bx,
+                            &nl,
+                            1e-3,
+                            want,
+                            &mut out,
+                            &mut vel,
+                            Some(law),
+                        );
+                        assert!(finite);
+                    }
+                    bits(&out, &vel)
+                };
+                let reference = run(Isa::Plain, 1);
+                for chunks in [2, 3, 4, 7] {
+                    assert!(
+                        run(Isa::Plain, chunks) == reference,
+                        "{chunks} chunks, n {n}"
+                    );
+                    assert!(
+                        run(Isa::best(), chunks) == reference,
+                        "{chunks} chunks, n {n}"
+                    );
+                }
+                // the pools' own choice, as Model::eval makes it
+                for threads in [1, 2, 4] {
+                    let pool = rayon::ThreadPoolBuilder::new()
+                        .num_threads(threads)
+                        .build()
+                        .unwrap();
+                    let got = pool.install(|| {
+                        let mut out = Interactions::default();
+                        let mut vel = vec![[0.0; 2]; n];
+                        compute_into(
+                            &pos,
+                            &radii,
+                            &kinds,
+                            &bx,
+                            &nl,
+                            1e-3,
+                            want,
+                            &mut out,
+                            &mut vel,
+                            Some(law),
+                        );
+                        let forced = run(Isa::best(), rayon::current_num_threads());
+                        assert!(forced == reference, "{threads} threads, n {n}");
+                        bits(&out, &vel)
+                    });
+                    assert!(got == reference, "{threads} threads, n {n}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_non_finite_velocity_is_reported() {
+        let (mut pos, radii, kinds, bx, nl) = case(200, 5);
+        let i = (100..200).find(|&i| !nl.row(i).is_empty()).unwrap();
+        pos[i][1] = f64::NAN;
+        let mut out = Interactions::default();
+        let mut vel = vec![[0.0; 2]; pos.len()];
+        for chunks in [1, 3] {
+            assert!(!compute_chunked(
+                Isa::best(),
+                chunks,
+                &pos,
+                &radii,
+                &kinds,
+                &bx,
+                &nl,
+                1e-3,
+                Want::default(),
+                &mut out,
+                &mut vel,
+                Some(law),
+            ));
         }
     }
 
