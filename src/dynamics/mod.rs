@@ -262,7 +262,6 @@ impl Model {
                 return Err(DynamicsError::NonFinite(format!("position of bubble {i}")));
             }
         }
-        self.nlist.update(pos, &self.radii, &self.bx);
         let want = Want {
             pair_weights: self.dissipation.needs_pair_weights(),
             energy: observed,
@@ -271,24 +270,37 @@ impl Model {
         let (kinds, shear) = (&self.kinds, self.shear);
         let pointwise = self.dissipation.as_mean_field();
         if let Some(law) = pointwise {
-            let finite = forces::compute_into(
-                pos,
-                &self.radii,
-                kinds,
-                &self.bx,
-                &self.nlist,
-                self.drag_ramp,
-                want,
-                &mut self.inter,
-                vel,
-                Some(|i: usize, f: [f64; 2], n: f64| {
-                    law.velocity(kinds[i], pos[i][1], f, n, shear)
-                }),
-            );
-            if !finite {
+            // the list's staleness test (NeighbourList::update) made in the force pass:
+            // when it fails, the list is rebuilt and the pass made again
+            if self.nlist.reference().len() != pos.len() {
+                self.nlist.build(pos, &self.radii, &self.bx);
+            }
+            let pass = loop {
+                let pass = forces::compute_into(
+                    pos,
+                    &self.radii,
+                    kinds,
+                    &self.bx,
+                    &self.nlist,
+                    self.drag_ramp,
+                    want,
+                    &mut self.inter,
+                    vel,
+                    Some(|i: usize, f: [f64; 2], n: f64| {
+                        law.velocity(kinds[i], pos[i][1], f, n, shear)
+                    }),
+                    true,
+                );
+                if !pass.stale {
+                    break pass;
+                }
+                self.nlist.build(pos, &self.radii, &self.bx);
+            };
+            if !pass.finite {
                 check_finite(vel)?;
             }
         } else {
+            self.nlist.update(pos, &self.radii, &self.bx);
             forces::compute(
                 pos,
                 &self.radii,

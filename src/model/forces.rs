@@ -163,6 +163,7 @@ pub fn compute(
         out,
         &mut [],
         None::<fn(usize, [f64; 2], f64) -> [f64; 2]>,
+        false,
     );
 }
 
@@ -231,10 +232,23 @@ pub fn compute_with_isa<F: FnMut(usize, [f64; 2], f64)>(
 /// synchronisation cost more than they save).
 pub const PARALLEL_MIN: usize = 20_000;
 
+/// What [`compute_into`] found besides the interactions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Pass {
+    /// Every velocity is finite.
+    pub finite: bool,
+    /// Some bubble moved more than half the skin from the list's reference positions (the
+    /// test of [`NeighbourList::update`]): the list may miss contacts, the results are
+    /// void; rebuild the list and evaluate again.
+    pub stale: bool,
+}
+
 /// [`compute`], setting `vel[i] = v(i, F_i, N_i)` for every bubble (a drag law local to
 /// each bubble, in the same pass over memory), on the threads of the current rayon pool
-/// when the foam is large enough; the same results for any number of threads. Returns
-/// whether every velocity is finite. `v = None` sets no velocities (`vel` may be empty).
+/// when the foam is large enough; the same results for any number of threads. `v = None`
+/// sets no velocities (`vel` may be empty). With `check_list`, makes the staleness test of
+/// [`NeighbourList::update`] in the same pass (the list must have reference positions for
+/// every bubble).
 #[allow(clippy::too_many_arguments)]
 pub fn compute_into<V: Fn(usize, [f64; 2], f64) -> [f64; 2] + Sync>(
     pos: &[[f64; 2]],
@@ -247,10 +261,15 @@ pub fn compute_into<V: Fn(usize, [f64; 2], f64) -> [f64; 2] + Sync>(
     out: &mut Interactions,
     vel: &mut [[f64; 2]],
     v: Option<V>,
-) -> bool {
+    check_list: bool,
+) -> Pass {
     let n = pos.len();
     let threads = rayon::current_num_threads();
     let chunks = (n / PARALLEL_MIN).clamp(1, threads);
+    let moved = check_list.then(|| {
+        assert_eq!(list.reference().len(), n, "no reference positions to test");
+        (list.reference(), 0.25 * list.skin() * list.skin())
+    });
     compute_chunked(
         Isa::best(),
         chunks,
@@ -264,6 +283,7 @@ pub fn compute_into<V: Fn(usize, [f64; 2], f64) -> [f64; 2] + Sync>(
         out,
         vel,
         v,
+        moved,
     )
 }
 
@@ -282,7 +302,8 @@ pub fn compute_chunked<V: Fn(usize, [f64; 2], f64) -> [f64; 2] + Sync>(
     out: &mut Interactions,
     vel: &mut [[f64; 2]],
     v: Option<V>,
-) -> bool {
+    moved: Option<(&[[f64; 2]], f64)>,
+) -> Pass {
     use rayon::prelude::*;
     assert!(isa.available(), "this CPU cannot run {isa:?}");
     let n = pos.len();
@@ -291,7 +312,8 @@ pub fn compute_chunked<V: Fn(usize, [f64; 2], f64) -> [f64; 2] + Sync>(
         "{} velocities for {n} bubbles",
         vel.len()
     );
-    let cx = Ctx::new(pos, radii, kinds, bx, list, Ramp::new(drag_ramp), want);
+    let mut cx = Ctx::new(pos, radii, kinds, bx, list, Ramp::new(drag_ramp), want);
+    cx.moved = moved;
     let chunks = chunks.clamp(1, n.max(1));
     let outs = Outs::prepare(out, want, n, list.len(), chunks);
     let vel_ptr = SendPtr(vel.as_mut_ptr());
@@ -359,7 +381,11 @@ pub fn compute_chunked<V: Fn(usize, [f64; 2], f64) -> [f64; 2] + Sync>(
     }
     out.chunks = states;
     out.sent = sent;
-    gather(out, want, chunks)
+    let finite = gather(out, want, chunks);
+    Pass {
+        finite,
+        stale: out.chunks[..chunks].iter().any(|ch| ch.far),
+    }
 }
 
 /// A pointer the chunks share (each writes its own indices).
@@ -647,7 +673,7 @@ pub(crate) mod tests {
                     let mut out = Interactions::default();
                     let mut vel = vec![[0.0; 2]; n];
                     for _ in 0..2 {
-                        let finite = compute_chunked(
+                        let pass = compute_chunked(
                             isa,
                             chunks,
                             &pos,
@@ -660,8 +686,9 @@ pub(crate) mod tests {
                             &mut out,
                             &mut vel,
                             Some(law),
+                            None,
                         );
-                        assert!(finite);
+                        assert!(pass.finite && !pass.stale);
                     }
                     bits(&out, &vel)
                 };
@@ -696,6 +723,7 @@ pub(crate) mod tests {
                             &mut out,
                             &mut vel,
                             Some(law),
+                            true,
                         );
                         let forced = run(Isa::best(), rayon::current_num_threads());
                         assert!(forced == reference, "{threads} threads, n {n}");
@@ -715,10 +743,40 @@ pub(crate) mod tests {
         let mut out = Interactions::default();
         let mut vel = vec![[0.0; 2]; pos.len()];
         for chunks in [1, 3] {
-            assert!(!compute_chunked(
+            assert!(
+                !compute_chunked(
+                    Isa::best(),
+                    chunks,
+                    &pos,
+                    &radii,
+                    &kinds,
+                    &bx,
+                    &nl,
+                    1e-3,
+                    Want::default(),
+                    &mut out,
+                    &mut vel,
+                    Some(law),
+                    None,
+                )
+                .finite
+            );
+        }
+    }
+
+    #[test]
+    fn the_pass_tests_the_list_as_update_does() {
+        let (pos, radii, kinds, bx, nl) = case(3000, 6);
+        let mut out = Interactions::default();
+        let mut vel = vec![[0.0; 2]; pos.len()];
+        for (shift, chunks) in [(0.149, 1), (0.151, 1), (0.149, 3), (0.151, 3), (0.0, 2)] {
+            let mut moved = pos.clone();
+            moved[2345][1] += shift;
+            let half2 = 0.25 * nl.skin() * nl.skin();
+            let pass = compute_chunked(
                 Isa::best(),
                 chunks,
-                &pos,
+                &moved,
                 &radii,
                 &kinds,
                 &bx,
@@ -728,7 +786,10 @@ pub(crate) mod tests {
                 &mut out,
                 &mut vel,
                 Some(law),
-            ));
+                Some((nl.reference(), half2)),
+            );
+            let mut copy = nl.clone();
+            assert_eq!(pass.stale, copy.update(&moved, &radii, &bx), "{shift}");
         }
     }
 

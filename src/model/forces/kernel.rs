@@ -93,6 +93,9 @@ pub(super) struct Ctx<'a> {
     pub ly: f64,
     pub ramp: Ramp,
     pub want: Want,
+    /// Positions to measure displacements from, and the square of the largest displacement
+    /// allowed (the neighbour list's staleness test, made in the same pass).
+    pub moved: Option<(&'a [[f64; 2]], f64)>,
 }
 
 impl<'a> Ctx<'a> {
@@ -122,6 +125,7 @@ impl<'a> Ctx<'a> {
             ly: bx.ly,
             ramp,
             want,
+            moved: None,
         }
     }
 }
@@ -183,6 +187,8 @@ pub(super) struct Chunk {
     pub max_f2: f64,
     /// Whether the chunk's sink saw only finite values.
     pub finite: bool,
+    /// Whether a bubble moved farther than allowed ([`Ctx::moved`]).
+    pub far: bool,
 }
 
 /// Where chunks write their per-bubble and per-pair results (disjoint indices).
@@ -525,6 +531,11 @@ unsafe fn chunk<const E: bool, S: Sink>(
     let want = cx.want;
     // 0 while every velocity is finite (NaN otherwise)
     let mut check = 0.0;
+    let mut far = false;
+    let (reference, max_d2) = match cx.moved {
+        Some((r, m)) => (r.as_ptr(), m),
+        None => (std::ptr::null(), 0.0),
+    };
     let mut r0 = rows.start;
     while r0 < rows.end {
         // rows whose pairs fill at most one block (a row longer than a block alone)
@@ -581,6 +592,11 @@ unsafe fn chunk<const E: bool, S: Sink>(
             // the lower sums are zero again for the next pass
             *low = Q::default();
             let (fx, mut fy, mut n) = (u[0] - l[0], u[1] - l[1], u[2] + l[2]);
+            if !reference.is_null() {
+                let (p, r) = (cx.pos.get_unchecked(i), *reference.add(i));
+                let (dx, dy) = (p[0] - r[0], p[1] - r[1]);
+                far |= dx * dx + dy * dy > max_d2;
+            }
             if *cx.kinds.get_unchecked(i) == Kind::Interior {
                 let (y, r) = (cx.pos.get_unchecked(i)[1], *cx.radii.get_unchecked(i));
                 let plate = if y < r {
@@ -616,6 +632,7 @@ unsafe fn chunk<const E: bool, S: Sink>(
     }
     *outs.nlow.add(dummy) = Q::default();
     ch.finite = check == 0.0;
+    ch.far = far;
 }
 
 /// The sums of a block's pairs `g` (second bubbles `pj`), in place: each record becomes
@@ -760,4 +777,5 @@ pub(super) fn reset(ch: &mut Chunk) {
     ch.max_ratio = 0.0;
     ch.max_f2 = 0.0;
     ch.finite = true;
+    ch.far = false;
 }
