@@ -225,7 +225,7 @@ impl Default for Integrator {
             tol_strain: 0.0,
             h_init: 1e-2,
             h_min: 1e-12,
-            h_max: 2.0,
+            h_max: 1e3,
             max_steps: 100_000_000,
             skin: 0.3,
         }
