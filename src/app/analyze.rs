@@ -11,10 +11,10 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{ensure, Context, Result};
 
-use crate::io::analysis::{AnalysisReport, BinRow, RunRates, ScatterRow};
+use crate::io::analysis::{AnalysisReport, BinRow, FloorRow, RunRates, ScatterRow};
 use crate::io::files::write_atomic;
 use crate::io::summary::{self, Summary};
-use crate::io::tables::{read_table, to_csv, DropRow, T1Row};
+use crate::io::tables::{read_table, to_csv, DropRow, EventRow, T1Row};
 use crate::measure::stats::{self, PowerLawFit, Spread};
 use std::fmt::Write as _;
 
@@ -48,6 +48,8 @@ struct Run {
     summary: Summary,
     drops: Vec<DropRow>,
     t1_durations: Vec<f64>,
+    /// Counted rearrangements; `None` for a run written before events.csv existed.
+    events: Option<Vec<EventRow>>,
 }
 
 impl Run {
@@ -58,6 +60,18 @@ impl Run {
             .into_iter()
             .filter(|d| d.counted)
             .collect();
+        let events_file = dir.join("events.csv");
+        let events = if events_file.is_file() {
+            Some(
+                read_table::<EventRow>(&events_file)?
+                    .into_iter()
+                    .filter(|e| e.counted)
+                    .collect(),
+            )
+        } else {
+            eprintln!("note: {label} has no events.csv (an older run): literal statistics only");
+            None
+        };
         let t1_durations: Vec<f64> = read_table::<T1Row>(&dir.join("t1.csv"))?
             .into_iter()
             .filter(|t| t.counted)
@@ -90,6 +104,7 @@ impl Run {
             summary,
             drops,
             t1_durations,
+            events,
         })
     }
 }
@@ -138,6 +153,24 @@ impl AnalysisReport {
             num(self.mean_delta_e_over_eb),
             num(self.mean_n_over_nbub)
         );
+        if let Some(ev) = &self.rate_events {
+            let _ = writeln!(
+                t,
+                "rearrangements (intensive): {} counted, S(events) = {} +- {} per bubble per strain, <size> = {} bubbles",
+                self.events_counted,
+                num(ev.mean),
+                num(ev.std),
+                num(self.mean_event_bubbles)
+            );
+        }
+        if let Some(fr) = &self.fraction_in_drops {
+            let _ = writeln!(
+                t,
+                "fraction of strain inside drops: {} (quasistatic only if small); mean drop duration {} tau_d",
+                num(fr.mean),
+                num(self.mean_drop_duration_tau)
+            );
+        }
         let slope = |f: &Option<PowerLawFit>, unit: &str| match f {
             Some(f) => format!(
                 "{} +- {} ({} {unit})",
@@ -246,6 +279,7 @@ pub fn analyze(
     let mut scatter = Vec::new();
     let (mut delta_e, mut n_frac, mut drop_durations, mut t1_durations) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut drop_durations_tau = Vec::new();
     for run in &runs {
         for d in &run.drops {
             let frac = d.n_changed as f64 / n_bub;
@@ -258,6 +292,7 @@ pub fn analyze(
             delta_e.push(d.delta_e_over_eb);
             n_frac.push(frac);
             drop_durations.push(d.duration);
+            drop_durations_tau.push(d.duration_tau);
         }
         t1_durations.extend_from_slice(&run.t1_durations);
     }
@@ -283,6 +318,31 @@ pub fn analyze(
         stats::fit_power_law(edges, &stats::density(&delta_e, edges), x_lo, x_hi)
     });
     let per_run = |f: fn(&RunRates) -> f64| rates.iter().map(f).collect::<Vec<f64>>();
+    // the intensive measure, when every run has it
+    let with_events: Option<Vec<&Vec<EventRow>>> = runs.iter().map(|r| r.events.as_ref()).collect();
+    let pooled_events: Vec<&EventRow> = with_events
+        .iter()
+        .flat_map(|runs| runs.iter().flat_map(|events| events.iter()))
+        .collect();
+    let total_strain: f64 = runs.iter().map(|r| r.summary.strain_measured).sum();
+    let floor_table = [0.0, 1e-4, 1e-3, 1e-2, 1e-1, 1.0]
+        .iter()
+        .map(|&floor| {
+            let above: Vec<(f64, f64)> = delta_e
+                .iter()
+                .zip(&n_frac)
+                .filter(|(d, _)| **d >= floor)
+                .map(|(d, n)| (*d, *n))
+                .collect();
+            FloorRow {
+                floor,
+                drops: above.len(),
+                rate: stats::event_rate(above.len(), first.summary.n_bubbles, total_strain),
+                mean_delta_e_over_eb: stats::mean(&above.iter().map(|a| a.0).collect::<Vec<_>>()),
+                mean_n_over_nbub: stats::mean(&above.iter().map(|a| a.1).collect::<Vec<_>>()),
+            }
+        })
+        .collect();
     let report = AnalysisReport {
         n_bubbles: first.summary.n_bubbles,
         phi: first.summary.phi,
@@ -300,11 +360,45 @@ pub fn analyze(
         fit_range: opts.fit_range,
         slope_fit,
         slope_mle: stats::power_law_mle(&delta_e, x_lo, x_hi),
+        rate_events: with_events.as_ref().map(|_| {
+            Spread::of(
+                &runs
+                    .iter()
+                    .map(|r| r.summary.rate_events)
+                    .collect::<Vec<_>>(),
+            )
+        }),
+        events_counted: pooled_events.len(),
+        mean_event_bubbles: stats::mean(
+            &pooled_events
+                .iter()
+                .map(|e| e.n_bubbles as f64)
+                .collect::<Vec<_>>(),
+        ),
+        mean_event_delta_e_over_eb: stats::mean(
+            &pooled_events
+                .iter()
+                .map(|e| e.delta_e_over_eb)
+                .collect::<Vec<_>>(),
+        ),
+        fraction_in_drops: Some(Spread::of(
+            &runs
+                .iter()
+                .map(|r| r.summary.fraction_in_drops)
+                .collect::<Vec<_>>(),
+        )),
+        mean_drop_duration_tau: stats::mean(&drop_durations_tau),
+        floor_table,
         runs: rates,
     };
 
     fs::create_dir_all(out_dir).with_context(|| format!("cannot create {}", out_dir.display()))?;
     let n_bins = opts.linear_bins;
+    let event_de: Vec<f64> = pooled_events.iter().map(|e| e.delta_e_over_eb).collect();
+    let event_size: Vec<f64> = pooled_events
+        .iter()
+        .map(|e| e.n_bubbles as f64 / n_bub)
+        .collect();
     let tables = [
         ("p_delta_e.csv", distribution_csv(&delta_e, log_bins)?),
         (
@@ -320,6 +414,14 @@ pub fn analyze(
             distribution_csv(&t1_durations, duration_binning(&t1_durations, n_bins))?,
         ),
         ("scatter.csv", to_csv(&scatter)?),
+        (
+            "p_event_delta_e.csv",
+            distribution_csv(&event_de, log_binning(&event_de, opts.bins_per_decade))?,
+        ),
+        (
+            "p_event_size.csv",
+            distribution_csv(&event_size, duration_binning(&event_size, n_bins))?,
+        ),
         ("rates.csv", rates_csv),
         (
             crate::io::analysis::FILE,
@@ -369,6 +471,8 @@ mod tests {
             l: 3,
             begin_strain: 1.0,
             end_strain: 1.0 + duration,
+            begin_time: 1e3,
+            end_time: 1e3 * (1.0 + duration),
             counted,
         }
     }

@@ -8,7 +8,7 @@ use crate::io::files::{foam_csv, read_foam_csv, write_atomic};
 use crate::io::run_folder::{self, Holds, RunLock};
 use crate::io::summary::{self, Status, Summary};
 use crate::io::tables::Table;
-use crate::io::tables::{to_csv, DropRow, T1Row};
+use crate::io::tables::{to_csv, DropRow, EventRow, T1Row};
 use crate::measure::stats::event_rate;
 use crate::model::{packing, Foam, Kind};
 use crate::protocol::ProtocolKind;
@@ -337,6 +337,16 @@ fn finish(
         rate_t1: rate(t1_counted),
         ..Summary::default()
     };
+    let events = sim.measurements.rearrangements.events();
+    summary.events_total = events.len();
+    summary.events_counted = events.iter().filter(|e| e.counted).count();
+    summary.rate_events = rate(summary.events_counted);
+    if strain_measured > 0.0 {
+        let inside: f64 = drops.iter().map(|d| d.duration()).sum();
+        summary.fraction_in_drops = (inside / strain_measured).min(1.0);
+    }
+    let event_rows: Vec<EventRow> = events.iter().map(|e| EventRow::new(e, e_b)).collect();
+    write_atomic(&dir.join("events.csv"), &to_csv(&event_rows)?)?;
     let drop_rows: Vec<DropRow> = drops.iter().map(|d| DropRow::new(d, e_b)).collect();
     write_atomic(&dir.join("drops.csv"), &to_csv(&drop_rows)?)?;
     let t1_rows: Vec<T1Row> = t1s.iter().map(T1Row::from).collect();

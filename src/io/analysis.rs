@@ -132,6 +132,37 @@ pub struct AnalysisReport {
     pub slope_fit: Option<PowerLawFit>,
     /// Maximum-likelihood slope of a power law truncated to `fit_range`.
     pub slope_mle: Option<PowerLawFit>,
+    /// The intensive measure (SPEC 10): rearrangements (clusters of T1s) per bubble per
+    /// unit strain across runs, and means over the pooled counted ones; `None` for runs
+    /// written before events.csv existed.
+    #[serde(default)]
+    pub rate_events: Option<Spread>,
+    #[serde(default)]
+    pub events_counted: usize,
+    #[serde(default)]
+    pub mean_event_bubbles: Option<f64>,
+    #[serde(default)]
+    pub mean_event_delta_e_over_eb: Option<f64>,
+    /// Background-aware measures of the drops (SPEC 10): the fraction of the measured strain
+    /// spent inside drops (across runs), the mean drop duration in tau_d.
+    #[serde(default)]
+    pub fraction_in_drops: Option<Spread>,
+    #[serde(default)]
+    pub mean_drop_duration_tau: Option<f64>,
+    /// How the drop statistics depend on a floor on `Delta E / E_b`.
+    #[serde(default)]
+    pub floor_table: Vec<FloorRow>,
+}
+
+/// The counted drops above a floor on `Delta E / E_b`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FloorRow {
+    pub floor: f64,
+    pub drops: usize,
+    /// `S(Delta E)` of the drops above the floor, pooled.
+    pub rate: f64,
+    pub mean_delta_e_over_eb: Option<f64>,
+    pub mean_n_over_nbub: Option<f64>,
 }
 
 impl AnalysisReport {

@@ -151,6 +151,8 @@ impl<'de> Deserialize<'de> for Proximity {
 pub struct Analysis {
     pub proximity: Proximity,
     pub t1_max_duration: f64,
+    pub event_link_distance: f64,
+    pub event_link_strain: f64,
 }
 
 impl Default for Config {
@@ -248,6 +250,8 @@ impl Default for Analysis {
         Analysis {
             proximity: Proximity::Value(1.0),
             t1_max_duration: 2.0,
+            event_link_distance: 3.0,
+            event_link_strain: 0.01,
         }
     }
 }
@@ -391,6 +395,16 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
         "analysis",
         "t1_max_duration",
         "only T1 events shorter than this strain are counted, > 0",
+    ),
+    (
+        "analysis",
+        "event_link_distance",
+        "rearrangements (events.csv): T1s whose centres are closer than this (units <R>) join one event, > 0",
+    ),
+    (
+        "analysis",
+        "event_link_strain",
+        "rearrangements: ... and whose strain intervals, widened by this, overlap, > 0",
     ),
 ];
 
@@ -721,6 +735,14 @@ impl Config {
             )?;
         }
         finite_positive("analysis.t1_max_duration", self.analysis.t1_max_duration)?;
+        finite_positive(
+            "analysis.event_link_distance",
+            self.analysis.event_link_distance,
+        )?;
+        finite_positive(
+            "analysis.event_link_strain",
+            self.analysis.event_link_strain,
+        )?;
         Ok(())
     }
 }

@@ -19,6 +19,8 @@ pub const RUN_FILES: &[&str] = &[
     "timeseries.csv",
     "drops.csv",
     "t1.csv",
+    "events.csv",
+    "aqs.csv",
     "trajectory.gsd",
     summary::FILE,
     checkpoint::FILE,

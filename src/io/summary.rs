@@ -65,6 +65,17 @@ pub struct Summary {
     /// S(T1) = counted T1s / (N_bub strain_measured).
     pub rate_t1: f64,
     pub proximity: f64,
+    /// Rearrangements (events.csv): all, counted, and per bubble per unit strain, the
+    /// intensive rate (SPEC 10).
+    #[serde(default)]
+    pub events_total: usize,
+    #[serde(default)]
+    pub events_counted: usize,
+    #[serde(default)]
+    pub rate_events: f64,
+    /// Fraction of the measured strain spent inside drops of the total energy (SPEC 10).
+    #[serde(default)]
+    pub fraction_in_drops: f64,
     pub steps_accepted: u64,
     pub steps_rejected: u64,
     pub rhs_evaluations: u64,

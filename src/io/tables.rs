@@ -6,6 +6,7 @@
 //! versions still read) and every error names the file and its line.
 
 use crate::measure::events::{Drop, T1};
+use crate::measure::rearrangements::Rearrangement;
 use anyhow::{anyhow, Context, Result};
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
@@ -315,6 +316,54 @@ impl From<&T1> for T1Row {
             mid_strain: t.mid_strain(),
             duration: t.duration(),
             counted: t.counted,
+        }
+    }
+}
+
+/// `events.csv`: one rearrangement (a cluster of T1s in space and time, SPEC 10).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EventRow {
+    pub start_strain: f64,
+    pub end_strain: f64,
+    pub duration_tau: f64,
+    pub x: f64,
+    pub y: f64,
+    pub n_bubbles: usize,
+    pub n_t1: usize,
+    pub delta_e: f64,
+    pub delta_e_over_eb: f64,
+    pub counted: bool,
+}
+
+impl Table for EventRow {
+    const COLUMNS: &'static [&'static str] = &[
+        "start_strain",
+        "end_strain",
+        "duration_tau",
+        "x",
+        "y",
+        "n_bubbles",
+        "n_t1",
+        "delta_e",
+        "delta_e_over_eb",
+        "counted",
+    ];
+}
+
+impl EventRow {
+    /// The row of event `r` in a run with mean energy per bubble `e_b`.
+    pub fn new(r: &Rearrangement, e_b: f64) -> EventRow {
+        EventRow {
+            start_strain: r.start_strain,
+            end_strain: r.end_strain,
+            duration_tau: r.end_time - r.start_time,
+            x: r.x,
+            y: r.y,
+            n_bubbles: r.n_bubbles,
+            n_t1: r.n_t1,
+            delta_e: r.delta_e,
+            delta_e_over_eb: r.delta_e / e_b,
+            counted: r.counted,
         }
     }
 }

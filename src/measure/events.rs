@@ -285,6 +285,11 @@ pub struct T1 {
     pub begin_strain: f64,
     /// Strain of the first frame in which `k`, `l` are neighbours.
     pub end_strain: f64,
+    /// Times of the begin and end (units tau_d).
+    #[serde(default)]
+    pub begin_time: f64,
+    #[serde(default)]
+    pub end_time: f64,
     /// `begin_strain >= measure_from_strain` (the duration cutoff holds for every recorded T1).
     pub counted: bool,
 }
@@ -307,6 +312,7 @@ struct Pending {
     i: u32,
     j: u32,
     begin: f64,
+    begin_time: f64,
     /// Pairs of common neighbours of `i` and `j`, not neighbours of each other, sorted.
     candidates: Vec<Pair>,
 }
@@ -383,6 +389,7 @@ impl T1Detector {
                     i,
                     j,
                     begin: f.strain,
+                    begin_time: f.time,
                     candidates,
                 });
             }
@@ -409,6 +416,8 @@ impl T1Detector {
                         l,
                         begin_strain: p.begin,
                         end_strain: f.strain,
+                        begin_time: p.begin_time,
+                        end_time: f.time,
                         counted: p.begin >= measure_from,
                     });
                     false

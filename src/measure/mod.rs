@@ -7,10 +7,12 @@
 
 pub mod energy;
 pub mod events;
+pub mod rearrangements;
 pub mod stats;
 
 use energy::TrapezoidMean;
 use events::{DropDetector, Frame, T1Detector};
+use rearrangements::{RearrangementDetector, Snapshot};
 use serde::{Deserialize, Serialize};
 
 /// The measurements every run makes on every accepted state (SPEC 7): `E_b` and the drop
@@ -21,29 +23,39 @@ pub struct Measurements {
     pub energy: TrapezoidMean,
     pub drops: DropDetector,
     pub t1: T1Detector,
+    pub rearrangements: RearrangementDetector,
 }
 
 impl Measurements {
-    /// Measurements on `n_bubbles` bubbles from strain `measure_from` on.
-    pub fn new(n_bubbles: usize, measure_from: f64, t1_max_duration: f64) -> Self {
+    /// Measurements on `n_bubbles` bubbles from strain `measure_from` on; rearrangements
+    /// link T1s within `link = (distance, strain)`.
+    pub fn new(
+        n_bubbles: usize,
+        measure_from: f64,
+        t1_max_duration: f64,
+        link: (f64, f64),
+    ) -> Self {
         Measurements {
             energy: TrapezoidMean::new(measure_from),
             drops: DropDetector::new(n_bubbles, measure_from),
             t1: T1Detector::new(t1_max_duration, measure_from),
+            rearrangements: RearrangementDetector::new(link.0, link.1, measure_from),
         }
     }
 
     /// Feeds one accepted state; `x` is the protocol's progress (the energy average's axis).
-    pub fn observe(&mut self, x: f64, frame: &Frame) {
+    pub fn observe(&mut self, x: f64, frame: &Frame, snapshot: &Snapshot) {
         self.energy.observe(x, frame.energy);
         self.drops.observe(frame);
         self.t1.observe(frame);
+        self.rearrangements.observe(self.t1.events(), snapshot);
     }
 
     /// Checks measurements read back from a checkpoint against `n_bubbles`.
     pub fn validate(&self, n_bubbles: usize) -> Result<(), String> {
         self.drops.validate(n_bubbles)?;
-        self.t1.validate(n_bubbles)
+        self.t1.validate(n_bubbles)?;
+        self.rearrangements.validate(n_bubbles)
     }
 
     /// `E_b = <E> / N_bub`, 0 before any measured interval.

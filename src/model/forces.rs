@@ -100,6 +100,28 @@ impl Interactions {
     }
 }
 
+/// Each bubble's elastic energy: half of each of its pairs' `k delta^2 / 2`, over the
+/// overlapping pairs `overlaps` (so the energies add up to `E`).
+pub fn bubble_energies(
+    pos: &[[f64; 2]],
+    radii: &[f64],
+    bx: &SimBox,
+    overlaps: &[(u32, u32)],
+    out: &mut Vec<f64>,
+) {
+    out.clear();
+    out.resize(pos.len(), 0.0);
+    for &(i, j) in overlaps {
+        let (i, j) = (i as usize, j as usize);
+        let d = bx.separation(pos[i], pos[j]);
+        let sum = radii[i] + radii[j];
+        let delta = (sum - (d[0] * d[0] + d[1] * d[1]).sqrt()).max(0.0);
+        let half = 0.25 * delta * delta / sum;
+        out[i] += half;
+        out[j] += half;
+    }
+}
+
 /// Drag weight of SPEC 4: `w = min(1, overlap / delta_w)`, or 1 for `delta_w = 0`.
 #[inline(always)]
 pub fn drag_weight(overlap: f64, drag_ramp: f64) -> f64 {

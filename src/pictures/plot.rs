@@ -434,31 +434,49 @@ fn linear_panel<DB: DrawingBackend>(
     Ok(())
 }
 
-/// Paper Figs. 7c-10c: S(ΔE) and S(T1) vs a swept parameter, with the spread across runs.
+/// One value of the swept parameter: `(x, [(mean, std) of S(ΔE), S(T1), S(events)])`.
+pub type RatePoint = (f64, [Option<(f64, f64)>; 3]);
+
+/// Paper Figs. 7c-10c: S(ΔE), S(T1) and the intensive S(events) vs a swept parameter, with
+/// the spread across runs. Against the shear rate, quasistatic (AQS) analyses are drawn
+/// left of the smallest rate, as its zero-rate limit.
 pub struct Rates {
     pub parameter: String,
-    /// `(x, S(ΔE) mean, std, S(T1) mean, std)`.
-    pub points: Vec<(f64, f64, f64, f64, f64)>,
+    /// `(x, [(mean, std) of S(ΔE), S(T1), S(events)]`; events `None` for older runs.
+    pub points: Vec<RatePoint>,
+    /// Where on the x axis the quasistatic points sit, if any.
+    pub aqs_at: Option<f64>,
 }
 
 impl Rates {
     pub fn load(dirs: &[PathBuf], parameter: &str) -> Result<Rates> {
         let mut points = Vec::new();
+        let mut aqs = Vec::new();
         for d in dirs {
             let a = analysis::read(d)?;
+            let m = |s: &crate::measure::stats::Spread| s.mean.map(|m| (m, s.std.unwrap_or(0.0)));
+            let y = [
+                m(&a.rate_drops),
+                m(&a.rate_t1),
+                a.rate_events.as_ref().and_then(m),
+            ];
+            if parameter == "rate" && a.protocol == crate::protocol::ProtocolKind::Aqs {
+                aqs.push(y);
+                continue;
+            }
             let x = a
                 .parameter(parameter)
                 .with_context(|| format!("{}: no swept parameter `{parameter}`", d.display()))?;
-            let m =
-                |s: &crate::measure::stats::Spread| (s.mean.unwrap_or(0.0), s.std.unwrap_or(0.0));
-            let (sd, sd_err) = m(&a.rate_drops);
-            let (st, st_err) = m(&a.rate_t1);
-            points.push((x, sd, sd_err, st, st_err));
+            points.push((x, y));
         }
+        points.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let aqs_at = (!aqs.is_empty()).then(|| points.first().map_or(1e-6, |p| p.0 / 4.0));
+        points.extend(aqs.into_iter().map(|y| (aqs_at.expect("set above"), y)));
         points.sort_by(|a, b| a.0.total_cmp(&b.0));
         Ok(Rates {
             parameter: parameter.to_string(),
             points,
+            aqs_at,
         })
     }
 }
@@ -475,14 +493,25 @@ impl Figure for Rates {
             "n_bubbles" => "N_bub",
             p => p,
         };
-        let (_, y_hi) = range(self.points.iter().flat_map(|p| [p.1 + p.2, p.3 + p.4, 0.0]));
+        let (_, y_hi) = range(
+            self.points
+                .iter()
+                .flat_map(|p| p.1.iter().flatten().map(|(m, e)| m + e))
+                .chain([0.0]),
+        );
         let log_x = self.parameter == "rate";
         if log_x {
             let (lo, hi) = log_range(self.points.iter().map(|p| p.0));
             let mut c = chart(root, (lo..hi).log_scale(), 0.0..y_hi)?;
+            let aqs_at = self.aqs_at;
+            let x_label = move |x: &f64| match aqs_at {
+                Some(a) if (x / a - 1.0).abs() < 0.3 => "AQS".to_string(),
+                _ => log_label(x),
+            };
             c.configure_mesh()
                 .x_desc(label)
                 .y_desc("events / (N_bub strain)")
+                .x_label_formatter(&x_label)
                 .draw()
                 .map_err(pe)?;
             rate_series(&mut c, &self.points)
@@ -502,25 +531,23 @@ impl Figure for Rates {
 /// The two rate series with error bars, on either kind of x axis.
 fn rate_series<'a, DB: DrawingBackend + 'a, X: Ranged<ValueType = f64>>(
     c: &mut ChartContext<'a, DB, Cartesian2d<X, RangedCoordf64>>,
-    points: &[(f64, f64, f64, f64, f64)],
+    points: &[RatePoint],
 ) -> Result<()> {
-    for (k, color) in [(0usize, BLACK), (1, RED)] {
+    let names = ["S(ΔE)", "S(T1)", "S(events)"];
+    for (k, color) in [(0usize, BLACK), (1, RED), (2, BLUE)] {
         let pts: Vec<(f64, f64, f64)> = points
             .iter()
-            .map(|p| {
-                if k == 0 {
-                    (p.0, p.1, p.2)
-                } else {
-                    (p.0, p.3, p.4)
-                }
-            })
+            .filter_map(|p| p.1[k].map(|(m, e)| (p.0, m, e)))
             .collect();
+        if pts.is_empty() {
+            continue;
+        }
         c.draw_series(
             pts.iter()
                 .map(|&(x, y, e)| ErrorBar::new_vertical(x, y - e, y, y + e, color.filled(), 8)),
         )
         .map_err(pe)?
-        .label(if k == 0 { "S(ΔE)" } else { "S(T1)" })
+        .label(names[k])
         .legend(move |(x, y)| Circle::new((x + 10, y), 4, color.filled()));
         c.draw_series(LineSeries::new(pts.iter().map(|p| (p.0, p.1)), color))
             .map_err(pe)?;

@@ -27,8 +27,10 @@ use crate::dynamics::integrate::{Counters, Integrator};
 use crate::dynamics::{Model, ModelState};
 use crate::io::config::Config;
 use crate::measure::events::{Frame, Pair};
+use crate::measure::rearrangements::Snapshot;
 use crate::measure::Measurements;
 use crate::model::contacts::pairs_within;
+use crate::model::forces::bubble_energies;
 use crate::model::Foam;
 use crate::protocol::{Protocol, Relaxation, State};
 use anyhow::{anyhow, Result};
@@ -137,6 +139,7 @@ pub struct Simulation {
     saved_outputs: Option<BTreeMap<String, (u64, serde_json::Value)>>,
     started: bool,
     neighbours: Vec<Pair>,
+    bubble_energy: Vec<f64>,
 }
 
 impl Simulation {
@@ -162,6 +165,10 @@ impl Simulation {
                 foam.len(),
                 cfg.shear.transient,
                 cfg.analysis.t1_max_duration,
+                (
+                    cfg.analysis.event_link_distance,
+                    cfg.analysis.event_link_strain,
+                ),
             ),
             proximity: cfg.proximity(),
             transient: cfg.shear.transient,
@@ -170,6 +177,7 @@ impl Simulation {
             saved_outputs: None,
             started: false,
             neighbours: Vec::new(),
+            bubble_energy: Vec::new(),
         })
     }
 
@@ -291,7 +299,22 @@ impl Simulation {
             overlaps: &m.inter.overlaps,
             neighbours,
         };
-        self.measurements.observe(self.state.strain, &frame);
+        bubble_energies(
+            &self.state.pos,
+            &m.radii,
+            &m.bx,
+            &m.inter.overlaps,
+            &mut self.bubble_energy,
+        );
+        let snapshot = Snapshot {
+            strain: self.state.strain,
+            time: self.state.t,
+            pos: &self.state.pos,
+            lx: m.bx.lx,
+            energy: &self.bubble_energy,
+        };
+        self.measurements
+            .observe(self.state.strain, &frame, &snapshot);
         let strain = self.state.strain;
         let view = StepView {
             t: self.state.t,
@@ -359,8 +382,24 @@ impl Simulation {
         Ok(())
     }
 
-    /// Ends the run: every output's `finish`, also after a failure.
+    /// Ends the run: every output's `finish`, also after a failure; the rearrangements still
+    /// open are closed at the last state.
     pub fn finish(&mut self) -> Result<()> {
+        let m = &self.model;
+        bubble_energies(
+            &self.state.pos,
+            &m.radii,
+            &m.bx,
+            &m.inter.overlaps,
+            &mut self.bubble_energy,
+        );
+        self.measurements.rearrangements.finish(&Snapshot {
+            strain: self.state.strain,
+            time: self.state.t,
+            pos: &self.state.pos,
+            lx: m.bx.lx,
+            energy: &self.bubble_energy,
+        });
         let view = StepView {
             t: self.state.t,
             strain: self.state.strain,
@@ -430,7 +469,7 @@ mod tests {
         s.state.t = f64::NAN;
         refused(s, "not finite");
         let mut s = saved.clone();
-        s.measurements = Measurements::new(40, 0.05, 2.0);
+        s.measurements = Measurements::new(40, 0.05, 2.0, (3.0, 0.01));
         refused(s, "drop detector");
         let mut s = saved;
         s.integrator = serde_json::json!({"h": "x"});
