@@ -57,7 +57,7 @@ fn sweep_runs_skips_reruns_and_writes_a_slurm_array() {
     let again = std::fs::read_to_string(point.join("summary.json")).unwrap();
     let strip = |s: &str| {
         s.lines()
-            .filter(|l| !l.contains("wall_seconds"))
+            .filter(|l| !l.contains("wall_seconds") && !l.contains("peak_memory_bytes"))
             .collect::<String>()
     };
     assert_eq!(strip(&again), strip(&summary));

@@ -98,6 +98,10 @@ pub struct RunArgs {
     /// Overwrite the run folder even if it holds a run (finished, failed or interrupted).
     #[arg(long)]
     pub force: bool,
+    /// Threads for the force passes of large foams (default 1); results are the same, bit
+    /// for bit, whatever the count.
+    #[arg(long, default_value_t = 1)]
+    pub threads: usize,
     /// Continue the killed run in this folder from its checkpoint.json (all other options
     /// come from the folder).
     #[arg(long, value_name = "DIR", conflicts_with_all = ["config", "set", "out", "start", "force"])]
@@ -269,7 +273,24 @@ impl Drop for Reporter {
     }
 }
 
+/// A pool of `n` threads for one command, refusing 0 or more than the machine has.
+fn pool(n: usize) -> Result<rayon::ThreadPool> {
+    let max = std::thread::available_parallelism().map_or(1, |p| p.get());
+    if n == 0 || n > max {
+        anyhow::bail!("--threads {n}: must be in [1, {max}] (this machine's threads)");
+    }
+    Ok(rayon::ThreadPoolBuilder::new().num_threads(n).build()?)
+}
+
 pub fn main_with(cli: Cli) -> Result<()> {
+    if let Command::Run(a) = &cli.command {
+        let pool = pool(a.threads)?;
+        return pool.install(|| main_with_pool(cli));
+    }
+    main_with_pool(cli)
+}
+
+fn main_with_pool(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Config => {
             print!("{}", commented_default());

@@ -353,6 +353,7 @@ fn finish(
     write_atomic(&dir.join("t1.csv"), &to_csv(&t1_rows)?)?;
     write_atomic(&dir.join("final.csv"), &foam_csv(&sim.foam())?)?;
     summary.wall_seconds = info.wall_seconds + clock.elapsed().as_secs_f64();
+    summary.peak_memory_bytes = crate::simulation::memory::peak_resident().unwrap_or(0);
     match &result {
         Ok(()) => {
             summary.status = Status::Completed;

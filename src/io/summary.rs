@@ -82,6 +82,9 @@ pub struct Summary {
     pub neighbour_list_builds: u64,
     pub equilibration_iterations: u64,
     pub wall_seconds: f64,
+    /// Peak resident memory of the process (bytes; 0 where the system does not say).
+    #[serde(default)]
+    pub peak_memory_bytes: u64,
 }
 
 fn default_protocol() -> ProtocolKind {

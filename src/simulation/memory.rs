@@ -28,6 +28,14 @@ pub fn available() -> Option<u64> {
     Some(kib * 1024)
 }
 
+/// The process's peak resident memory (`VmHWM` of `/proc/self/status`), if the system says.
+pub fn peak_resident() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = text.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
+}
+
 /// Refuses a run of `n` bubbles that would not fit in the memory available.
 pub fn check_fits(n: usize, cfg: &Config) -> Result<()> {
     let need = estimate(n, cfg);

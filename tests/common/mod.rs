@@ -39,6 +39,7 @@ pub fn comparable(dir: &Path, name: &str) -> Vec<u8> {
         "summary.json" => {
             let mut v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
             v.as_object_mut().unwrap().remove("wall_seconds");
+            v.as_object_mut().unwrap().remove("peak_memory_bytes");
             v.to_string().into_bytes()
         }
         "config.toml" => String::from_utf8(bytes)
