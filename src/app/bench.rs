@@ -1,6 +1,7 @@
 //! `foam bench`: throughput of the right-hand side and of whole sheared runs.
 //! Figures go to stdout as Markdown tables, for `BENCHMARKS.md`.
 
+use crate::dynamics::integrate::Method;
 use crate::dynamics::{DissipationForm, LocalSolver};
 use crate::io::config::Config;
 use crate::model::{packing, Foam};
@@ -33,10 +34,11 @@ pub struct BenchArgs {
     #[arg(long, value_delimiter = ',', default_values_t = vec![1e-3f64])]
     pub rates: Vec<f64>,
     /// Integrators of the sheared-run benchmark: bs3, rkc, ros2.
-    #[arg(long, value_delimiter = ',', default_values = ["bs3"])]
+    #[arg(long, value_delimiter = ',', default_values = ["rkc"])]
     pub methods: Vec<String>,
-    /// Absolute tolerances (`integrator.tol`) of the sheared-run benchmark.
-    #[arg(long, value_delimiter = ',', default_values_t = vec![1e-5f64])]
+    /// Absolute tolerances (`integrator.tol`) of the sheared-run benchmark [default: each
+    /// method's default tolerance].
+    #[arg(long, value_delimiter = ',')]
     pub tols: Vec<f64>,
     /// Tolerances per unit strain (`integrator.tol_strain`) of the sheared-run benchmark.
     #[arg(long, value_delimiter = ',', default_values_t = vec![0.0f64])]
@@ -166,8 +168,16 @@ fn runs(args: &BenchArgs) -> Result<()> {
         for &n in &args.run_sizes {
             for &rate in &args.rates {
                 for method in &args.methods {
+                    let method_kind: Method = method
+                        .parse()
+                        .map_err(|e: String| anyhow!("--methods: {e}"))?;
+                    let tols = if args.tols.is_empty() {
+                        vec![method_kind.default_tol()]
+                    } else {
+                        args.tols.clone()
+                    };
                     for &ramp in &args.ramps {
-                        for &tol in &args.tols {
+                        for &tol in &tols {
                             for (&tol_strain, &eps) in args
                                 .tol_strains
                                 .iter()
@@ -182,9 +192,7 @@ fn runs(args: &BenchArgs) -> Result<()> {
                                 cfg.integrator.tol_strain = tol_strain;
                                 cfg.integrator.h_max = args.h_max;
                                 cfg.dynamics.background_drag = eps;
-                                cfg.integrator.method = method
-                                    .parse()
-                                    .map_err(|e: String| anyhow!("--methods: {e}"))?;
+                                cfg.integrator.method = method_kind;
                                 set_form(&mut cfg, d)?;
                                 cfg.validate()?;
                                 let r = one_run(&cfg, args.warmup, args.strain)?;

@@ -337,6 +337,11 @@ fn finish(
         rate_t1: rate(t1_counted),
         ..Summary::default()
     };
+    let m = &sim.measurements;
+    summary.stress_xy_mean = m.stress_xy.mean();
+    summary.stress_xy_sem = m.stress_xy.sem();
+    summary.pressure_mean = m.pressure.mean();
+    summary.pressure_sem = m.pressure.sem();
     let events = sim.measurements.rearrangements.events();
     summary.events_total = events.len();
     summary.events_counted = events.iter().filter(|e| e.counted).count();

@@ -222,8 +222,8 @@ impl Default for Dynamics {
 impl Default for Integrator {
     fn default() -> Self {
         Integrator {
-            method: Method::Bs3,
-            tol: 1e-5,
+            method: Method::Rkc,
+            tol: Method::Rkc.default_tol(),
             tol_strain: 0.0,
             h_init: 1e-2,
             h_min: 1e-12,
@@ -326,7 +326,7 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     (
         "dynamics",
         "background_drag",
-        "eps: an extra drag eps b (v_i - v_affine) on every bubble (SPEC 10); 0 = the paper's model; in [0, 1]",
+        "eps: an extra drag eps b (v_i - v_affine) on every bubble (SPEC 10); 0 = the paper's model; in [0, 1]; when not given, 0 under shear.protocol = rate and 1e-3 under aqs (relaxations stall without it)",
     ),
     (
         "dynamics",
@@ -346,7 +346,7 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     (
         "integrator",
         "tol",
-        "absolute part of the local error allowed per step (units <R>), >= 0",
+        "absolute part of the local error allowed per step (units <R>), >= 0; when not given, 1e-3 for rkc and ros2, 1e-5 for bs3 (the integrator study in docs/VALIDATION.md)",
     ),
     (
         "integrator",
@@ -522,6 +522,14 @@ fn finite_positive(key: &str, v: f64) -> Result<(), ConfigError> {
     )
 }
 
+/// `dynamics.background_drag` under `shear.protocol = "aqs"` when not given. Without it a
+/// bubble whose contacts all lie inside the drag ramp has a mobility `~ delta_w / overlap`
+/// that diverges as it lets go, and relaxations at fixed strain crawl: measured on 64
+/// bubbles, every integrator stalled (BS3 at strain 0.019, ROS2 at 0.135, RKC at 0.179,
+/// each past 10^6 steps or 10^7 tau_d), while with 1e-3 or 1e-2 all 350 steps relaxed to the
+/// same states (energies equal to 1e-11). The drag changes paths, not minima.
+pub const AQS_BACKGROUND_DRAG: f64 = 1e-3;
+
 impl Config {
     /// Parses a TOML document, applies `overrides` (`section.key=value`, the value in TOML
     /// syntax, or a bare string), and validates.
@@ -532,6 +540,16 @@ impl Config {
         for o in overrides {
             apply_override(&mut table, o)?;
         }
+        let given = |section: &str, key: &str| {
+            table
+                .get(section)
+                .and_then(|t| t.as_table())
+                .is_some_and(|t| t.contains_key(key))
+        };
+        let (given_tol, given_drag) = (
+            given("integrator", "tol"),
+            given("dynamics", "background_drag"),
+        );
         let mut cfg: Config = serde_path_to_error::deserialize(table).map_err(|e| {
             let path = e.path().to_string();
             let msg = clean_de_error(e.into_inner());
@@ -542,6 +560,12 @@ impl Config {
                 format!("{path}: {msg}")
             })
         })?;
+        if !given_tol {
+            cfg.integrator.tol = cfg.integrator.method.default_tol();
+        }
+        if !given_drag && cfg.shear.protocol == ProtocolKind::Aqs {
+            cfg.dynamics.background_drag = AQS_BACKGROUND_DRAG;
+        }
         cfg.shear.resolve_protocol_keys()?;
         cfg.validate()?;
         Ok(cfg)
@@ -832,6 +856,39 @@ mod tests {
         assert!(e.0.contains("rat"), "{e}");
         let e = Config::from_toml_str("", &["system.phi=0".into()]).unwrap_err();
         assert!(e.0.contains("system.phi") && e.0.contains("(0, 2]"), "{e}");
+    }
+
+    #[test]
+    fn tolerance_defaults_follow_the_method_unless_given() {
+        let tol = |text: &str, set: &[&str]| {
+            let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
+            Config::from_toml_str(text, &set).unwrap().integrator.tol
+        };
+        assert_eq!(tol("", &[]), 1e-3);
+        assert_eq!(tol("", &["integrator.method=bs3"]), 1e-5);
+        assert_eq!(tol("[integrator]\nmethod = \"ros2\"\n", &[]), 1e-3);
+        assert_eq!(
+            tol("", &["integrator.method=bs3", "integrator.tol=1e-4"]),
+            1e-4
+        );
+        assert_eq!(tol("[integrator]\ntol = 2e-3\n", &[]), 2e-3);
+    }
+
+    #[test]
+    fn aqs_gets_a_background_drag_unless_given() {
+        let eps = |set: &[&str]| {
+            let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
+            Config::from_toml_str("", &set)
+                .unwrap()
+                .dynamics
+                .background_drag
+        };
+        assert_eq!(eps(&[]), 0.0);
+        assert_eq!(eps(&["shear.protocol=aqs"]), AQS_BACKGROUND_DRAG);
+        assert_eq!(
+            eps(&["shear.protocol=aqs", "dynamics.background_drag=0"]),
+            0.0
+        );
     }
 
     #[test]

@@ -76,6 +76,17 @@ pub struct Summary {
     /// Fraction of the measured strain spent inside drops of the total energy (SPEC 10).
     #[serde(default)]
     pub fraction_in_drops: f64,
+    /// Mean shear stress `sigma_xy` over the measured strain (virial, units F0 / <R>), and
+    /// its standard error from 16 block averages (null with fewer than 2 blocks).
+    #[serde(default)]
+    pub stress_xy_mean: Option<f64>,
+    #[serde(default)]
+    pub stress_xy_sem: Option<f64>,
+    /// Mean pressure of the bubble-bubble repulsion (virial, units F0 / <R>) and its error.
+    #[serde(default)]
+    pub pressure_mean: Option<f64>,
+    #[serde(default)]
+    pub pressure_sem: Option<f64>,
     pub steps_accepted: u64,
     pub steps_rejected: u64,
     pub rhs_evaluations: u64,

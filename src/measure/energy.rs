@@ -40,9 +40,106 @@ impl TrapezoidMean {
     }
 }
 
+/// A [`TrapezoidMean`] with its standard error from block averages: the measured range
+/// `[from, to]` is cut into `BLOCKS` blocks of equal length, each interval goes to the block
+/// of its midpoint, and `sem = std(block means) / sqrt(blocks)` over the blocks seen
+/// (correlations shorter than a block do not bias it; `None` with fewer than 2 blocks).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct BlockMean {
+    pub total: TrapezoidMean,
+    block: f64,
+    /// Index, integral and length of the block being filled.
+    current: (u64, f64, f64),
+    means: Vec<f64>,
+    last: Option<(f64, f64)>,
+}
+
+/// Blocks of a [`BlockMean`]: enough for a standard error, long enough to decorrelate
+/// (at 16 blocks of a strain-5 run each block spans 0.3 strain, several events).
+pub const BLOCKS: f64 = 16.0;
+
+impl BlockMean {
+    pub fn new(from: f64, to: f64) -> Self {
+        BlockMean {
+            total: TrapezoidMean::new(from),
+            block: ((to - from) / BLOCKS).max(f64::MIN_POSITIVE),
+            ..Self::default()
+        }
+    }
+
+    /// Adds the state at `x` with value `q` (increasing `x`, as [`TrapezoidMean::observe`]).
+    pub fn observe(&mut self, x: f64, q: f64) {
+        self.total.observe(x, q);
+        if x < self.total.from {
+            return;
+        }
+        if let Some((x0, q0)) = self.last {
+            let k = ((0.5 * (x + x0) - self.total.from) / self.block).floor() as u64;
+            if k != self.current.0 {
+                self.close_block();
+                self.current.0 = k;
+            }
+            self.current.1 += 0.5 * (q + q0) * (x - x0);
+            self.current.2 += x - x0;
+        }
+        self.last = Some((x, q));
+    }
+
+    fn close_block(&mut self) {
+        if self.current.2 > 0.0 {
+            self.means.push(self.current.1 / self.current.2);
+        }
+        self.current.1 = 0.0;
+        self.current.2 = 0.0;
+    }
+
+    pub fn mean(&self) -> Option<f64> {
+        self.total.mean()
+    }
+
+    /// Standard error of the mean from the block means, the open block included.
+    pub fn sem(&self) -> Option<f64> {
+        let mut means = self.means.clone();
+        if self.current.2 > 0.0 {
+            means.push(self.current.1 / self.current.2);
+        }
+        let n = means.len() as f64;
+        if means.len() < 2 {
+            return None;
+        }
+        let m = means.iter().sum::<f64>() / n;
+        let var = means.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (n - 1.0);
+        Some((var / n).sqrt())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn block_sem_of_independent_blocks_is_their_spread_over_root_n() {
+        // a constant per block, alternating 1 and 3: mean 2, block std sqrt(16/15),
+        // sem = sqrt(16/15 / 16)
+        let mut m = BlockMean::new(1.0, 17.0);
+        assert_eq!(m.sem(), None);
+        for k in 0..=1700 {
+            let x = 0.01 * k as f64;
+            let block = ((x - 1.0) / 1.0).floor() as i64;
+            m.observe(x, if block % 2 == 0 { 1.0 } else { 3.0 });
+        }
+        // boundary intervals mix the two values; the mean stays 2 by symmetry
+        assert!((m.mean().unwrap() - 2.0).abs() < 1e-3, "{:?}", m.mean());
+        let want = (16.0f64 / 15.0 / 16.0).sqrt();
+        let got = m.sem().unwrap();
+        assert!((got - want).abs() < 0.01 * want, "{got} vs {want}");
+        // a constant has no error
+        let mut c = BlockMean::new(0.0, 4.0);
+        for k in 0..=400 {
+            c.observe(0.01 * k as f64, 5.0);
+        }
+        assert!(c.sem().unwrap() < 1e-12 && (c.mean().unwrap() - 5.0).abs() < 1e-12);
+    }
 
     #[test]
     fn trapezoid_mean_of_a_line_ignores_the_transient() {

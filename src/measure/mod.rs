@@ -10,7 +10,7 @@ pub mod events;
 pub mod rearrangements;
 pub mod stats;
 
-use energy::TrapezoidMean;
+use energy::{BlockMean, TrapezoidMean};
 use events::{DropDetector, Frame, T1Detector};
 use rearrangements::{RearrangementDetector, Snapshot};
 use serde::{Deserialize, Serialize};
@@ -24,18 +24,33 @@ pub struct Measurements {
     pub drops: DropDetector,
     pub t1: T1Detector,
     pub rearrangements: RearrangementDetector,
+    /// Shear stress `sigma_xy` (virial, units F0 / <R>) over the measured part.
+    #[serde(default)]
+    pub stress_xy: BlockMean,
+    /// Pressure of the bubble-bubble repulsion (virial, units F0 / <R>).
+    #[serde(default)]
+    pub pressure: BlockMean,
+}
+
+/// What the averages of one accepted state take besides the detectors' frame.
+pub struct Mechanics {
+    pub stress_xy: f64,
+    pub pressure: f64,
 }
 
 impl Measurements {
     /// Measurements on `n_bubbles` bubbles from strain `measure_from` on; rearrangements
     /// link T1s within `link = (distance, strain)`.
+    /// Detectors and averages of a run measured over strains `measure_from..measure_to`.
     pub fn new(
         n_bubbles: usize,
-        measure_from: f64,
+        (measure_from, measure_to): (f64, f64),
         t1_max_duration: f64,
         link: (f64, f64),
     ) -> Self {
         Measurements {
+            stress_xy: BlockMean::new(measure_from, measure_to),
+            pressure: BlockMean::new(measure_from, measure_to),
             energy: TrapezoidMean::new(measure_from),
             drops: DropDetector::new(n_bubbles, measure_from),
             t1: T1Detector::new(t1_max_duration, measure_from),
@@ -44,8 +59,10 @@ impl Measurements {
     }
 
     /// Feeds one accepted state; `x` is the protocol's progress (the energy average's axis).
-    pub fn observe(&mut self, x: f64, frame: &Frame, snapshot: &Snapshot) {
+    pub fn observe(&mut self, x: f64, frame: &Frame, snapshot: &Snapshot, mech: Mechanics) {
         self.energy.observe(x, frame.energy);
+        self.stress_xy.observe(x, mech.stress_xy);
+        self.pressure.observe(x, mech.pressure);
         self.drops.observe(frame);
         self.t1.observe(frame);
         self.rearrangements.observe(self.t1.events(), snapshot);

@@ -101,25 +101,32 @@ impl Interactions {
 }
 
 /// Each bubble's elastic energy: half of each of its pairs' `k delta^2 / 2`, over the
-/// overlapping pairs `overlaps` (so the energies add up to `E`).
+/// overlapping pairs `overlaps` (so the energies add up to `E`). Returns the pressure of
+/// the bubble-bubble repulsion (virial, per unit area, units F0 / <R>),
+/// `p = (1/2A) sum_pairs d_ij |F_ij|`, `|F_ij| = k delta_ij`, `k = 1/(R_i + R_j)`; it is
+/// `-dE/dA` under a uniform dilation. Same pass, since both need each pair's distance.
 pub fn bubble_energies(
     pos: &[[f64; 2]],
     radii: &[f64],
     bx: &SimBox,
     overlaps: &[(u32, u32)],
     out: &mut Vec<f64>,
-) {
+) -> f64 {
     out.clear();
     out.resize(pos.len(), 0.0);
+    let mut virial = 0.0;
     for &(i, j) in overlaps {
         let (i, j) = (i as usize, j as usize);
         let d = bx.separation(pos[i], pos[j]);
         let sum = radii[i] + radii[j];
-        let delta = (sum - (d[0] * d[0] + d[1] * d[1]).sqrt()).max(0.0);
+        let dist = (d[0] * d[0] + d[1] * d[1]).sqrt();
+        let delta = (sum - dist).max(0.0);
         let half = 0.25 * delta * delta / sum;
         out[i] += half;
         out[j] += half;
+        virial += dist * delta / sum;
     }
+    0.5 * virial / bx.area()
 }
 
 /// Drag weight of SPEC 4: `w = min(1, overlap / delta_w)`, or 1 for `delta_w = 0`.
@@ -837,6 +844,39 @@ pub(crate) mod tests {
             }
             assert!(worst < 1e-6, "seed {seed}: |F + dE/dr| = {worst}");
             assert!(!base.walls.is_empty() && base.overlaps.len() > pos.len());
+        }
+    }
+
+    #[test]
+    fn pressure_is_minus_the_energy_derivative_under_dilation() {
+        for seed in 0..3 {
+            let (pos, radii, bx) = random_foam(60, seed);
+            let kinds = vec![Kind::Interior; pos.len()];
+            // E of bubble pairs only, with positions and box scaled by s
+            let pair_energy = |s: f64| {
+                let p: Vec<[f64; 2]> = pos.iter().map(|q| [s * q[0], s * q[1]]).collect();
+                let b = SimBox {
+                    lx: s * bx.lx,
+                    ly: s * bx.ly,
+                };
+                let inter = eval(&p, &radii, &kinds, &b);
+                let mut e = Vec::new();
+                bubble_energies(&p, &radii, &b, &inter.overlaps, &mut e);
+                (e.iter().sum::<f64>(), inter.energy)
+            };
+            let inter = eval(&pos, &radii, &kinds, &bx);
+            let mut e = Vec::new();
+            let p = bubble_energies(&pos, &radii, &bx, &inter.overlaps, &mut e);
+            let (sum, total) = pair_energy(1.0);
+            assert!((sum - total).abs() < 1e-12 * total, "{sum} vs {total}");
+            let h = 1e-6;
+            // dA/ds = 2A at s = 1
+            let de_ds = (pair_energy(1.0 + h).0 - pair_energy(1.0 - h).0) / (2.0 * h);
+            let fd = -de_ds / (2.0 * bx.area());
+            assert!(
+                p > 0.0 && (p - fd).abs() < 1e-6 * p,
+                "seed {seed}: {p} vs {fd}"
+            );
         }
     }
 

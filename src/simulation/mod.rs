@@ -28,7 +28,7 @@ use crate::dynamics::{Model, ModelState};
 use crate::io::config::Config;
 use crate::measure::events::{Frame, Pair};
 use crate::measure::rearrangements::Snapshot;
-use crate::measure::Measurements;
+use crate::measure::{Measurements, Mechanics};
 use crate::model::contacts::pairs_within;
 use crate::model::forces::bubble_energies;
 use crate::model::Foam;
@@ -163,7 +163,7 @@ impl Simulation {
             protocol: build::protocol(cfg),
             measurements: Measurements::new(
                 foam.len(),
-                cfg.shear.transient,
+                (cfg.shear.transient, cfg.shear.transient + cfg.shear.strain),
                 cfg.analysis.t1_max_duration,
                 (
                     cfg.analysis.event_link_distance,
@@ -299,13 +299,17 @@ impl Simulation {
             overlaps: &m.inter.overlaps,
             neighbours,
         };
-        bubble_energies(
+        let pressure = bubble_energies(
             &self.state.pos,
             &m.radii,
             &m.bx,
             &m.inter.overlaps,
             &mut self.bubble_energy,
         );
+        let mech = Mechanics {
+            stress_xy: m.inter.stress_xy(&m.bx),
+            pressure,
+        };
         let snapshot = Snapshot {
             strain: self.state.strain,
             time: self.state.t,
@@ -314,7 +318,7 @@ impl Simulation {
             energy: &self.bubble_energy,
         };
         self.measurements
-            .observe(self.state.strain, &frame, &snapshot);
+            .observe(self.state.strain, &frame, &snapshot, mech);
         let strain = self.state.strain;
         let view = StepView {
             t: self.state.t,
@@ -469,10 +473,10 @@ mod tests {
         s.state.t = f64::NAN;
         refused(s, "not finite");
         let mut s = saved.clone();
-        s.measurements = Measurements::new(40, 0.05, 2.0, (3.0, 0.01));
+        s.measurements = Measurements::new(40, (0.05, 1.0), 2.0, (3.0, 0.01));
         refused(s, "drop detector");
         let mut s = saved;
         s.integrator = serde_json::json!({"h": "x"});
-        refused(s, "bs3 state");
+        refused(s, "rkc state");
     }
 }

@@ -215,12 +215,25 @@ pub(crate) fn max_abs(values: impl Iterator<Item = f64>) -> f64 {
 #[serde(rename_all = "lowercase")]
 pub enum Method {
     /// Bogacki–Shampine 3(2), explicit.
-    #[default]
     Bs3,
     /// Runge–Kutta–Chebyshev, second order, explicit with a stability interval ~0.65 s^2.
+    #[default]
     Rkc,
     /// Rosenbrock-W, second order, linearly implicit with the sparse Hessian.
     Ros2,
+}
+
+impl Method {
+    /// `integrator.tol` when the configuration does not give it: the loosest tolerance at
+    /// which the event statistics agree with a tight BS3 reference at rates 1e-3 to 1e-5
+    /// and no spurious micro-drops appear (the integrator study, docs/VALIDATION.md).
+    /// BS3's error estimate is of lower quality at large steps, so it needs a tighter one.
+    pub fn default_tol(self) -> f64 {
+        match self {
+            Method::Bs3 => 1e-5,
+            Method::Rkc | Method::Ros2 => 1e-3,
+        }
+    }
 }
 
 impl std::str::FromStr for Method {

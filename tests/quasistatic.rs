@@ -1,0 +1,173 @@
+//! The quasistatic regime: the default integrator leaves no spurious micro-drops at a low
+//! rate (where a loose BS3 does), and athermal quasistatic shear follows the slow-rate
+//! elastic branch, relaxes every step and resumes exactly.
+
+mod common;
+
+use common::{comparable as read, foam};
+use foam::dynamics::integrate::Method;
+use foam::io::config::Config;
+use foam::model::packing;
+use foam::model::Foam;
+use foam::protocol::ProtocolKind;
+use foam::simulation::Simulation;
+use std::path::Path;
+use std::process::Command;
+
+fn packed(n: usize) -> (Config, Foam) {
+    let mut cfg = Config::default();
+    cfg.system.n_bubbles = n;
+    cfg.shear.transient = 0.0;
+    cfg.output.trajectory_interval = 0.0;
+    let (f, _) = packing::generate(&cfg.packing_spec(), &mut |_, _, _| {}).unwrap();
+    (cfg, f)
+}
+
+/// Drops shorter than 2 tau_d releasing less than 1e-3 E_b: at rate 1e-5 a real event
+/// lasts tens of tau_d and releases about E_b, so these are zig-zags of the integrator.
+fn micro_drops(cfg: &Config, foam: &Foam) -> usize {
+    let mut sim = Simulation::new(foam, cfg).unwrap();
+    sim.run_until(cfg.shear.strain).unwrap();
+    let e_b = sim.e_b();
+    sim.measurements
+        .drops
+        .drops()
+        .iter()
+        .filter(|d| d.duration_tau() < 2.0 && d.delta_e_over_eb(e_b) < 1e-3)
+        .count()
+}
+
+#[test]
+fn default_integrator_leaves_no_micro_drops_at_rate_1e_5() {
+    let (mut cfg, f) = packed(144);
+    cfg.shear.rate = 1e-5;
+    cfg.shear.strain = 0.4;
+    assert_eq!(cfg.integrator.method, Method::Rkc);
+    let default = micro_drops(&cfg, &f);
+    cfg.integrator.method = Method::Bs3;
+    cfg.integrator.tol = 1e-3;
+    let loose = micro_drops(&cfg, &f);
+    assert!(
+        loose >= 3,
+        "BS3 at tol 1e-3 should zig-zag here ({loose} micro-drops): the test lost its power"
+    );
+    assert!(
+        default <= 1,
+        "{default} micro-drops with the default integrator"
+    );
+}
+
+/// Energy on a strain grid under `cfg`.
+fn energies(cfg: &Config, foam: &Foam, grid: &[f64]) -> Vec<f64> {
+    let mut sim = Simulation::new(foam, cfg).unwrap();
+    grid.iter()
+        .map(|&g| {
+            sim.run_until(g).unwrap();
+            sim.model.inter.energy
+        })
+        .collect()
+}
+
+#[test]
+fn aqs_follows_the_slow_rate_elastic_branch() {
+    let (mut cfg, f) = packed(64);
+    let grid = [0.0, 5e-4, 1e-3, 1.5e-3, 2e-3];
+    cfg.shear.strain = 2e-3;
+    cfg.shear.rate = 1e-6;
+    let slow = energies(&cfg, &f, &grid);
+    cfg.shear.protocol = ProtocolKind::Aqs;
+    cfg.shear.aqs_step = Some(1e-4);
+    cfg.shear.aqs_force_tol = Some(1e-8);
+    cfg.dynamics.background_drag = foam::io::config::AQS_BACKGROUND_DRAG;
+    let aqs = energies(&cfg, &f, &grid);
+    let change = (aqs[4] - aqs[0]).abs();
+    assert!(change > 0.0);
+    for (k, (a, s)) in aqs.iter().zip(&slow).enumerate() {
+        assert!(
+            (a - s).abs() < 0.02 * change,
+            "strain {}: AQS E = {a}, rate 1e-6 E = {s} (change over the branch {change})",
+            grid[k]
+        );
+    }
+    // elastic: smooth in strain, the second differences of E of one sign and size
+    let d2: Vec<f64> = (1..4)
+        .map(|k| aqs[k + 1] - 2.0 * aqs[k] + aqs[k - 1])
+        .collect();
+    assert!(
+        d2.iter().all(|&x| x > 0.0) || d2.iter().all(|&x| x < 0.0),
+        "{d2:?}"
+    );
+}
+
+fn aqs_args(out: &Path) -> Vec<String> {
+    [
+        "run",
+        "-q",
+        "--out",
+        out.to_str().unwrap(),
+        "--set",
+        "system.n_bubbles=64",
+        "--set",
+        "shear.protocol=aqs",
+        "--set",
+        "shear.aqs_step=1e-3",
+        "--set",
+        "shear.strain=0.3",
+        "--set",
+        "shear.transient=0.05",
+        "--set",
+        "output.checkpoint_interval=0.05",
+        "--set",
+        "output.trajectory_interval=0.01",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect()
+}
+
+#[test]
+fn aqs_relaxes_every_step_and_resumes_exactly() {
+    let d = tempfile::tempdir().unwrap();
+    let (a, b) = (d.path().join("a"), d.path().join("b"));
+    let o = foam(&aqs_args(&a));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let mut rows = csv::Reader::from_path(a.join("aqs.csv")).unwrap();
+    let headers = rows.headers().unwrap().clone();
+    let col = |name: &str| headers.iter().position(|h| h == name).unwrap();
+    let (force, relax) = (col("max_force"), col("relax_time"));
+    let mut n = 0;
+    for r in rows.records() {
+        let r = r.unwrap();
+        assert!(r[force].parse::<f64>().unwrap() < 1e-6, "{r:?}");
+        assert!(r[relax].parse::<f64>().unwrap() >= 0.0, "{r:?}");
+        n += 1;
+    }
+    assert_eq!(
+        n, 350,
+        "one row per strain step (transient 0.05 + strain 0.3)"
+    );
+
+    let o = Command::new(env!("CARGO_BIN_EXE_foam"))
+        .args(aqs_args(&b))
+        .env("FOAM_ABORT_AFTER_CHECKPOINT", "2,20")
+        .output()
+        .unwrap();
+    assert!(!o.status.success(), "the run was not aborted");
+    let o = foam(&["run", "-q", "--resume", b.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for file in [
+        "final.csv",
+        "timeseries.csv",
+        "drops.csv",
+        "t1.csv",
+        "aqs.csv",
+        "events.csv",
+        "trajectory.gsd",
+        "summary.json",
+    ] {
+        assert!(
+            read(&a, file) == read(&b, file),
+            "{file} differs after resume"
+        );
+    }
+}
