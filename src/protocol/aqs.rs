@@ -19,6 +19,16 @@ pub struct Aqs {
     pub max_relax: f64,
     /// Error allowed per integration step of the relaxation.
     pub tol: Tolerance,
+    /// Positions before the last integration step (scratch, sized on first use).
+    pub before: Vec<[f64; 2]>,
+}
+
+/// A step may raise `E` by this much relative to `|E|` (round-off of the sums) before it
+/// is undone.
+const ENERGY_ROUNDOFF: f64 = 1e-12;
+
+fn total_energy(model: &Model) -> f64 {
+    model.inter.energy + model.inter.wall_energy
 }
 
 impl Protocol for Aqs {
@@ -62,10 +72,24 @@ impl Protocol for Aqs {
                 });
             }
             let cap = self.max_relax - time;
-            integrator
+            let (e0, t0) = (total_energy(model), time);
+            self.before.clone_from(&state.pos);
+            let h = integrator
                 .step(model, &mut time, &mut state.pos, cap, self.tol)
                 .map_err(fail)?;
             steps += 1;
+            // At fixed strain the exact flow lowers E + E_wall monotonically
+            // (dE/dt = -sum_i |F_i|^2 / (b N_i) in the mean-field form), but an explicit
+            // method at its stability limit can settle on a period-2 orbit that its error
+            // estimate does not see (measured: bubbles hopping between two points for
+            // 10^5 tau_d with |F| = 6e-5). A step that raises the energy is undone and the
+            // next one halved, which breaks the orbit.
+            if total_energy(model) > e0 + ENERGY_ROUNDOFF * e0.abs() {
+                state.pos.clone_from(&self.before);
+                time = t0;
+                integrator.refresh(model, &state.pos).map_err(fail)?;
+                integrator.shorten(0.5 * h);
+            }
         }
         state.t += time;
         state.steps += 1;

@@ -54,19 +54,6 @@ pub fn tolerance(cfg: &Config) -> Tolerance {
     }
 }
 
-/// The error allowed per integration step of a quasistatic relaxation: `integrator.tol`,
-/// but never more than 1% of the affine displacement a strain step gives a unit of height
-/// (the relaxation moves bubbles by about that much, and its path decides which minimum
-/// the foam lands in), nor more than `tol_strain` per unit of that step's strain.
-pub fn aqs_tolerance(cfg: &Config) -> f64 {
-    let step = cfg.shear.aqs_step();
-    let mut tol = cfg.integrator.tol.min(1e-2 * step);
-    if cfg.integrator.tol_strain > 0.0 {
-        tol = tol.min(cfg.integrator.tol_strain * step);
-    }
-    tol
-}
-
 pub fn protocol(cfg: &Config) -> Box<dyn Protocol> {
     let sh = &cfg.shear;
     match sh.protocol {
@@ -82,6 +69,7 @@ pub fn protocol(cfg: &Config) -> Box<dyn Protocol> {
             tol: Tolerance::absolute(
                 cfg.integrator.tol + cfg.integrator.tol_strain * sh.aqs_step(),
             ),
+            before: Vec::new(),
         }),
     }
 }

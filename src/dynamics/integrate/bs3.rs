@@ -109,6 +109,10 @@ impl Integrator for Bs3 {
         &self.k1
     }
 
+    fn shorten(&mut self, h: f64) {
+        self.h = self.h.min(h).max(self.settings.h_min);
+    }
+
     fn step(
         &mut self,
         model: &mut Model,

@@ -279,6 +279,9 @@ pub trait Integrator: Send {
     /// `dy/dt` at the current point.
     fn velocity(&self) -> &[V2];
 
+    /// Proposes at most `h` for the next step (after a step was undone from outside).
+    fn shorten(&mut self, h: f64);
+
     fn counters(&self) -> Counters;
 
     /// What a checkpoint needs to continue bit-identically (stages are recomputed).
@@ -305,6 +308,11 @@ impl Integrator for rkc::Rkc {
 
     fn velocity(&self) -> &[V2] {
         rkc::Rkc::velocity(self)
+    }
+
+    fn shorten(&mut self, h: f64) {
+        let h = h.min(self.proposed_step());
+        self.set_proposed_step(h);
     }
 
     fn counters(&self) -> Counters {
@@ -341,6 +349,11 @@ impl Integrator for ros2::Ros2 {
 
     fn velocity(&self) -> &[V2] {
         ros2::Ros2::velocity(self)
+    }
+
+    fn shorten(&mut self, h: f64) {
+        let h = h.min(self.proposed_step());
+        self.set_proposed_step(h);
     }
 
     fn counters(&self) -> Counters {
