@@ -160,8 +160,8 @@ pub fn run(args: &BenchArgs) -> Result<()> {
 /// packing, timed over `strain` after `warmup`.
 fn runs(args: &BenchArgs) -> Result<()> {
     println!();
-    println!("| N | phi | rate | dissipation | method | tol | tol_strain | drag_ramp | eps | strain | steps/strain | rejected/strain | RHS/strain | s/strain | bubble-RHS/s |");
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("| N | phi | rate | dissipation | method | tol | tol_strain | drag_ramp | eps | strain | steps/strain | rejected/strain | RHS/strain | s/strain | bubble-RHS/s | µs/RHS | factorisations/RHS | updates/RHS | rank/update | new columns/update |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for d in &args.dissipation {
         for &n in &args.run_sizes {
             for &rate in &args.rates {
@@ -189,7 +189,7 @@ fn runs(args: &BenchArgs) -> Result<()> {
                                 cfg.validate()?;
                                 let r = one_run(&cfg, args.warmup, args.strain)?;
                                 println!(
-                                    "| {n} | {} | {rate:e} | {d} | {method} | {tol:e} | {tol_strain:e} | {ramp:e} | {eps:e} | {} | {:.0} | {:.0} | {:.0} | {:.3e} | {:.3e} |",
+                                    "| {n} | {} | {rate:e} | {d} | {method} | {tol:e} | {tol_strain:e} | {ramp:e} | {eps:e} | {} | {:.0} | {:.0} | {:.0} | {:.3e} | {:.3e} | {:.1} | {:.3} | {:.3} | {:.1} | {:.1} |",
                                     cfg.system.phi,
                                     args.strain,
                                     r.accepted / args.strain,
@@ -197,6 +197,11 @@ fn runs(args: &BenchArgs) -> Result<()> {
                                     r.rhs / args.strain,
                                     r.wall / args.strain,
                                     r.rhs * n as f64 / r.wall,
+                                    1e6 * r.wall / r.rhs,
+                                    r.factorisations / r.rhs,
+                                    r.updates / r.rhs,
+                                    r.rank / r.updates,
+                                    r.columns / r.updates,
                                 );
                             }
                         }
@@ -214,6 +219,12 @@ struct RunCost {
     rejected: f64,
     rhs: f64,
     wall: f64,
+    /// Numeric factorisations and low-rank solves of the local Cholesky path.
+    factorisations: f64,
+    updates: f64,
+    /// Ranks and new `Z` columns summed over the low-rank solves.
+    rank: f64,
+    columns: f64,
 }
 
 fn one_run(cfg: &Config, warmup: f64, strain: f64) -> Result<RunCost> {
@@ -222,14 +233,20 @@ fn one_run(cfg: &Config, warmup: f64, strain: f64) -> Result<RunCost> {
     let mut sim = Simulation::new(&foam, cfg)?;
     sim.run_until(warmup)?;
     let before = sim.counters();
+    let factors_before = sim.model.factor_counts();
     let clock = Instant::now();
     sim.run_until(warmup + strain)?;
     let wall = clock.elapsed().as_secs_f64();
     let c = sim.counters();
+    let factors = sim.model.factor_counts();
     Ok(RunCost {
         accepted: (c.accepted - before.accepted) as f64,
         rejected: (c.rejected - before.rejected) as f64,
         rhs: (c.rhs_evaluations - before.rhs_evaluations) as f64,
         wall,
+        factorisations: (factors.factorisations - factors_before.factorisations) as f64,
+        updates: (factors.updates - factors_before.updates) as f64,
+        rank: (factors.rank_sum - factors_before.rank_sum) as f64,
+        columns: (factors.columns - factors_before.columns) as f64,
     })
 }

@@ -18,7 +18,10 @@ use crate::model::contacts::NeighbourList;
 use crate::model::forces::Interactions;
 use crate::model::Kind;
 use faer::dyn_stack::{MemBuffer, MemStack};
-use faer::sparse::linalg::cholesky::{factorize_symbolic_cholesky, SymbolicCholesky};
+use faer::linalg::cholesky::llt::factor::LltError;
+use faer::sparse::linalg::cholesky::{
+    factorize_symbolic_cholesky, LltRef, SymbolicCholesky, SymbolicCholeskyRaw,
+};
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
 use faer::{Conj, Mat, Par, Side};
 use serde::{Deserialize, Serialize};
@@ -60,16 +63,76 @@ pub struct LocalDrag {
     direct: Option<Direct>,
 }
 
+/// Numeric factorisations and solves of the Cholesky path, by kind (`foam bench` reports
+/// them per right-hand side).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct FactorCounts {
+    /// Fresh numeric factorisations (`A0 := A`).
+    pub factorisations: u64,
+    /// Solves with the reference factor alone (`A = A0`).
+    pub reuses: u64,
+    /// Low-rank (Woodbury) solves against the reference factor.
+    pub updates: u64,
+    /// Low-rank solves refused by their residual check (a factorisation followed).
+    pub fallbacks: u64,
+    /// Sum of the ranks `k` of the low-rank solves.
+    pub rank_sum: u64,
+    /// Columns of `Z` solved for (the rest came from the cache).
+    pub columns: u64,
+}
+
+/// Relative residual `|b - A x| / |b|` (2-norm over both coordinates) a low-rank solve must
+/// reach, else the system is factorised afresh.
+const UPDATE_TOL: f64 = 1e-12;
+
+/// A diagonal change left over after the edge terms, of at most this many ulps of the
+/// diagonal entry, is the round-off of the weight sums (`drag` sums the same weights in
+/// another order) and is left out of the update.
+const DIAG_ULPS: f64 = 8.0;
+
+/// One rank-1 term `gamma u u^T` of `A - A0`: `u = e_r - e_c` for an off-diagonal value
+/// slot at `(r, c)`, `u = e_c` for the diagonal slot of column `c`.
+#[derive(Debug, Clone, Copy)]
+struct Term {
+    slot: u32,
+    gamma: f64,
+}
+
 /// The sparse Cholesky path: pattern and symbolic factorisation of one neighbour list,
 /// with the numeric factor and the workspaces sized once (no allocation per solve).
+///
+/// The factor is kept between solves as a reference: `A0 = L L^T` (permuted), `A0` the
+/// values it was computed from. Between neighbour-list builds `A` differs from `A0` only
+/// where a pair weight moved inside the drag ramp, a contact appeared or vanished, a plate
+/// weight changed or a bubble's pinning changed, so `A - A0` is sparse. Written entry-wise
+/// as rank-1 terms, an off-diagonal change `d` at `(r, c)` is
+/// `gamma (e_r - e_c)(e_r - e_c)^T` with `gamma = -d` (a pair weight `w` moving by `gamma`),
+/// and what is left on the diagonal after these terms is `gamma e_c e_c^T`:
+/// `A = A0 + U G U^T`, `G = diag(gamma)`, `U` of rank `k`. Woodbury then solves `A x = b`
+/// with the reference factor:
+///
+/// `y = A0^-1 b`, `Z = A0^-1 U`, `(I + G U^T Z) s = G U^T y`, `x = y - Z s`,
+///
+/// the columns of `Z` cached per term until the next factorisation. A solve whose residual
+/// `|b - A x| / |b|` exceeds [`UPDATE_TOL`], or whose small system is singular, is redone
+/// with a fresh factorisation. Refactorising (`A0 := A`) is ski rental: the estimated
+/// extra work of the low-rank solves since the last factorisation may not exceed that of
+/// one factorisation ([`Direct::factor_cost`], in flops). An observed evaluation (a point
+/// that may become an accepted state, a checkpoint's) always factorises afresh, so that its
+/// velocities, and the solver state after it, are functions of that point alone: a resumed
+/// run repeats them bit for bit without the factor in the checkpoint.
 struct Direct {
     /// `NeighbourList::builds()` of the list the pattern was made from.
     list_build: u64,
     /// Bubble of each column.
     bubble: Vec<u32>,
     pattern: SymbolicSparseColMat<usize>,
+    /// Column of each value slot (its row is in `pattern`).
+    slot_col: Vec<u32>,
     symbolic: SymbolicCholesky<usize>,
     values: Vec<f64>,
+    /// `A0`, the values `factor` holds (empty until the first factorisation).
+    reference: Vec<f64>,
     factor: Vec<f64>,
     factor_scratch: MemBuffer,
     solve_scratch: MemBuffer,
@@ -77,12 +140,41 @@ struct Direct {
     /// Value slot of each candidate pair (`usize::MAX` unless both bubbles are interior).
     candidate_pos: Vec<usize>,
     rhs: Mat<f64>,
+    /// The right-hand side in column order, kept for the residual check.
+    b: Vec<[f64; 2]>,
+    /// One column of `Z` being solved for.
+    column: Mat<f64>,
+    /// The cached columns of `Z = A0^-1 U`, `m` values each.
+    z: Vec<f64>,
+    /// Column of `z` of each slot's term (`u32::MAX`: not solved since the factorisation).
+    z_of_slot: Vec<u32>,
+    terms: Vec<Term>,
+    diag_left: Vec<f64>,
+    /// `I + G U^T Z`, row-major, and the right-hand sides `G U^T y`, then `s`, then the
+    /// residual `b - A x`.
+    cap: Vec<f64>,
+    cap_rhs: Vec<[f64; 2]>,
+    /// Estimated flops of the low-rank solves since the last factorisation.
+    spent: f64,
+    /// Estimated flops of a factorisation and of one column's triangular solves.
+    factor_cost: f64,
+    solve_cost: f64,
+    counts: FactorCounts,
+}
+
+/// Why the direct solve failed: the pivot of a column that was not positive.
+struct NotPositive {
+    column: usize,
 }
 
 impl Direct {
     /// The lower triangle of `A`'s pattern over all interior candidate pairs, and its
     /// symbolic Cholesky factorisation (fill-reducing ordering chosen by faer).
-    fn new(kinds: &[Kind], nlist: &NeighbourList) -> Result<Direct, DynamicsError> {
+    fn new(
+        kinds: &[Kind],
+        nlist: &NeighbourList,
+        counts: FactorCounts,
+    ) -> Result<Direct, DynamicsError> {
         let mut column = vec![u32::MAX; kinds.len()];
         let mut bubble = Vec::new();
         for (i, k) in kinds.iter().enumerate() {
@@ -103,6 +195,7 @@ impl Direct {
         }
         let mut col_ptr = Vec::with_capacity(m + 1);
         let mut row_idx = Vec::new();
+        let mut slot_col = Vec::new();
         let mut diag_pos = vec![0; m];
         let mut candidate_pos = vec![usize::MAX; nlist.len()];
         col_ptr.push(0);
@@ -115,6 +208,7 @@ impl Direct {
                     candidate_pos[p] = row_idx.len();
                 }
                 row_idx.push(row);
+                slot_col.push(c as u32);
             }
             col_ptr.push(row_idx.len());
         }
@@ -126,9 +220,21 @@ impl Direct {
             Default::default(),
         )
         .map_err(|e| DynamicsError::Solver(format!("symbolic Cholesky: {e:?}")))?;
+        let nnz = slot_col.len();
+        let len_l = symbolic.len_val() as f64;
+        // sum over columns of L of (column count)^2; supernodal: its lower bound
+        let factor_flops = match symbolic.raw() {
+            SymbolicCholeskyRaw::Simplicial(s) => s
+                .col_ptr()
+                .windows(2)
+                .map(|w| ((w[1] - w[0]) as f64).powi(2))
+                .sum(),
+            SymbolicCholeskyRaw::Supernodal(_) => len_l * len_l / m.max(1) as f64,
+        };
         Ok(Direct {
             list_build: nlist.builds(),
-            values: vec![0.0; pattern.row_idx().len()],
+            values: vec![0.0; nnz],
+            reference: Vec::new(),
             factor: vec![0.0; symbolic.len_val()],
             factor_scratch: MemBuffer::new(
                 symbolic.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()),
@@ -136,15 +242,33 @@ impl Direct {
             solve_scratch: MemBuffer::new(symbolic.solve_in_place_scratch::<f64>(2, Par::Seq)),
             bubble,
             pattern,
-            symbolic,
+            slot_col,
             diag_pos,
             candidate_pos,
             rhs: Mat::zeros(m, 2),
+            b: vec![[0.0; 2]; m],
+            column: Mat::zeros(m, 0),
+            z: Vec::new(),
+            z_of_slot: vec![u32::MAX; nnz],
+            terms: Vec::new(),
+            diag_left: vec![0.0; m],
+            cap: Vec::new(),
+            cap_rhs: Vec::new(),
+            spent: 0.0,
+            // the ordering's permutation and the elimination-tree reach cost about as much
+            // again as the arithmetic, and the low-rank solve's memory traffic makes its
+            // flops dearer: a factor 4 over the arithmetic, calibrated on sheared runs at
+            // 144 and 900 bubbles (BENCHMARKS.md)
+            factor_cost: 4.0 * (factor_flops + 2.0 * nnz as f64),
+            solve_cost: 2.0 * len_l + 2.0 * m as f64,
+            symbolic,
+            counts,
         })
     }
 
     /// Solves `A x = rhs` with pinned bubbles' rows and columns replaced by the identity
-    /// (and their right-hand side by 0), which grounds each floating component.
+    /// (and their right-hand side by 0), which grounds each floating component. `fresh`:
+    /// factorise `A` itself (see [`Direct`]).
     fn solve(
         &mut self,
         diag: &[f64],
@@ -152,44 +276,301 @@ impl Direct {
         pinned: &[bool],
         rhs: &[[f64; 2]],
         x: &mut [[f64; 2]],
-    ) -> Result<(), DynamicsError> {
+        fresh: bool,
+    ) -> Result<(), NotPositive> {
         self.values.iter_mut().for_each(|v| *v = 0.0);
         for (c, &i) in self.bubble.iter().enumerate() {
             let i = i as usize;
             self.values[self.diag_pos[c]] = if pinned[i] { 1.0 } else { diag[i] };
-            let b = if pinned[i] { [0.0; 2] } else { rhs[i] };
-            self.rhs[(c, 0)] = b[0];
-            self.rhs[(c, 1)] = b[1];
+            self.b[c] = if pinned[i] { [0.0; 2] } else { rhs[i] };
         }
         for &(i, j, w, p) in edges {
             if !(pinned[i as usize] || pinned[j as usize]) {
                 self.values[self.candidate_pos[p as usize]] = -w;
             }
         }
-        let a = SparseColMatRef::new(self.pattern.as_ref(), &self.values);
-        let llt = self
-            .symbolic
-            .factorize_numeric_llt(
-                &mut self.factor,
-                a,
-                Side::Lower,
-                Default::default(),
-                Par::Seq,
-                MemStack::new(&mut self.factor_scratch),
-                Default::default(),
-            )
-            .map_err(|e| DynamicsError::Solver(format!("Cholesky factorisation failed: {e:?}")))?;
-        llt.solve_in_place_with_conj(
+        if !(fresh || self.reference.is_empty()) && self.solve_with_reference() {
+            self.write(x);
+            return Ok(());
+        }
+        self.factorise()?;
+        self.load_rhs();
+        self.solve_factor_in_place();
+        self.write(x);
+        Ok(())
+    }
+
+    fn load_rhs(&mut self) {
+        for (c, b) in self.b.iter().enumerate() {
+            self.rhs[(c, 0)] = b[0];
+            self.rhs[(c, 1)] = b[1];
+        }
+    }
+
+    fn write(&self, x: &mut [[f64; 2]]) {
+        for (c, &i) in self.bubble.iter().enumerate() {
+            x[i as usize] = [self.rhs[(c, 0)], self.rhs[(c, 1)]];
+        }
+    }
+
+    fn solve_factor_in_place(&mut self) {
+        LltRef::new(&self.symbolic, &self.factor).solve_in_place_with_conj(
             Conj::No,
             self.rhs.as_mut(),
             Par::Seq,
             MemStack::new(&mut self.solve_scratch),
         );
-        for (c, &i) in self.bubble.iter().enumerate() {
-            x[i as usize] = [self.rhs[(c, 0)], self.rhs[(c, 1)]];
-        }
-        Ok(())
     }
+
+    /// `A0 := A`: a fresh numeric factorisation, the low-rank state reset.
+    fn factorise(&mut self) -> Result<(), NotPositive> {
+        self.counts.factorisations += 1;
+        let a = SparseColMatRef::new(self.pattern.as_ref(), &self.values);
+        let done = self.symbolic.factorize_numeric_llt(
+            &mut self.factor,
+            a,
+            Side::Lower,
+            Default::default(),
+            Par::Seq,
+            MemStack::new(&mut self.factor_scratch),
+            Default::default(),
+        );
+        self.reference.clear();
+        self.z.clear();
+        self.z_of_slot.iter_mut().for_each(|z| *z = u32::MAX);
+        self.spent = 0.0;
+        match done {
+            Ok(_) => {
+                self.reference.extend_from_slice(&self.values);
+                Ok(())
+            }
+            Err(LltError::NonPositivePivot { index }) => {
+                // `index` counts from 1 in the permuted order
+                let p = index
+                    .saturating_sub(1)
+                    .min(self.bubble.len().saturating_sub(1));
+                let column = self.symbolic.perm().map_or(p, |perm| perm.arrays().0[p]);
+                Err(NotPositive { column })
+            }
+        }
+    }
+
+    /// The terms of `A - A0` (see [`Direct`]) into `self.terms`.
+    fn collect_terms(&mut self) {
+        self.terms.clear();
+        for (c, &s) in self.diag_pos.iter().enumerate() {
+            self.diag_left[c] = self.values[s] - self.reference[s];
+        }
+        let rows = self.pattern.row_idx();
+        for (s, (&v, &v0)) in self.values.iter().zip(&self.reference).enumerate() {
+            let (r, c) = (rows[s], self.slot_col[s] as usize);
+            let d = v - v0;
+            if r != c && d != 0.0 {
+                self.terms.push(Term {
+                    slot: s as u32,
+                    gamma: -d,
+                });
+                self.diag_left[r] += d;
+                self.diag_left[c] += d;
+            }
+        }
+        for (c, &s) in self.diag_pos.iter().enumerate() {
+            let left = self.diag_left[c];
+            let scale = self.values[s].abs().max(self.reference[s].abs());
+            if left.abs() > DIAG_ULPS * f64::EPSILON * scale {
+                self.terms.push(Term {
+                    slot: s as u32,
+                    gamma: left,
+                });
+            }
+        }
+    }
+
+    /// `(r, c)` of a term's vector `e_r - e_c` (`r == c`: `e_c`).
+    fn term_rc(&self, t: Term) -> (usize, usize) {
+        let s = t.slot as usize;
+        (self.pattern.row_idx()[s], self.slot_col[s] as usize)
+    }
+
+    /// `u^T v` for a term's vector `u` and a column `v`.
+    fn u_dot(&self, t: Term, v: &[f64]) -> f64 {
+        let (r, c) = self.term_rc(t);
+        if r == c {
+            v[c]
+        } else {
+            v[r] - v[c]
+        }
+    }
+
+    /// Solves with the reference factor, by the low-rank update if `A != A0`: `false` if it
+    /// should not (too dear, see [`Direct`]) or could not; the result is left in `rhs`.
+    fn solve_with_reference(&mut self) -> bool {
+        self.collect_terms();
+        let k = self.terms.len();
+        self.load_rhs();
+        if k == 0 {
+            self.counts.reuses += 1;
+            self.solve_factor_in_place();
+            return true;
+        }
+        let m = self.bubble.len();
+        let new = self
+            .terms
+            .iter()
+            .filter(|t| self.z_of_slot[t.slot as usize] == u32::MAX)
+            .count();
+        let kf = k as f64;
+        let extra = new as f64 * self.solve_cost
+            + 2.0 * kf * kf
+            + kf * kf * kf / 3.0
+            + 4.0 * kf * m as f64
+            + 6.0 * self.values.len() as f64;
+        if self.spent + extra > self.factor_cost {
+            return false;
+        }
+        self.spent += extra;
+        self.counts.rank_sum += k as u64;
+        self.counts.columns += new as u64;
+        // missing columns of Z, solved together
+        let missing: Vec<Term> = self
+            .terms
+            .iter()
+            .filter(|t| self.z_of_slot[t.slot as usize] == u32::MAX)
+            .copied()
+            .collect();
+        if !missing.is_empty() {
+            let nb = missing.len();
+            if self.column.ncols() < nb {
+                self.column = Mat::zeros(m, nb);
+                self.solve_scratch = MemBuffer::new(
+                    self.symbolic
+                        .solve_in_place_scratch::<f64>(nb.max(2), Par::Seq),
+                );
+            }
+            for (j, &t) in missing.iter().enumerate() {
+                for i in 0..m {
+                    self.column[(i, j)] = 0.0;
+                }
+                let (r, c) = self.term_rc(t);
+                if r == c {
+                    self.column[(c, j)] = 1.0;
+                } else {
+                    self.column[(r, j)] = 1.0;
+                    self.column[(c, j)] = -1.0;
+                }
+            }
+            LltRef::new(&self.symbolic, &self.factor).solve_in_place_with_conj(
+                Conj::No,
+                self.column.as_mut().subcols_mut(0, nb),
+                Par::Seq,
+                MemStack::new(&mut self.solve_scratch),
+            );
+            for (j, &t) in missing.iter().enumerate() {
+                self.z_of_slot[t.slot as usize] = (self.z.len() / m) as u32;
+                self.z.extend((0..m).map(|i| self.column[(i, j)]));
+            }
+        }
+        // y = A0^-1 b
+        self.solve_factor_in_place();
+        // the small system (I + G U^T Z) s = G U^T y
+        self.cap.clear();
+        self.cap_rhs.clear();
+        for p in 0..k {
+            let t = self.terms[p];
+            for q in 0..k {
+                let zq = self.z_of_slot[self.terms[q].slot as usize] as usize;
+                let dot = self.u_dot(t, &self.z[zq * m..(zq + 1) * m]);
+                self.cap.push(f64::from(u8::from(p == q)) + t.gamma * dot);
+            }
+            let y = [0, 1].map(|j| {
+                let (r, c) = self.term_rc(t);
+                let yc = self.rhs[(c, j)];
+                t.gamma * if r == c { yc } else { self.rhs[(r, j)] - yc }
+            });
+            self.cap_rhs.push(y);
+        }
+        if !lu_solve(&mut self.cap, &mut self.cap_rhs, k) {
+            self.counts.fallbacks += 1;
+            return false;
+        }
+        // x = y - Z s
+        for q in 0..k {
+            let zq = self.z_of_slot[self.terms[q].slot as usize] as usize;
+            let s = self.cap_rhs[q];
+            for (i, &zi) in self.z[zq * m..(zq + 1) * m].iter().enumerate() {
+                self.rhs[(i, 0)] -= zi * s[0];
+                self.rhs[(i, 1)] -= zi * s[1];
+            }
+        }
+        if self.residual_ok() {
+            self.counts.updates += 1;
+            true
+        } else {
+            self.counts.fallbacks += 1;
+            false
+        }
+    }
+
+    /// `|b - A x| <= UPDATE_TOL |b|` for `x` in `rhs` (`A` symmetric, lower triangle stored).
+    fn residual_ok(&mut self) -> bool {
+        let rows = self.pattern.row_idx();
+        let res = &mut self.cap_rhs;
+        res.clear();
+        res.extend_from_slice(&self.b);
+        for (s, &v) in self.values.iter().enumerate() {
+            let (r, c) = (rows[s], self.slot_col[s] as usize);
+            let xc = [self.rhs[(c, 0)], self.rhs[(c, 1)]];
+            res[r][0] -= v * xc[0];
+            res[r][1] -= v * xc[1];
+            if r != c {
+                res[c][0] -= v * self.rhs[(r, 0)];
+                res[c][1] -= v * self.rhs[(r, 1)];
+            }
+        }
+        let norm2 = |v: &[[f64; 2]]| v.iter().map(|a| a[0] * a[0] + a[1] * a[1]).sum::<f64>();
+        norm2(res) <= UPDATE_TOL * UPDATE_TOL * norm2(&self.b)
+    }
+}
+
+/// Solves the dense `k x k` system `a s = rhs` (row-major `a`, two right-hand sides, `s`
+/// left in `rhs`) by Gaussian elimination with partial pivoting; `false` if a pivot is zero
+/// or not finite.
+fn lu_solve(a: &mut [f64], rhs: &mut [[f64; 2]], k: usize) -> bool {
+    for c in 0..k {
+        let p = (c..k)
+            .max_by(|&x, &y| a[x * k + c].abs().total_cmp(&a[y * k + c].abs()))
+            .expect("c < k");
+        let pivot = a[p * k + c];
+        if !(pivot.is_finite() && pivot != 0.0) {
+            return false;
+        }
+        if p != c {
+            for j in 0..k {
+                a.swap(p * k + j, c * k + j);
+            }
+            rhs.swap(p, c);
+        }
+        for r in c + 1..k {
+            let f = a[r * k + c] / pivot;
+            if f != 0.0 {
+                for j in c..k {
+                    a[r * k + j] -= f * a[c * k + j];
+                }
+                rhs[r][0] -= f * rhs[c][0];
+                rhs[r][1] -= f * rhs[c][1];
+            }
+        }
+    }
+    for r in (0..k).rev() {
+        let mut s = rhs[r];
+        for j in r + 1..k {
+            s[0] -= a[r * k + j] * rhs[j][0];
+            s[1] -= a[r * k + j] * rhs[j][1];
+        }
+        let d = a[r * k + r];
+        rhs[r] = [s[0] / d, s[1] / d];
+    }
+    rhs.iter().all(|s| s[0].is_finite() && s[1].is_finite())
 }
 
 fn find(parent: &mut [u32], mut i: u32) -> u32 {
@@ -222,6 +603,28 @@ impl LocalDrag {
             comp_sum: Vec::new(),
             direct: None,
         }
+    }
+
+    /// The diagnosis of a system that is not positive definite at `bubble`'s pivot, naming
+    /// the bubbles of its component (`parent` holds the components of the last solve).
+    fn not_positive(&mut self, kinds: &[Kind], bubble: u32) -> DynamicsError {
+        let root = find(&mut self.parent, bubble);
+        let members: Vec<u32> = (0..kinds.len() as u32)
+            .filter(|&i| kinds[i as usize] == Kind::Interior && find(&mut self.parent, i) == root)
+            .collect();
+        let shown: Vec<String> = members.iter().take(20).map(|i| i.to_string()).collect();
+        DynamicsError::Solver(format!(
+            "the local-drag matrix is not positive definite (a singular or indefinite \
+             system) at the pivot of bubble {bubble}, in the component of {} interior \
+             bubbles {}{}",
+            members.len(),
+            shown.join(", "),
+            if members.len() > shown.len() {
+                ", ..."
+            } else {
+                ""
+            }
+        ))
     }
 
     /// `out = A x` over interior bubbles (zero elsewhere).
@@ -262,6 +665,12 @@ impl Dissipation for LocalDrag {
         self.x = state;
     }
 
+    fn factor_counts(&self) -> FactorCounts {
+        self.direct
+            .as_ref()
+            .map_or(FactorCounts::default(), |d| d.counts)
+    }
+
     fn velocities(
         &mut self,
         pos: &[[f64; 2]],
@@ -270,6 +679,7 @@ impl Dissipation for LocalDrag {
         inter: &Interactions,
         shear: Shear,
         vel: &mut [[f64; 2]],
+        observed: bool,
     ) -> Result<(), DynamicsError> {
         let n = pos.len();
         let v_top = shear.plate_velocity(true);
@@ -381,16 +791,21 @@ impl Dissipation for LocalDrag {
                     .as_ref()
                     .is_none_or(|d| d.list_build != nlist.builds());
                 if stale {
-                    self.direct = Some(Direct::new(kinds, nlist)?);
+                    self.direct = Some(Direct::new(kinds, nlist, self.factor_counts())?);
                 }
                 let d = self.direct.as_mut().expect("built above");
-                d.solve(
+                let solved = d.solve(
                     &self.diag,
                     &self.edges,
                     &self.pinned,
                     &self.rhs,
                     &mut self.x,
-                )?;
+                    observed,
+                );
+                if let Err(NotPositive { column }) = solved {
+                    let bubble = d.bubble[column];
+                    return Err(self.not_positive(kinds, bubble));
+                }
             }
         }
         // floating components: mean velocity = mean affine velocity of the members
@@ -804,5 +1219,127 @@ mod tests {
             "{gaps:?}"
         );
         assert!(gaps[2] < 1e-6, "{gaps:?}");
+    }
+
+    /// A 100-bubble packing at phi = 1 and a model on it with a wide drag ramp (many pair
+    /// weights inside it), its first evaluation (a fresh factorisation) made.
+    fn ramped_foam() -> (Foam, Model, Vec<[f64; 2]>) {
+        let mut spec = crate::model::packing::test_spec(100);
+        spec.seed = 4;
+        spec.phi = 1.0;
+        let (foam, _) = crate::model::packing::generate(&spec, &mut |_, _, _| {}).unwrap();
+        let mut m = model(&foam, 1e-3, 0.05);
+        let mut v = vec![[0.0; 2]; foam.len()];
+        m.eval_observed(&foam.pos, &mut v).unwrap();
+        (foam, m, v)
+    }
+
+    /// Velocities at `pos` from a new model (a fresh factorisation).
+    fn fresh_velocities(foam: &Foam, pos: &[[f64; 2]]) -> (Vec<[f64; 2]>, FactorCounts) {
+        let mut m = model(foam, 1e-3, 0.05);
+        let mut v = vec![[0.0; 2]; foam.len()];
+        m.eval(pos, &mut v).unwrap();
+        (v, m.factor_counts())
+    }
+
+    fn max_gap(a: &[[f64; 2]], b: &[[f64; 2]]) -> f64 {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x[0] - y[0]).abs().max((x[1] - y[1]).abs()))
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn low_rank_updates_give_the_velocities_of_a_fresh_factorisation() {
+        let (foam, mut m, v0) = ramped_foam();
+        assert_eq!(m.factor_counts().factorisations, 1);
+        // interior bubbles of contacts inside the ramp: nudging them moves those weights
+        let ramped: Vec<usize> = contacts(&m)
+            .into_iter()
+            .filter(|&(i, j, w)| {
+                w < 1.0 && m.kinds[i] == Kind::Interior && m.kinds[j] == Kind::Interior
+            })
+            .map(|(i, _, _)| i)
+            .collect();
+        assert!(ramped.len() >= 6, "{} contacts in the ramp", ramped.len());
+        let vmax = v0
+            .iter()
+            .map(|v| v[0].abs().max(v[1].abs()))
+            .fold(0.0, f64::max);
+        let mut pos = foam.pos.clone();
+        for round in 0..3 {
+            // a few more bubbles each round: the columns of Z of the earlier ones are reused
+            for &i in &ramped[..round + 1] {
+                pos[i][0] += 2e-4;
+                pos[i][1] -= 1e-4;
+            }
+            let mut v = vec![[0.0; 2]; foam.len()];
+            m.eval(&pos, &mut v).unwrap();
+            let (vf, fresh) = fresh_velocities(&foam, &pos);
+            assert_eq!(fresh.factorisations, 1);
+            let gap = max_gap(&v, &vf);
+            assert!(gap <= 1e-12 * vmax, "round {round}: {gap:e} of {vmax:e}");
+        }
+        let c = m.factor_counts();
+        assert_eq!(c.fallbacks, 0, "{c:?}");
+        assert!(c.updates >= 2 && c.rank_sum >= c.updates, "{c:?}");
+        assert!(c.columns < c.rank_sum, "no cached column was reused: {c:?}");
+        // back at the reference point: the reference factor alone, the first solve repeated
+        assert_eq!(c.factorisations, 1, "{c:?}");
+        let mut v = vec![[0.0; 2]; foam.len()];
+        m.eval(&foam.pos, &mut v).unwrap();
+        assert_eq!(m.factor_counts().reuses, c.reuses + 1);
+        assert_eq!(v, v0);
+    }
+
+    #[test]
+    fn a_change_of_high_rank_refactorises() {
+        let (foam, mut m, _) = ramped_foam();
+        // every bubble moves: the change is dearer than a factorisation
+        let pos: Vec<[f64; 2]> = foam
+            .pos
+            .iter()
+            .enumerate()
+            .map(|(i, p)| [p[0] + 3e-4 * ((i * 7 % 11) as f64 / 11.0 - 0.5), p[1]])
+            .collect();
+        let mut v = vec![[0.0; 2]; foam.len()];
+        m.eval(&pos, &mut v).unwrap();
+        let c = m.factor_counts();
+        assert_eq!((c.factorisations, c.updates), (2, 0), "{c:?}");
+        // a fresh factorisation of the same matrix: the same numbers
+        assert_eq!(v, fresh_velocities(&foam, &pos).0);
+    }
+
+    #[test]
+    fn observed_evaluations_do_not_depend_on_the_solver_history() {
+        // what a resumed run relies on: an observed point factorises afresh
+        let (foam, mut m, _) = ramped_foam();
+        let mut pos = foam.pos.clone();
+        let mut v = vec![[0.0; 2]; foam.len()];
+        for i in 0..4 {
+            pos[10 + i][0] += 1e-4;
+            m.eval(&pos, &mut v).unwrap();
+        }
+        pos[3][1] += 1e-4;
+        m.eval_observed(&pos, &mut v).unwrap();
+        assert_eq!(v, fresh_velocities(&foam, &pos).0);
+    }
+
+    #[test]
+    fn an_indefinite_system_is_diagnosed_with_its_bubbles() {
+        let (foam, _, _) = ramped_foam();
+        let mut drag = LocalDrag::new(LocalSolver::Cholesky, 1e-12);
+        drag.background_drag = -50.0;
+        let mut m = Model::new(&foam, 1e-3, 0.05, 0.3, 1.0, Box::new(drag));
+        let mut v = vec![[0.0; 2]; foam.len()];
+        match m.eval(&foam.pos, &mut v) {
+            Err(DynamicsError::Solver(s)) => {
+                assert!(
+                    s.contains("not positive definite") && s.contains("bubble"),
+                    "{s}"
+                )
+            }
+            other => panic!("{other:?}"),
+        }
     }
 }

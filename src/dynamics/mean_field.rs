@@ -54,6 +54,7 @@ impl Dissipation for MeanField {
         inter: &Interactions,
         shear: Shear,
         vel: &mut [[f64; 2]],
+        _observed: bool,
     ) -> Result<(), DynamicsError> {
         for i in 0..pos.len() {
             vel[i] = self.velocity(kinds[i], pos[i][1], inter.force[i], inter.drag[i], shear);

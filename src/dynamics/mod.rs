@@ -19,7 +19,7 @@ use crate::model::{Foam, Kind};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
-pub use local::{LocalDrag, LocalSolver};
+pub use local::{FactorCounts, LocalDrag, LocalSolver};
 pub use mean_field::MeanField;
 
 /// Form of the viscous drag (SPEC 4).
@@ -111,7 +111,10 @@ pub trait Dissipation {
         None
     }
 
-    /// `nlist` is the candidate list `inter` was computed from.
+    /// `nlist` is the candidate list `inter` was computed from. `observed`: the point may
+    /// become an accepted (and checkpointed) state, so its velocities must not depend on
+    /// the evaluations before it (a resumed run repeats them bit for bit).
+    #[allow(clippy::too_many_arguments)]
     fn velocities(
         &mut self,
         pos: &[[f64; 2]],
@@ -120,7 +123,13 @@ pub trait Dissipation {
         inter: &Interactions,
         shear: Shear,
         vel: &mut [[f64; 2]],
+        observed: bool,
     ) -> Result<(), DynamicsError>;
+
+    /// The factorisations and solves of a direct solver so far (zero for none).
+    fn factor_counts(&self) -> FactorCounts {
+        FactorCounts::default()
+    }
 
     /// State carried from one evaluation to the next (an iterative solver's warm start),
     /// saved in checkpoints so a resumed run is bit-identical.
@@ -185,6 +194,11 @@ impl Model {
             contact_hash: 0,
             implicit: None,
         }
+    }
+
+    /// The dissipation's factorisations and solves so far ([`Dissipation::factor_counts`]).
+    pub fn factor_counts(&self) -> FactorCounts {
+        self.dissipation.factor_counts()
     }
 
     /// Changes whenever the Jacobian may have jumped: the neighbour list was rebuilt, or
@@ -325,8 +339,15 @@ impl Model {
         if pointwise.is_some() {
             Ok(())
         } else {
-            self.dissipation
-                .velocities(pos, &self.kinds, &self.nlist, &self.inter, self.shear, vel)
+            self.dissipation.velocities(
+                pos,
+                &self.kinds,
+                &self.nlist,
+                &self.inter,
+                self.shear,
+                vel,
+                observed,
+            )
         }
     }
 }
