@@ -160,8 +160,10 @@ pub fn run(args: &BenchArgs) -> Result<()> {
 /// packing, timed over `strain` after `warmup`.
 fn runs(args: &BenchArgs) -> Result<()> {
     println!();
-    println!("| N | phi | rate | dissipation | method | tol | tol_strain | drag_ramp | eps | strain | steps/strain | rejected/strain | RHS/strain | s/strain | bubble-RHS/s | µs/RHS | factorisations/RHS | updates/RHS | rank/update | new columns/update |");
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("| N | phi | rate | dissipation | method | tol | tol_strain | drag_ramp | eps | strain | steps/strain | rejected/strain | RHS/strain | s/strain | bubble-RHS/s | CPU s/strain | CPU µs/RHS | factorisations/RHS | reuses/RHS | updates/RHS | rank/update | new columns/update |");
+    println!(
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    );
     for d in &args.dissipation {
         for &n in &args.run_sizes {
             for &rate in &args.rates {
@@ -189,7 +191,7 @@ fn runs(args: &BenchArgs) -> Result<()> {
                                 cfg.validate()?;
                                 let r = one_run(&cfg, args.warmup, args.strain)?;
                                 println!(
-                                    "| {n} | {} | {rate:e} | {d} | {method} | {tol:e} | {tol_strain:e} | {ramp:e} | {eps:e} | {} | {:.0} | {:.0} | {:.0} | {:.3e} | {:.3e} | {:.1} | {:.3} | {:.3} | {:.1} | {:.1} |",
+                                    "| {n} | {} | {rate:e} | {d} | {method} | {tol:e} | {tol_strain:e} | {ramp:e} | {eps:e} | {} | {:.0} | {:.0} | {:.0} | {:.3e} | {:.3e} | {:.3e} | {:.1} | {:.3} | {:.3} | {:.3} | {:.1} | {:.1} |",
                                     cfg.system.phi,
                                     args.strain,
                                     r.accepted / args.strain,
@@ -197,8 +199,10 @@ fn runs(args: &BenchArgs) -> Result<()> {
                                     r.rhs / args.strain,
                                     r.wall / args.strain,
                                     r.rhs * n as f64 / r.wall,
-                                    1e6 * r.wall / r.rhs,
+                                    r.cpu / args.strain,
+                                    1e6 * r.cpu / r.rhs,
                                     r.factorisations / r.rhs,
+                                    r.reuses / r.rhs,
                                     r.updates / r.rhs,
                                     r.rank / r.updates,
                                     r.columns / r.updates,
@@ -219,8 +223,12 @@ struct RunCost {
     rejected: f64,
     rhs: f64,
     wall: f64,
+    /// CPU time of the running thread (NaN where unknown): on a shared machine, far less
+    /// noisy than the wall time.
+    cpu: f64,
     /// Numeric factorisations and low-rank solves of the local Cholesky path.
     factorisations: f64,
+    reuses: f64,
     updates: f64,
     /// Ranks and new `Z` columns summed over the low-rank solves.
     rank: f64,
@@ -234,9 +242,11 @@ fn one_run(cfg: &Config, warmup: f64, strain: f64) -> Result<RunCost> {
     sim.run_until(warmup)?;
     let before = sim.counters();
     let factors_before = sim.model.factor_counts();
+    let cpu_before = thread_cpu_seconds();
     let clock = Instant::now();
     sim.run_until(warmup + strain)?;
     let wall = clock.elapsed().as_secs_f64();
+    let cpu = thread_cpu_seconds() - cpu_before;
     let c = sim.counters();
     let factors = sim.model.factor_counts();
     Ok(RunCost {
@@ -244,9 +254,20 @@ fn one_run(cfg: &Config, warmup: f64, strain: f64) -> Result<RunCost> {
         rejected: (c.rejected - before.rejected) as f64,
         rhs: (c.rhs_evaluations - before.rhs_evaluations) as f64,
         wall,
+        cpu,
         factorisations: (factors.factorisations - factors_before.factorisations) as f64,
+        reuses: (factors.reuses - factors_before.reuses) as f64,
         updates: (factors.updates - factors_before.updates) as f64,
         rank: (factors.rank_sum - factors_before.rank_sum) as f64,
         columns: (factors.columns - factors_before.columns) as f64,
     })
+}
+
+/// Seconds the calling thread has run on a CPU (Linux `/proc/thread-self/schedstat`; NaN
+/// elsewhere). Runs below `PARALLEL_MIN` bubbles are single-threaded, so this is their cost.
+fn thread_cpu_seconds() -> f64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| s.split_whitespace().next()?.parse::<f64>().ok())
+        .map_or(f64::NAN, |ns| ns * 1e-9)
 }

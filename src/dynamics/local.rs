@@ -3,9 +3,11 @@
 //!
 //! With boundary velocities known this is `A v_I = F_I / b + L_IB v_B + W_p V_p`, `A` the
 //! interior block of the weighted overlap-network Laplacian plus the plate weights on its
-//! diagonal, solved for x and y at once, either by a sparse Cholesky factorisation (faer)
-//! whose symbolic part is computed once per neighbour list (its pattern holds every
-//! interior candidate pair, explicit zeros for those not overlapping) or by
+//! diagonal (and `eps` from `dynamics.background_drag`, SPEC 10), solved for x and y at
+//! once, either by a sparse Cholesky factorisation (faer) whose symbolic part is computed
+//! once per neighbour list (its pattern holds every interior candidate pair, explicit zeros
+//! for those not overlapping) and whose numeric factor is reused between observed
+//! evaluations through a low-rank update (see `Direct`), or by
 //! Jacobi-preconditioned conjugate gradients warm-started from the previous solution
 //! (`dynamics.local_solver`; BENCHMARKS.md compares them). Components of interior bubbles with no path to a
 //! boundary bubble or a plate ("floating", isolated bubbles included) make `A` singular;
@@ -99,7 +101,8 @@ struct Term {
 }
 
 /// The sparse Cholesky path: pattern and symbolic factorisation of one neighbour list,
-/// with the numeric factor and the workspaces sized once (no allocation per solve).
+/// with the numeric factor and the workspaces sized once (the low-rank caches grow to their
+/// largest size and stay: no allocation per solve after the first few).
 ///
 /// The factor is kept between solves as a reference: `A0 = L L^T` (permuted), `A0` the
 /// values it was computed from. Between neighbour-list builds `A` differs from `A0` only
@@ -118,9 +121,10 @@ struct Term {
 /// with a fresh factorisation. Refactorising (`A0 := A`) is ski rental: the estimated
 /// extra work of the low-rank solves since the last factorisation may not exceed that of
 /// one factorisation ([`Direct::factor_cost`], in flops). An observed evaluation (a point
-/// that may become an accepted state, a checkpoint's) always factorises afresh, so that its
-/// velocities, and the solver state after it, are functions of that point alone: a resumed
-/// run repeats them bit for bit without the factor in the checkpoint.
+/// that may become an accepted state, a checkpoint's) always factorises afresh (unless
+/// `A = A0` exactly: the factor is then the fresh one), so that its velocities, and the
+/// solver state after it, are functions of that point alone: a resumed run repeats them bit
+/// for bit without the factor in the checkpoint.
 struct Direct {
     /// `NeighbourList::builds()` of the list the pattern was made from.
     list_build: u64,
@@ -149,6 +153,8 @@ struct Direct {
     /// Column of `z` of each slot's term (`u32::MAX`: not solved since the factorisation).
     z_of_slot: Vec<u32>,
     terms: Vec<Term>,
+    /// The terms whose column of `Z` is not cached.
+    missing: Vec<Term>,
     diag_left: Vec<f64>,
     /// `I + G U^T Z`, row-major, and the right-hand sides `G U^T y`, then `s`, then the
     /// residual `b - A x`.
@@ -251,6 +257,7 @@ impl Direct {
             z: Vec::new(),
             z_of_slot: vec![u32::MAX; nnz],
             terms: Vec::new(),
+            missing: Vec::new(),
             diag_left: vec![0.0; m],
             cap: Vec::new(),
             cap_rhs: Vec::new(),
@@ -289,6 +296,15 @@ impl Direct {
                 self.values[self.candidate_pos[p as usize]] = -w;
             }
         }
+        if fresh && self.values == self.reference {
+            // A = A0: the factor is the one a fresh factorisation would make, bit for bit
+            self.forget_updates();
+            self.counts.reuses += 1;
+            self.load_rhs();
+            self.solve_factor_in_place();
+            self.write(x);
+            return Ok(());
+        }
         if !(fresh || self.reference.is_empty()) && self.solve_with_reference() {
             self.write(x);
             return Ok(());
@@ -322,25 +338,34 @@ impl Direct {
         );
     }
 
+    /// Drops the cached columns of `Z` and the work spent on updates: the state a fresh
+    /// factorisation leaves.
+    fn forget_updates(&mut self) {
+        self.z.clear();
+        self.z_of_slot.iter_mut().for_each(|z| *z = u32::MAX);
+        self.spent = 0.0;
+    }
+
     /// `A0 := A`: a fresh numeric factorisation, the low-rank state reset.
     fn factorise(&mut self) -> Result<(), NotPositive> {
         self.counts.factorisations += 1;
         let a = SparseColMatRef::new(self.pattern.as_ref(), &self.values);
-        let done = self.symbolic.factorize_numeric_llt(
-            &mut self.factor,
-            a,
-            Side::Lower,
-            Default::default(),
-            Par::Seq,
-            MemStack::new(&mut self.factor_scratch),
-            Default::default(),
-        );
+        let done = self
+            .symbolic
+            .factorize_numeric_llt(
+                &mut self.factor,
+                a,
+                Side::Lower,
+                Default::default(),
+                Par::Seq,
+                MemStack::new(&mut self.factor_scratch),
+                Default::default(),
+            )
+            .map(|_| ());
         self.reference.clear();
-        self.z.clear();
-        self.z_of_slot.iter_mut().for_each(|z| *z = u32::MAX);
-        self.spent = 0.0;
+        self.forget_updates();
         match done {
-            Ok(_) => {
+            Ok(()) => {
                 self.reference.extend_from_slice(&self.values);
                 Ok(())
             }
@@ -419,6 +444,8 @@ impl Direct {
             .iter()
             .filter(|t| self.z_of_slot[t.slot as usize] == u32::MAX)
             .count();
+        // the new columns' solves, U^T Z, the small LU, x -= Z s, and the passes over the
+        // pattern (difference, residual)
         let kf = k as f64;
         let extra = new as f64 * self.solve_cost
             + 2.0 * kf * kf
@@ -432,12 +459,13 @@ impl Direct {
         self.counts.rank_sum += k as u64;
         self.counts.columns += new as u64;
         // missing columns of Z, solved together
-        let missing: Vec<Term> = self
-            .terms
-            .iter()
-            .filter(|t| self.z_of_slot[t.slot as usize] == u32::MAX)
-            .copied()
-            .collect();
+        let mut missing = std::mem::take(&mut self.missing);
+        missing.clear();
+        missing.extend(
+            self.terms
+                .iter()
+                .filter(|t| self.z_of_slot[t.slot as usize] == u32::MAX),
+        );
         if !missing.is_empty() {
             let nb = missing.len();
             if self.column.ncols() < nb {
@@ -470,6 +498,7 @@ impl Direct {
                 self.z.extend((0..m).map(|i| self.column[(i, j)]));
             }
         }
+        self.missing = missing;
         // y = A0^-1 b
         self.solve_factor_in_place();
         // the small system (I + G U^T Z) s = G U^T y
@@ -1313,9 +1342,14 @@ mod tests {
     #[test]
     fn observed_evaluations_do_not_depend_on_the_solver_history() {
         // what a resumed run relies on: an observed point factorises afresh
-        let (foam, mut m, _) = ramped_foam();
+        let (foam, mut m, v0) = ramped_foam();
         let mut pos = foam.pos.clone();
         let mut v = vec![[0.0; 2]; foam.len()];
+        // the same matrix again: its factor is already the fresh one
+        m.eval_observed(&pos, &mut v).unwrap();
+        let c = m.factor_counts();
+        assert_eq!((c.factorisations, c.reuses), (1, 1), "{c:?}");
+        assert_eq!(v, v0);
         for i in 0..4 {
             pos[10 + i][0] += 1e-4;
             m.eval(&pos, &mut v).unwrap();
