@@ -1,6 +1,7 @@
 //! Checkpoint and exact resume: a run that crashes (aborts, at a point the test chooses)
 //! after a checkpoint and is resumed ends with every output file byte-identical to an
-//! uninterrupted run.
+//! uninterrupted run; so does a run stopped by SIGTERM (exit code 3, a checkpoint at the
+//! next accepted step, whatever the checkpoint grid).
 
 use std::path::Path;
 mod common;
@@ -90,6 +91,7 @@ fn killed_and_resumed_run_equals_an_uninterrupted_one() {
     for f in FILES {
         assert!(read(&a, f) == read(&b, f), "{f} differs after resume");
     }
+    interrupted_by_sigterm_and_resumed(&a, &d.path().join("c"));
 
     // refusals: truncated, corrupted, foreign, mismatched
     let cases: [(&str, Vec<u8>, &str); 3] = [
@@ -134,4 +136,53 @@ fn killed_and_resumed_run_equals_an_uninterrupted_one() {
         d.path().join("none").display().to_string(),
     ]);
     assert_eq!(o.status.code(), Some(2));
+}
+
+/// Sends SIGTERM to a run once it has written its first checkpoint: it must checkpoint at
+/// its next accepted step (between grid points), exit 3 and say `interrupted`, and its
+/// resume must end with the files of the uninterrupted run in `a`.
+fn interrupted_by_sigterm_and_resumed(a: &Path, c: &Path) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_foam"))
+        .args(args(c))
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let started = std::time::Instant::now();
+    while !c.join("checkpoint.json").is_file() {
+        assert!(
+            started.elapsed().as_secs() < 120,
+            "no checkpoint after 2 minutes"
+        );
+        assert!(child.try_wait().unwrap().is_none(), "the run ended early");
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    // SAFETY: kill(2) on the child's pid, which is still ours (not waited for yet)
+    assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGTERM) }, 0);
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(3), "{err}");
+    assert!(
+        err.contains("interrupted") && err.contains("--resume"),
+        "{err}"
+    );
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(c.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["status"], "interrupted");
+    let text = std::fs::read_to_string(c.join("checkpoint.json")).unwrap();
+    let state: serde_json::Value = serde_json::from_str(text.split_once('\n').unwrap().1).unwrap();
+    let strain = state["simulation"]["state"]["strain"].as_f64().unwrap();
+    assert!(
+        strain > 0.25 && strain < 1.75,
+        "checkpoint at strain {strain}"
+    );
+
+    let o = foam(&["run", "-q", "--resume", c.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in FILES {
+        assert!(
+            read(a, f) == read(c, f),
+            "{f} differs after SIGTERM and resume"
+        );
+    }
+    assert!(!c.join("checkpoint.json").exists());
 }

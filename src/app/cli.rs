@@ -10,6 +10,11 @@ use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::time::Instant;
 
+/// The exit codes of `foam run` and `foam sweep`, for their `--help`.
+const EXIT_CODES: &str = "Exit codes: 0 done; 2 error (bad input, failed run, folder locked by \
+another run); 3 interrupted by SIGTERM or SIGINT after writing a checkpoint (resumable: \
+`foam run --resume DIR`, or the same sweep again). A second signal kills at once.";
+
 #[derive(Parser)]
 #[command(
     name = "foam",
@@ -28,6 +33,7 @@ pub struct Cli {
 #[derive(Subcommand)]
 pub enum Command {
     /// Shear one foam and write its run folder.
+    #[command(after_help = EXIT_CODES)]
     Run(RunArgs),
     /// Print the default configuration, every key with its comment.
     Config,
@@ -54,6 +60,7 @@ pub enum Command {
     },
     /// Run a sweep (base config x lists/ranges of keys x seeds) in parallel, or as a Slurm
     /// array; `foam sweep collect FILE` analyses every finished group.
+    #[command(after_help = EXIT_CODES)]
     Sweep(SweepArgs),
     /// Run the sweeps behind the paper's Figs. 1-10, analyse them, draw the figures and
     /// write a report with the paper's numbers beside ours.
@@ -283,6 +290,11 @@ fn pool(n: usize) -> Result<rayon::ThreadPool> {
 }
 
 pub fn main_with(cli: Cli) -> Result<()> {
+    if matches!(&cli.command, Command::Run(_))
+        || matches!(&cli.command, Command::Sweep(a) if a.action.is_none())
+    {
+        crate::app::interrupt::install()?;
+    }
     if let Command::Run(a) = &cli.command {
         let pool = pool(a.threads)?;
         return pool.install(|| main_with_pool(cli));
@@ -522,6 +534,13 @@ fn sweep_command(a: SweepArgs) -> Result<()> {
     };
     let failures = run_all(&sweep, jobs, &report)?;
     bar.finish_and_clear();
+    if crate::app::interrupt::requested() {
+        return Err(crate::app::interrupt::Interrupted {
+            dir: sweep.dir.clone(),
+            strain: None,
+        }
+        .into());
+    }
     if failures > 0 {
         anyhow::bail!(
             "{failures} of {} points failed (see above; their folders say why)",

@@ -1,10 +1,11 @@
 //! The application: the command line ([`cli`]), run folders ([`run`]), `foam analyze`
 //! ([`analyze`]), sweeps ([`sweep`]), the paper's reproduction ([`reproduce`]) and
-//! benchmarks ([`bench`]). Uses every other layer.
+//! benchmarks ([`bench`]), signals ([`interrupt`]). Uses every other layer.
 
 pub mod analyze;
 pub mod bench;
 pub mod cli;
+pub mod interrupt;
 pub mod reproduce;
 pub mod run;
 pub mod sweep;

@@ -2,6 +2,7 @@
 //! resume. On a failure mid-run the files written so far stay, with `summary.json` saying
 //! `failed` and why, and `final.csv` the last accepted state.
 
+use crate::app::interrupt::{self, Interrupted};
 use crate::io::checkpoint;
 use crate::io::config::Config;
 use crate::io::files::{foam_csv, read_foam_csv, write_atomic};
@@ -190,7 +191,8 @@ fn add_outputs(
     Ok(())
 }
 
-/// Shears to the end, writing a checkpoint every `output.checkpoint_interval` of strain.
+/// Shears to the end, writing a checkpoint every `output.checkpoint_interval` of strain,
+/// and one at the first accepted step after a signal (then stops with [`Interrupted`]).
 fn shear(
     sim: &mut Simulation,
     cfg: &Config,
@@ -216,7 +218,11 @@ fn shear(
         sim.step(total)?;
         abort.step();
         progress.shear(sim.state.strain, total);
-        if sim.state.strain >= next_checkpoint && sim.state.strain < total {
+        if sim.state.strain >= total {
+            break;
+        }
+        let stop = interrupt::requested();
+        if stop || sim.state.strain >= next_checkpoint {
             next_checkpoint = next_after(sim.state.strain);
             let c = Checkpoint {
                 config: cfg.to_toml(),
@@ -227,6 +233,13 @@ fn shear(
                 simulation: sim.save()?,
             };
             checkpoint::write(&out_dir.join(checkpoint::FILE), &c)?;
+            if stop {
+                return Err(Interrupted {
+                    dir: out_dir.to_path_buf(),
+                    strain: Some(sim.state.strain),
+                }
+                .into());
+            }
             abort.checkpoint();
         }
     }
@@ -359,6 +372,11 @@ fn finish(
             summary.status = Status::Completed;
             // a finished run has nothing to resume
             std::fs::remove_file(dir.join(checkpoint::FILE)).ok();
+        }
+        Err(e) if e.is::<Interrupted>() => {
+            // the checkpoint stays: `--resume` continues from it
+            summary.status = Status::Interrupted;
+            summary.error = Some(format!("{e:#}"));
         }
         Err(e) => {
             summary.status = Status::Failed;

@@ -241,6 +241,8 @@ impl Point {
 }
 
 /// Runs every point not finished yet, `jobs` at a time; `report` sees each finished point.
+/// After SIGTERM or SIGINT ([`crate::app::interrupt`]) the running points checkpoint and
+/// stop, and no other starts.
 pub fn run_all(
     sweep: &Sweep,
     jobs: usize,
@@ -252,6 +254,10 @@ pub fn run_all(
             .points
             .par_iter()
             .map(|p| {
+                // after a signal, the points not started yet stay pending
+                if crate::app::interrupt::requested() {
+                    return 0;
+                }
                 let r = p.run(&sweep.base);
                 report(p, &r);
                 r.is_err() as usize
