@@ -335,3 +335,30 @@ fn a_size_that_cannot_fit_is_refused_before_allocating() {
         "{err}"
     );
 }
+
+/// A second run on a folder that a run holds (here: this test holds its lock) stops at
+/// once with a message naming the folder, the lock file and its holder, and writes nothing.
+#[test]
+fn a_folder_locked_by_another_run_is_refused_at_once() {
+    use std::io::Write;
+    let d = tmp();
+    let dir = d.path().join("run with space");
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut lock = std::fs::File::create(dir.join(".foam.lock")).unwrap();
+    lock.try_lock().unwrap();
+    write!(lock, "4242 on node7").unwrap();
+    let started = std::time::Instant::now();
+    let out = small_run(&dir, &["--force"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains(dir.to_str().unwrap())
+            && err.contains(".foam.lock")
+            && err.contains("process 4242 on node7"),
+        "{err}"
+    );
+    assert!(started.elapsed().as_secs() < 10, "the refusal waited");
+    assert!(!dir.join("config.toml").exists(), "the refused run wrote");
+    drop(lock);
+    ok(&small_run(&dir, &[]));
+}

@@ -91,7 +91,8 @@ pub struct RunLock {
 }
 
 impl RunLock {
-    /// Locks `dir` (created if missing) for this process, or says which process has it.
+    /// Locks `dir` (created if missing) for this process, or says which process has it and
+    /// which lock file: `DIR/.foam.lock` holds `PID on HOST` of the run that has it.
     pub fn acquire(dir: &Path) -> Result<RunLock> {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         let path = dir.join(LOCK);
@@ -108,12 +109,14 @@ impl RunLock {
                 let mut holder = String::new();
                 file.read_to_string(&mut holder).ok();
                 bail!(
-                    "{} is in use by another foam run ({}); wait for it to end",
+                    "{} is in use by another foam run ({} holds the lock {}); wait for it \
+                     to end",
                     dir.display(),
                     match holder.trim() {
-                        "" => "process unknown".to_string(),
+                        "" => "a process".to_string(),
                         h => format!("process {h}"),
-                    }
+                    },
+                    path.display()
                 );
             }
             Err(std::fs::TryLockError::Error(e)) => {
@@ -122,7 +125,12 @@ impl RunLock {
         }
         file.set_len(0)?;
         file.rewind()?;
-        write!(file, "{}", std::process::id())?;
+        // `pid on host`: on a cluster the holder may be on another node
+        let host = std::fs::read_to_string("/proc/sys/kernel/hostname").unwrap_or_default();
+        match host.trim() {
+            "" => write!(file, "{}", std::process::id())?,
+            h => write!(file, "{} on {h}", std::process::id())?,
+        }
         file.flush()?;
         Ok(RunLock { _file: file })
     }
@@ -138,7 +146,9 @@ mod tests {
         let lock = RunLock::acquire(d.path()).unwrap();
         let e = RunLock::acquire(d.path()).unwrap_err().to_string();
         assert!(
-            e.contains("in use") && e.contains(&std::process::id().to_string()),
+            e.contains("in use")
+                && e.contains(&format!("process {}", std::process::id()))
+                && e.contains(".foam.lock"),
             "{e}"
         );
         drop(lock);
