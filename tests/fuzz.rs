@@ -262,7 +262,8 @@ fn checkpoints_resume_or_are_refused_cleanly() {
     let body: serde_json::Value = serde_json::from_str(text.split_once('\n').unwrap().1).unwrap();
     let mut rng = Rng(7);
     let scratch = d.path().join("scratch");
-    // raw bytes (the checksum refuses nearly all) and, with a valid checksum, edited values
+    // raw bytes (the checksum refuses nearly all) and, with a valid checksum, edited values;
+    // strict, so a refused checkpoint is an error rather than a restart
     let budget = (cases() / 10).max(20);
     let prev = std::panic::take_hook();
     std::panic::set_hook(Box::new(|_| {}));
@@ -281,7 +282,7 @@ fn checkpoints_resume_or_are_refused_cleanly() {
             foam::io::checkpoint::write(&scratch.join("checkpoint.json"), &v).unwrap();
         }
         let r = catch_unwind(AssertUnwindSafe(|| {
-            foam::app::run::resume(&scratch, &mut foam::app::run::Silent)
+            foam::app::run::resume(&scratch, true, &mut foam::app::run::Silent)
         }));
         if let Err(e) = r {
             let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/fuzz-failures");

@@ -1,7 +1,8 @@
 //! Checkpoint and exact resume: a run that crashes (aborts, at a point the test chooses)
 //! after a checkpoint and is resumed ends with every output file byte-identical to an
 //! uninterrupted run; so does a run stopped by SIGTERM (exit code 3, a checkpoint at the
-//! next accepted step, whatever the checkpoint grid).
+//! next accepted step, whatever the checkpoint grid). A corrupt checkpoint is refused with
+//! `--strict-checkpoint`, else set aside while the run restarts from its start.
 
 use std::path::Path;
 mod common;
@@ -118,10 +119,38 @@ fn killed_and_resumed_run_equals_an_uninterrupted_one() {
     ];
     for (what, bytes, needle) in cases {
         std::fs::write(b.join("checkpoint.json"), &bytes).unwrap();
-        let o = foam(&["run".into(), "--resume".into(), b.display().to_string()]);
+        let o = foam(&[
+            "run".into(),
+            "--resume".into(),
+            b.display().to_string(),
+            "--strict-checkpoint".into(),
+        ]);
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{what}: {err}");
         assert!(err.contains(needle), "{what}: `{err}` lacks `{needle}`");
+        assert!(err.contains("--strict-checkpoint"), "{what}: {err}");
+        assert!(!b.join("corrupt").exists(), "{what}: strict, yet set aside");
+    }
+    // without --strict-checkpoint a corrupt checkpoint is set aside with its reason and the
+    // run restarts from its start, to the files of the uninterrupted run
+    let truncated = &saved[..saved.len() / 2];
+    std::fs::write(b.join("checkpoint.json"), truncated).unwrap();
+    let o = foam(&["run", "-q", "--resume", b.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("warning") && err.contains("corrupt or truncated") && err.contains("restarts"),
+        "{err}"
+    );
+    let aside = b.join("corrupt/1");
+    assert_eq!(
+        std::fs::read(aside.join("checkpoint.json")).unwrap(),
+        truncated
+    );
+    let reason = std::fs::read_to_string(aside.join("reason.txt")).unwrap();
+    assert!(reason.contains("corrupt or truncated"), "{reason}");
+    for f in FILES {
+        assert!(read(&a, f) == read(&b, f), "{f} differs after the restart");
     }
     std::fs::write(b.join("checkpoint.json"), &saved).unwrap();
     let cfg = std::fs::read_to_string(b.join("config.toml")).unwrap();

@@ -129,20 +129,48 @@ fn a_killed_point_resumes_to_the_same_files_as_an_uninterrupted_one() {
     std::fs::write(d.path().join("a.toml"), sweep("a")).unwrap();
     std::fs::write(d.path().join("b.toml"), sweep("b")).unwrap();
     foam(d.path(), &["sweep", "a.toml", "--jobs", "1"]);
-    // point 0 of b crashes 20 steps after its first checkpoint
-    let o = Command::new(env!("CARGO_BIN_EXE_foam"))
-        .current_dir(d.path())
-        .args(["sweep", "b.toml", "--point", "0"])
-        .env("FOAM_ABORT_AFTER_CHECKPOINT", "1,20")
-        .output()
-        .unwrap();
-    assert!(!o.status.success(), "point 0 was not killed");
+    // both points of b crash 20 steps after their first checkpoint; point 1's checkpoint
+    // is then truncated
+    for k in ["0", "1"] {
+        let o = Command::new(env!("CARGO_BIN_EXE_foam"))
+            .current_dir(d.path())
+            .args(["sweep", "b.toml", "--point", k])
+            .env("FOAM_ABORT_AFTER_CHECKPOINT", "1,20")
+            .output()
+            .unwrap();
+        assert!(!o.status.success(), "point {k} was not killed");
+    }
     let point = d.path().join("b/phi=1/seed=1");
     assert!(point.join("checkpoint.json").is_file());
+    let broken = d.path().join("b/phi=0.9/seed=1/checkpoint.json");
+    let bytes = std::fs::read(&broken).unwrap();
+    std::fs::write(&broken, &bytes[..bytes.len() - 100]).unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_foam"))
+        .current_dir(d.path())
+        .args(["sweep", "b.toml", "--jobs", "1", "--strict-checkpoint"])
+        .output()
+        .unwrap();
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "strict: the corrupt point must fail"
+    );
+    assert!(lines_with(&o, ": resumed") == 1);
     let o = foam(d.path(), &["sweep", "b.toml", "--jobs", "1"]);
     assert_eq!(
-        (lines_with(&o, ": resumed"), lines_with(&o, ": ran")),
-        (1, 1)
+        lines_with(&o, ": restarted (corrupt checkpoint set aside)"),
+        1
+    );
+    assert!(String::from_utf8_lossy(&o.stderr).contains("warning"));
+    assert!(d
+        .path()
+        .join("b/phi=0.9/seed=1/corrupt/1/reason.txt")
+        .is_file());
+    let point1 = d.path().join("b/phi=0.9/seed=1");
+    assert!(
+        common::comparable(&point1, "timeseries.csv")
+            == common::comparable(&d.path().join("a/phi=0.9/seed=1"), "timeseries.csv"),
+        "the restarted point differs"
     );
     for f in [
         "config.toml",

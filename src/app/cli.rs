@@ -113,6 +113,10 @@ pub struct RunArgs {
     /// come from the folder).
     #[arg(long, value_name = "DIR", conflicts_with_all = ["config", "set", "out", "start", "force"])]
     pub resume: Option<PathBuf>,
+    /// With --resume: a corrupt checkpoint is an error (exit 2), instead of being moved to
+    /// DIR/corrupt/K/ with its reason while the run restarts from its start.
+    #[arg(long, requires = "resume")]
+    pub strict_checkpoint: bool,
 }
 
 #[derive(Args)]
@@ -150,6 +154,10 @@ pub struct SweepArgs {
     /// List the points and their folders, run nothing.
     #[arg(long)]
     pub list: bool,
+    /// A point's corrupt checkpoint fails the point, instead of being moved aside (to
+    /// <point>/corrupt/K/ with its reason) while the point restarts from its start.
+    #[arg(long)]
+    pub strict_checkpoint: bool,
 }
 
 #[derive(Subcommand)]
@@ -270,6 +278,13 @@ impl Progress for Reporter {
             self.next_tenth += 1;
         }
     }
+
+    fn warn(&mut self, message: &str) {
+        match &self.bar {
+            Some(bar) => bar.println(format!("warning: {message}")),
+            None => eprintln!("warning: {message}"),
+        }
+    }
 }
 
 impl Drop for Reporter {
@@ -311,7 +326,7 @@ fn main_with_pool(cli: Cli) -> Result<()> {
         Command::Run(a) if a.resume.is_some() => {
             let dir = a.resume.expect("guarded");
             let mut reporter = Reporter::new(a.quiet);
-            let s = crate::app::run::resume(&dir, &mut reporter)?;
+            let s = crate::app::run::resume(&dir, a.strict_checkpoint, &mut reporter)?.summary;
             drop(reporter);
             if !a.quiet {
                 eprintln!(
@@ -501,7 +516,7 @@ fn sweep_command(a: SweepArgs) -> Result<()> {
                 sweep.points.len()
             )
         })?;
-        let what = p.run(&sweep.base)?;
+        let what = p.run(&sweep.base, a.strict_checkpoint)?;
         println!("{}: {what}", p.dir.display());
         return Ok(());
     }
@@ -532,7 +547,7 @@ fn sweep_command(a: SweepArgs) -> Result<()> {
         }
         bar.inc(1);
     };
-    let failures = run_all(&sweep, jobs, &report)?;
+    let failures = run_all(&sweep, jobs, a.strict_checkpoint, &report)?;
     bar.finish_and_clear();
     if crate::app::interrupt::requested() {
         return Err(crate::app::interrupt::Interrupted {

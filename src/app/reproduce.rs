@@ -203,7 +203,7 @@ pub fn reproduce(
                 Ok(what) => log(&format!("{}: {what}", p.dir.display())),
                 Err(e) => log(&format!("{}: FAILED: {e:#}", p.dir.display())),
             };
-            let failures = run_all(&sweep, jobs, &report)?;
+            let failures = run_all(&sweep, jobs, false, &report)?;
             if failures > 0 {
                 anyhow::bail!("{failures} runs of {} failed", file.display());
             }

@@ -26,9 +26,14 @@ use std::time::Instant;
 pub trait Progress {
     fn packing(&mut self, _iteration: u64, _energy: f64, _max_force: f64) {}
     fn shear(&mut self, _strain: f64, _total: f64) {}
+    /// Something the user should know that does not stop the run (on stderr by default,
+    /// also for [`Silent`]).
+    fn warn(&mut self, message: &str) {
+        eprintln!("warning: {message}");
+    }
 }
 
-/// Reports nothing.
+/// Reports no progress (warnings still go to stderr).
 pub struct Silent;
 impl Progress for Silent {}
 
@@ -65,11 +70,34 @@ pub fn run(
     crate::simulation::memory::check_fits(n, cfg)?;
     let _lock = RunLock::acquire(out_dir)?;
     run_folder::prepare_fresh(out_dir, force)?;
+    let begin = start.map_or(Begin::Pack, Begin::Given);
+    fresh(cfg, begin, out_dir, &clock, progress)
+}
+
+/// Where a fresh run's foam comes from.
+enum Begin {
+    /// A new packing of the configuration.
+    Pack,
+    /// The configuration's packing, made already, with its equilibration iterations.
+    Packed(Foam, u64),
+    /// A given configuration (no equilibration; the gas fraction of its box).
+    Given(Foam),
+}
+
+/// A new run in `out_dir` (locked, and emptied of any old run's files).
+fn fresh(
+    cfg: &Config,
+    begin: Begin,
+    out_dir: &Path,
+    clock: &Instant,
+    progress: &mut dyn Progress,
+) -> Result<Summary> {
     write_atomic(&out_dir.join("config.toml"), cfg.to_toml().as_bytes())?;
-    let given = start.is_some();
-    let (foam, eq_iterations) = match start {
-        Some(f) => (f, 0),
-        None => {
+    let given = matches!(begin, Begin::Given(_));
+    let (foam, eq_iterations) = match begin {
+        Begin::Given(f) => (f, 0),
+        Begin::Packed(f, iterations) => (f, iterations),
+        Begin::Pack => {
             let (f, eq) = packing::generate(&cfg.packing_spec(), &mut |it, e, fm| {
                 progress.packing(it, e, fm)
             })
@@ -90,13 +118,28 @@ pub fn run(
     };
     let mut sim = Simulation::new(&foam, cfg)?;
     add_outputs(&mut sim, cfg, out_dir, &foam, None)?;
-    let result = shear(&mut sim, cfg, out_dir, info, &clock, progress);
-    finish(sim, cfg, out_dir, foam, info, &clock, result)
+    let result = shear(&mut sim, cfg, out_dir, info, clock, progress);
+    finish(sim, cfg, out_dir, foam, info, clock, result)
+}
+
+/// What [`resume`] did.
+#[derive(Debug, Clone)]
+pub struct Resumed {
+    /// The finished run's summary.
+    pub summary: Summary,
+    /// Where a corrupt checkpoint was set aside (the run then restarted from its start).
+    pub set_aside: Option<PathBuf>,
 }
 
 /// Continues the run in `out_dir` from its `checkpoint.json`: same config, same start,
 /// outputs bit-identical to a run that was never interrupted.
-pub fn resume(out_dir: &Path, progress: &mut dyn Progress) -> Result<Summary> {
+///
+/// A checkpoint that does not read or does not fit the run (truncated, corrupted, foreign,
+/// or outputs shorter than it saw) is moved to `corrupt/K/checkpoint.json` with the reason
+/// in `corrupt/K/reason.txt`, a warning is given, and the run restarts from its start (to
+/// the same files as a run never interrupted); with `strict` it is an error instead. A
+/// checkpoint of another configuration than `config.toml` is always an error.
+pub fn resume(out_dir: &Path, strict: bool, progress: &mut dyn Progress) -> Result<Resumed> {
     let clock = Instant::now();
     if !out_dir.join(checkpoint::FILE).is_file() {
         bail!(
@@ -114,23 +157,85 @@ pub fn resume(out_dir: &Path, progress: &mut dyn Progress) -> Result<Summary> {
     let cfg = Config::load(Some(&out_dir.join("config.toml")), &[])?;
     let foam = read_foam_csv(&out_dir.join("start.csv"))?;
     let path = out_dir.join(checkpoint::FILE);
-    let c: Checkpoint = checkpoint::read(&path)?;
-    if c.config != cfg.to_toml() {
-        bail!(
+    let restored = match checkpoint::read::<Checkpoint>(&path) {
+        Ok(c) if c.config != cfg.to_toml() => bail!(
             "{}: the checkpoint belongs to another configuration than {}",
             path.display(),
             out_dir.join("config.toml").display()
-        );
+        ),
+        Ok(c) => restore(c, &cfg, out_dir, &foam).with_context(|| format!("{}", path.display())),
+        Err(e) => Err(e),
+    };
+    match restored {
+        Ok((mut sim, info)) => {
+            let result = shear(&mut sim, &cfg, out_dir, info, &clock, progress);
+            let summary = finish(sim, &cfg, out_dir, foam, info, &clock, result)?;
+            Ok(Resumed {
+                summary,
+                set_aside: None,
+            })
+        }
+        Err(e) if strict => Err(e.context("--strict-checkpoint: not restarting the run")),
+        Err(e) => {
+            let aside = set_aside(out_dir, &e)?;
+            progress.warn(&format!(
+                "{e:#}; the checkpoint is moved to {} and the run restarts from its start",
+                aside.display()
+            ));
+            // the start is the configuration's packing if that makes start.csv again
+            let begin = if foam.len() == cfg.system.n_bubbles {
+                let (packed, eq) = packing::generate(&cfg.packing_spec(), &mut |it, e, fm| {
+                    progress.packing(it, e, fm)
+                })
+                .map_err(|e| anyhow!(e))?;
+                if foam_csv(&packed)? == std::fs::read(out_dir.join("start.csv"))? {
+                    Begin::Packed(packed, eq.iterations)
+                } else {
+                    Begin::Given(foam)
+                }
+            } else {
+                Begin::Given(foam)
+            };
+            run_folder::prepare_fresh(out_dir, true)?;
+            let summary = fresh(&cfg, begin, out_dir, &clock, progress)?;
+            Ok(Resumed {
+                summary,
+                set_aside: Some(aside),
+            })
+        }
     }
-    let mut sim = Simulation::restore(&foam, &cfg, c.simulation)
-        .with_context(|| format!("{}", path.display()))?;
-    let saved = sim
-        .saved_outputs()
-        .with_context(|| format!("{}", path.display()))?;
-    add_outputs(&mut sim, &cfg, out_dir, &foam, Some(&saved))
-        .with_context(|| format!("{}", path.display()))?;
-    let result = shear(&mut sim, &cfg, out_dir, c.info, &clock, progress);
-    finish(sim, &cfg, out_dir, foam, c.info, &clock, result)
+}
+
+/// The simulation and outputs a checkpoint saved, continued from it.
+fn restore(
+    c: Checkpoint,
+    cfg: &Config,
+    out_dir: &Path,
+    foam: &Foam,
+) -> Result<(Simulation, RunInfo)> {
+    let mut sim = Simulation::restore(foam, cfg, c.simulation)?;
+    let saved = sim.saved_outputs()?;
+    add_outputs(&mut sim, cfg, out_dir, foam, Some(&saved))?;
+    Ok((sim, c.info))
+}
+
+/// Moves the checkpoint of `dir` to `dir/corrupt/K/` (the first free `K`) beside a
+/// `reason.txt`; returns that folder.
+fn set_aside(dir: &Path, reason: &anyhow::Error) -> Result<PathBuf> {
+    let root = dir.join("corrupt");
+    let aside = (1..)
+        .map(|k| root.join(k.to_string()))
+        .find(|p| !p.exists())
+        .expect("a free name");
+    std::fs::create_dir_all(&aside)
+        .with_context(|| format!("cannot create {}", aside.display()))?;
+    write_atomic(
+        &aside.join("reason.txt"),
+        format!("{reason:#}\n").as_bytes(),
+    )?;
+    std::fs::rename(dir.join(checkpoint::FILE), aside.join(checkpoint::FILE))
+        .with_context(|| format!("cannot move the checkpoint to {}", aside.display()))?;
+    Ok(aside)
 }
 
 /// The run folder's outputs: `timeseries.csv`, `trajectory.gsd` (if wanted), `aqs.csv`

@@ -225,14 +225,18 @@ impl Point {
         Ok(cfg)
     }
 
-    /// `done`, or runs (fresh, or resumed from a checkpoint). Returns what happened.
-    pub fn run(&self, base: &toml::Table) -> Result<&'static str> {
+    /// `done`, or runs (fresh, or resumed from a checkpoint; a corrupt checkpoint is set
+    /// aside and the point restarted, unless `strict`). Returns what happened.
+    pub fn run(&self, base: &toml::Table, strict: bool) -> Result<&'static str> {
         if summary::is_completed(&self.dir) {
             return Ok("done already");
         }
         if self.dir.join(crate::io::checkpoint::FILE).is_file() {
-            resume(&self.dir, &mut Silent)?;
-            return Ok("resumed");
+            let r = resume(&self.dir, strict, &mut Silent)?;
+            return Ok(match r.set_aside {
+                None => "resumed",
+                Some(_) => "restarted (corrupt checkpoint set aside)",
+            });
         }
         // a pending point's folder is the sweep's own: whatever a killed task left goes
         run(&self.config(base)?, None, &self.dir, true, &mut Silent)?;
@@ -246,6 +250,7 @@ impl Point {
 pub fn run_all(
     sweep: &Sweep,
     jobs: usize,
+    strict: bool,
     report: &(dyn Fn(&Point, &Result<&'static str>) + Sync),
 ) -> Result<usize> {
     let pool = rayon::ThreadPoolBuilder::new().num_threads(jobs).build()?;
@@ -258,7 +263,7 @@ pub fn run_all(
                 if crate::app::interrupt::requested() {
                     return 0;
                 }
-                let r = p.run(&sweep.base);
+                let r = p.run(&sweep.base, strict);
                 report(p, &r);
                 r.is_err() as usize
             })
