@@ -1,6 +1,7 @@
 //! `foam sweep`: a 2 x 2 x 2-seed sweep runs, a second invocation does nothing, deleting one
 //! point's outputs makes only that point run again, a killed point resumes, and the Slurm
-//! script is valid bash that runs one point.
+//! script is valid bash that runs one point from anywhere, refuses a changed sweep file,
+//! and `collect` fails on a missing point and reports extra ones.
 
 use std::path::Path;
 mod common;
@@ -79,15 +80,55 @@ fn sweep_runs_skips_reruns_and_writes_a_slurm_array() {
     assert!(check.success(), "bash -n failed");
     let first = d.path().join("out/rate=0.01_phi=1/seed=1");
     std::fs::remove_dir_all(&first).unwrap();
-    let o = Command::new("bash")
-        .arg(&script)
-        .env("SLURM_ARRAY_TASK_ID", "0")
-        .env("FOAM", env!("CARGO_BIN_EXE_foam"))
-        .output()
-        .unwrap();
+    // run from elsewhere, with the copy of the binary in out/.foam-bin
+    assert!(d.path().join("out/.foam-bin/foam").is_file());
+    let task = |id: &str| {
+        Command::new("bash")
+            .arg(&script)
+            .current_dir("/")
+            .env("SLURM_ARRAY_TASK_ID", id)
+            .env_remove("FOAM")
+            .output()
+            .unwrap()
+    };
+    let o = task("0");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stdout).contains("ran"));
     assert!(first.join("summary.json").is_file());
+    let collect = d.path().join("out/collect.sbatch");
+    let o = Command::new("bash")
+        .arg(&collect)
+        .current_dir("/")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+
+    // a missing point fails collect (unless --partial), naming it
+    std::fs::remove_dir_all(&first).unwrap();
+    let o = common::foam_in(Some(d.path()), &["sweep", "collect", "s.toml"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("missing: out/rate=0.01_phi=1/seed=1") && err.contains("1 of 8"),
+        "{err}"
+    );
+    foam(d.path(), &["sweep", "collect", "s.toml", "--partial"]);
+
+    // a sweep file changed since the script was written is refused by every task; points
+    // of the old file are reported as extra by collect
+    let shrunk = SWEEP.replace("[1.0, 0.9]", "[1.0]");
+    std::fs::write(d.path().join("s.toml"), shrunk).unwrap();
+    let o = task("1");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("changed since its Slurm script"), "{err}");
+    let o = common::foam_in(Some(d.path()), &["sweep", "collect", "s.toml", "--partial"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("out/rate=0.01_phi=0.9/seed=1 is no point"),
+        "{err}"
+    );
 }
 
 #[test]

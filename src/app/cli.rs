@@ -13,7 +13,7 @@ use std::time::Instant;
 /// The exit codes of `foam run` and `foam sweep`, for their `--help`.
 const EXIT_CODES: &str = "Exit codes: 0 done; 2 error (bad input, failed run, folder locked by \
 another run); 3 interrupted by SIGTERM or SIGINT after writing a checkpoint (resumable: \
-`foam run --resume DIR`, or the same sweep again). A second signal kills at once.";
+`foam run --resume DIR`, or the same sweep again). A second SIGINT kills at once.";
 
 #[derive(Parser)]
 #[command(
@@ -145,9 +145,45 @@ pub struct SweepArgs {
     /// Points run at once (default: all cores).
     #[arg(long)]
     pub jobs: Option<usize>,
-    /// Write <dir>/sweep.sbatch, a Slurm array script with one task per point, and stop.
+    /// Write <dir>/sweep.sbatch (a Slurm array script, one task per point; sweep-K.sbatch
+    /// per --array-max points past that) and <dir>/collect.sbatch, copy this binary to
+    /// <dir>/.foam-bin/foam, print how to submit them, and stop.
     #[arg(long, conflicts_with = "point")]
     pub slurm: bool,
+    /// With --slurm: each task's time limit, e.g. 2:00:00 (default: estimated per point
+    /// from its size and strain, x3, at least 10 min; see `foam::app::sweep::Resources`).
+    #[arg(long, requires = "slurm")]
+    pub time: Option<String>,
+    /// With --slurm: each task's memory, e.g. 2G (default: estimated per point, x2 + 100M).
+    #[arg(long, requires = "slurm")]
+    pub mem: Option<String>,
+    /// With --slurm: #SBATCH --partition.
+    #[arg(long, requires = "slurm")]
+    pub partition: Option<String>,
+    /// With --slurm: #SBATCH --account.
+    #[arg(long, requires = "slurm")]
+    pub account: Option<String>,
+    /// With --slurm: #SBATCH --qos.
+    #[arg(long, requires = "slurm")]
+    pub qos: Option<String>,
+    /// With --slurm: a further #SBATCH line, e.g. `--slurm-opt=--constraint=avx2`
+    /// (repeatable).
+    #[arg(
+        long,
+        requires = "slurm",
+        value_name = "OPTION",
+        allow_hyphen_values = true
+    )]
+    pub slurm_opt: Vec<String>,
+    /// With --slurm: at most N tasks of an array running at once (`--array=...%N`).
+    #[arg(long, requires = "slurm", value_name = "N")]
+    pub throttle: Option<usize>,
+    /// With --slurm: points per array script (the cluster's MaxArraySize - 1 at most).
+    #[arg(long, requires = "slurm", default_value_t = 1000, value_name = "N")]
+    pub array_max: usize,
+    /// Refuse to run unless the sweep file's hash is H (what the Slurm scripts pass).
+    #[arg(long, value_name = "H")]
+    pub sweep_hash: Option<String>,
     /// Run only point K (0-based; what each Slurm array task does).
     #[arg(long, value_name = "K")]
     pub point: Option<usize>,
@@ -162,8 +198,18 @@ pub struct SweepArgs {
 
 #[derive(Subcommand)]
 pub enum SweepAction {
-    /// Analyse every group of finished runs into <dir>/analysis and write sweep.csv.
-    Collect { file: PathBuf },
+    /// Analyse every group of finished runs into <dir>/analysis and write sweep.csv; list
+    /// the missing points (exit 2 if any, unless --partial) and run folders that are no
+    /// point of the sweep.
+    Collect {
+        file: PathBuf,
+        /// Exit 0 even when points are missing.
+        #[arg(long)]
+        partial: bool,
+        /// Refuse to run unless the sweep file's hash is H (what collect.sbatch passes).
+        #[arg(long, value_name = "H")]
+        sweep_hash: Option<String>,
+    },
 }
 
 #[derive(Args)]
@@ -475,20 +521,51 @@ fn main_with_pool(cli: Cli) -> Result<()> {
 }
 
 fn sweep_command(a: SweepArgs) -> Result<()> {
-    use crate::app::sweep::{collect, run_all, slurm_script, Sweep};
-    if let Some(SweepAction::Collect { file }) = a.action {
+    use crate::app::sweep::{collect, run_all, write_slurm, SlurmOptions, Sweep};
+    if let Some(SweepAction::Collect {
+        file,
+        partial,
+        sweep_hash,
+    }) = a.action
+    {
         let sweep = Sweep::load(&file)?;
-        let n = collect(&sweep)?.len();
+        if let Some(h) = &sweep_hash {
+            sweep.check_hash(h)?;
+        }
+        let c = collect(&sweep)?;
         println!(
-            "{n} groups analysed: {}",
+            "{} groups analysed: {}",
+            c.groups.len(),
             sweep.dir.join("analysis/sweep.csv").display()
         );
+        for d in &c.extra {
+            eprintln!(
+                "warning: {} is no point of {} (left out)",
+                d.display(),
+                file.display()
+            );
+        }
+        for d in &c.missing {
+            eprintln!("missing: {}", d.display());
+        }
+        if !c.missing.is_empty() && !partial {
+            anyhow::bail!(
+                "{} of {} points have no finished run (listed above); `foam sweep {}` runs \
+                 them, --partial accepts what there is",
+                c.missing.len(),
+                sweep.points.len(),
+                file.display()
+            );
+        }
         return Ok(());
     }
     let file = a
         .file
         .ok_or_else(|| anyhow::anyhow!("foam sweep: give a sweep file (or `collect FILE`)"))?;
     let sweep = Sweep::load(&file)?;
+    if let Some(h) = &a.sweep_hash {
+        sweep.check_hash(h)?;
+    }
     if a.list {
         for (k, p) in sweep.points.iter().enumerate() {
             println!("{k}\t{}\t{}", p.dir.display(), p.overrides.join(" "));
@@ -496,15 +573,25 @@ fn sweep_command(a: SweepArgs) -> Result<()> {
         return Ok(());
     }
     if a.slurm {
-        std::fs::create_dir_all(&sweep.dir)?;
-        let path = sweep.dir.join("sweep.sbatch");
-        let exe = std::env::current_exe()?;
-        crate::io::files::write_atomic(&path, slurm_script(&sweep, &exe)?.as_bytes())?;
+        let opts = SlurmOptions {
+            time: a.time,
+            mem: a.mem,
+            partition: a.partition,
+            account: a.account,
+            qos: a.qos,
+            extra: a.slurm_opt,
+            throttle: a.throttle,
+            array_max: a.array_max,
+            strict_checkpoint: a.strict_checkpoint,
+        };
+        let (scripts, submit) = write_slurm(&sweep, &std::env::current_exe()?, &opts)?;
+        for s in &scripts {
+            println!("{}", s.display());
+        }
         println!(
-            "{} ({} array tasks): sbatch {}",
-            path.display(),
+            "{} points in {} array script(s); submit them, and collect after them, with:\n{submit}",
             sweep.points.len(),
-            path.display()
+            scripts.len() - 1
         );
         return Ok(());
     }

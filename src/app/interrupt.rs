@@ -5,7 +5,7 @@
 //! into a flag that the run loop reads after every accepted step ([`requested`]); the run
 //! then writes its checkpoint, flushes its outputs, writes `summary.json` with status
 //! `interrupted` and ends with [`Interrupted`], which the binary turns into exit code
-//! [`EXIT_CODE`]. A second signal ends the process at once, as without a handler.
+//! [`EXIT_CODE`]. A second SIGINT ends the process at once, as without a handler.
 
 use anyhow::Result;
 use std::path::PathBuf;
@@ -17,12 +17,14 @@ pub const EXIT_CODE: u8 = 3;
 
 static REQUESTED: AtomicBool = AtomicBool::new(false);
 
-/// Catches SIGTERM and SIGINT for the rest of the process (the second one kills it).
+/// Catches SIGTERM and SIGINT for the rest of the process. A second SIGINT (Ctrl-C twice)
+/// kills it; further SIGTERMs do not, since Slurm's `scancel` may signal both the batch
+/// script (which forwards it) and the run (Slurm's SIGKILL after `KillWait` still ends it).
 pub fn install() -> Result<()> {
     use signal_hook::consts::{SIGINT, SIGTERM};
+    // the default action runs only once the flag is set: on a second SIGINT
+    signal_hook::flag::register_conditional_default(SIGINT, &REQUESTED)?;
     for sig in [SIGTERM, SIGINT] {
-        // the default action runs only once the flag is set: a second signal
-        signal_hook::flag::register_conditional_default(sig, &REQUESTED)?;
         signal_hook::flag::register(sig, &REQUESTED)?;
     }
     Ok(())

@@ -207,7 +207,7 @@ pub fn reproduce(
             if failures > 0 {
                 anyhow::bail!("{failures} runs of {} failed", file.display());
             }
-            for g in collect(&sweep)? {
+            for g in collect(&sweep)?.groups {
                 groups.push((spec.name.clone(), g));
             }
         }

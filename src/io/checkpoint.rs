@@ -19,7 +19,7 @@ const MAGIC: &str = "foam-checkpoint";
 const VERSION: u32 = 2;
 
 /// FNV-1a, 64 bit: detects truncation and bit flips (not an adversary).
-fn fnv1a(bytes: &[u8]) -> u64 {
+pub fn fnv1a(bytes: &[u8]) -> u64 {
     bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, b| {
         (h ^ *b as u64).wrapping_mul(0x100_0000_01b3)
     })
