@@ -230,3 +230,92 @@ fn a_killed_point_resumes_to_the_same_files_as_an_uninterrupted_one() {
         );
     }
 }
+
+/// The array script without Slurm: the time-limit warning (SIGUSR1 to the script) makes
+/// foam checkpoint and exit 3 and the script call `scontrol requeue` (a stand-in here);
+/// the requeued task resumes to the files of an uninterrupted run.
+#[test]
+fn the_time_limit_warning_checkpoints_and_requeues() {
+    let d = tempfile::tempdir().unwrap();
+    let sweep = |dir: &str| {
+        format!(
+            "dir = \"{dir}\"\n[base]\nsystem.n_bubbles = 100\ndynamics.dissipation = \"local\"\n\
+             shear.strain = 1.5\nshear.transient = 0.25\noutput.checkpoint_interval = 0.25\n"
+        )
+    };
+    std::fs::write(d.path().join("a.toml"), sweep("a")).unwrap();
+    std::fs::write(d.path().join("b.toml"), sweep("b b")).unwrap();
+    foam(d.path(), &["sweep", "a.toml", "--jobs", "1"]);
+    foam(d.path(), &["sweep", "b.toml", "--slurm"]);
+    let bin = d.path().join("fake-bin");
+    std::fs::create_dir_all(&bin).unwrap();
+    let calls = d.path().join("scontrol.calls");
+    std::fs::write(
+        bin.join("scontrol"),
+        format!("#!/bin/sh\necho \"$@\" >> '{}'\n", calls.display()),
+    )
+    .unwrap();
+    Command::new("chmod")
+        .arg("+x")
+        .arg(bin.join("scontrol"))
+        .status()
+        .unwrap();
+    let path = format!("{}:{}", bin.display(), std::env::var("PATH").unwrap());
+    let script = d.path().join("b b/sweep.sbatch");
+    let task = || {
+        let mut c = Command::new("bash");
+        c.arg(&script)
+            .current_dir("/")
+            .env("SLURM_ARRAY_TASK_ID", "0")
+            .env("SLURM_JOB_ID", "77")
+            .env("PATH", &path)
+            .env_remove("FOAM");
+        c
+    };
+    let point = d.path().join("b b/base/seed=1");
+    let mut child = task()
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let started = std::time::Instant::now();
+    while !point.join("checkpoint.json").is_file() {
+        assert!(started.elapsed().as_secs() < 120, "no checkpoint");
+        assert!(child.try_wait().unwrap().is_none(), "the task ended early");
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    // SAFETY: kill(2) on our child's pid, not waited for yet
+    assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGUSR1) }, 0);
+    let o = child.wait_with_output().unwrap();
+    let out = String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(3), "{out}");
+    assert!(out.contains("requeueing"), "{out}");
+    assert_eq!(std::fs::read_to_string(&calls).unwrap(), "requeue 77\n");
+    let summary = std::fs::read_to_string(point.join("summary.json")).unwrap();
+    assert!(summary.contains("\"interrupted\""), "{summary}");
+
+    let o = task().output().unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.contains("resumed"), "{out}");
+    for f in [
+        "config.toml",
+        "start.csv",
+        "final.csv",
+        "timeseries.csv",
+        "drops.csv",
+        "t1.csv",
+        "events.csv",
+        "summary.json",
+    ] {
+        assert!(
+            common::comparable(&point, f) == common::comparable(&d.path().join("a/base/seed=1"), f),
+            "{f} differs after the requeue"
+        );
+    }
+    assert_eq!(
+        std::fs::read_to_string(&calls).unwrap(),
+        "requeue 77\n",
+        "a finished task requeued"
+    );
+}
