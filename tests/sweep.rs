@@ -319,3 +319,45 @@ fn the_time_limit_warning_checkpoints_and_requeues() {
         "a finished task requeued"
     );
 }
+
+/// Ctrl-C (SIGINT) on a local sweep: the running points checkpoint, no other starts, the
+/// sweep exits 3, and the same sweep again resumes them.
+#[test]
+fn an_interrupted_local_sweep_exits_3_and_resumes() {
+    let d = tempfile::tempdir().unwrap();
+    std::fs::write(
+        d.path().join("s.toml"),
+        "dir = \"out\"\nseeds = 3\n[base]\nsystem.n_bubbles = 100\n\
+         dynamics.dissipation = \"local\"\nshear.strain = 1.5\n\
+         output.checkpoint_interval = 0.25\n",
+    )
+    .unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_foam"))
+        .current_dir(d.path())
+        .args(["sweep", "s.toml", "--jobs", "1"])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let first = d.path().join("out/base/seed=1/checkpoint.json");
+    let started = std::time::Instant::now();
+    while !first.is_file() {
+        assert!(started.elapsed().as_secs() < 120, "no checkpoint");
+        assert!(child.try_wait().unwrap().is_none(), "the sweep ended early");
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    // SAFETY: kill(2) on our child's pid, not waited for yet
+    assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGINT) }, 0);
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(3), "{err}");
+    assert!(err.contains("sweep interrupted"), "{err}");
+    assert!(
+        !d.path().join("out/base/seed=3").exists(),
+        "a point started after the signal"
+    );
+    let o = foam(d.path(), &["sweep", "s.toml", "--jobs", "1"]);
+    assert_eq!(
+        (lines_with(&o, ": resumed"), lines_with(&o, ": ran")),
+        (1, 2)
+    );
+}

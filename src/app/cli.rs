@@ -626,6 +626,7 @@ fn sweep_command(a: SweepArgs) -> Result<()> {
     let report = |p: &crate::app::sweep::Point, r: &Result<&'static str>| {
         let line = match r {
             Ok(what) => format!("{}: {what}", p.dir.display()),
+            Err(e) if e.is::<crate::app::interrupt::Interrupted>() => format!("{e:#}"),
             Err(e) => format!("{}: FAILED: {e:#}", p.dir.display()),
         };
         bar.println(&line);
