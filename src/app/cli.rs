@@ -145,9 +145,9 @@ pub struct SweepArgs {
     /// Points run at once (default: all cores).
     #[arg(long)]
     pub jobs: Option<usize>,
-    /// Write <dir>/sweep.sbatch (a Slurm array script, one task per point; sweep-K.sbatch
-    /// per --array-max points past that) and <dir>/collect.sbatch, copy this binary to
-    /// <dir>/.foam-bin/foam, print how to submit them, and stop.
+    /// Write `<dir>/sweep.sbatch` (a Slurm array script, one task per point; sweep-K.sbatch
+    /// per --array-max points past that) and `<dir>/collect.sbatch`, copy this binary to
+    /// `<dir>/.foam-bin/foam`, print how to submit them, and stop.
     #[arg(long, conflicts_with = "point")]
     pub slurm: bool,
     /// With --slurm: each task's time limit, e.g. 2:00:00 (default: estimated per point
@@ -191,14 +191,14 @@ pub struct SweepArgs {
     #[arg(long)]
     pub list: bool,
     /// A point's corrupt checkpoint fails the point, instead of being moved aside (to
-    /// <point>/corrupt/K/ with its reason) while the point restarts from its start.
+    /// `<point>/corrupt/K/` with its reason) while the point restarts from its start.
     #[arg(long)]
     pub strict_checkpoint: bool,
 }
 
 #[derive(Subcommand)]
 pub enum SweepAction {
-    /// Analyse every group of finished runs into <dir>/analysis and write sweep.csv; list
+    /// Analyse every group of finished runs into `<dir>/analysis` and write sweep.csv; list
     /// the missing points (exit 2 if any, unless --partial) and run folders that are no
     /// point of the sweep.
     Collect {
