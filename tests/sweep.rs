@@ -1,6 +1,7 @@
 //! `foam sweep`: a 2 x 2 x 2-seed sweep runs, a second invocation does nothing, deleting one
 //! point's outputs makes only that point run again, a killed point resumes, and the Slurm
-//! script is valid bash that runs one point.
+//! script is valid bash that runs one point from anywhere, refuses a changed sweep file,
+//! and `collect` fails on a missing point and reports extra ones.
 
 use std::path::Path;
 mod common;
@@ -79,15 +80,55 @@ fn sweep_runs_skips_reruns_and_writes_a_slurm_array() {
     assert!(check.success(), "bash -n failed");
     let first = d.path().join("out/rate=0.01_phi=1/seed=1");
     std::fs::remove_dir_all(&first).unwrap();
-    let o = Command::new("bash")
-        .arg(&script)
-        .env("SLURM_ARRAY_TASK_ID", "0")
-        .env("FOAM", env!("CARGO_BIN_EXE_foam"))
-        .output()
-        .unwrap();
+    // run from elsewhere, with the copy of the binary in out/.foam-bin
+    assert!(d.path().join("out/.foam-bin/foam").is_file());
+    let task = |id: &str| {
+        Command::new("bash")
+            .arg(&script)
+            .current_dir("/")
+            .env("SLURM_ARRAY_TASK_ID", id)
+            .env_remove("FOAM")
+            .output()
+            .unwrap()
+    };
+    let o = task("0");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stdout).contains("ran"));
     assert!(first.join("summary.json").is_file());
+    let collect = d.path().join("out/collect.sbatch");
+    let o = Command::new("bash")
+        .arg(&collect)
+        .current_dir("/")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+
+    // a missing point fails collect (unless --partial), naming it
+    std::fs::remove_dir_all(&first).unwrap();
+    let o = common::foam_in(Some(d.path()), &["sweep", "collect", "s.toml"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("missing: out/rate=0.01_phi=1/seed=1") && err.contains("1 of 8"),
+        "{err}"
+    );
+    foam(d.path(), &["sweep", "collect", "s.toml", "--partial"]);
+
+    // a sweep file changed since the script was written is refused by every task; points
+    // of the old file are reported as extra by collect
+    let shrunk = SWEEP.replace("[1.0, 0.9]", "[1.0]");
+    std::fs::write(d.path().join("s.toml"), shrunk).unwrap();
+    let o = task("1");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("changed since its Slurm script"), "{err}");
+    let o = common::foam_in(Some(d.path()), &["sweep", "collect", "s.toml", "--partial"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("out/rate=0.01_phi=0.9/seed=1 is no point"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -129,20 +170,48 @@ fn a_killed_point_resumes_to_the_same_files_as_an_uninterrupted_one() {
     std::fs::write(d.path().join("a.toml"), sweep("a")).unwrap();
     std::fs::write(d.path().join("b.toml"), sweep("b")).unwrap();
     foam(d.path(), &["sweep", "a.toml", "--jobs", "1"]);
-    // point 0 of b crashes 20 steps after its first checkpoint
-    let o = Command::new(env!("CARGO_BIN_EXE_foam"))
-        .current_dir(d.path())
-        .args(["sweep", "b.toml", "--point", "0"])
-        .env("FOAM_ABORT_AFTER_CHECKPOINT", "1,20")
-        .output()
-        .unwrap();
-    assert!(!o.status.success(), "point 0 was not killed");
+    // both points of b crash 20 steps after their first checkpoint; point 1's checkpoint
+    // is then truncated
+    for k in ["0", "1"] {
+        let o = Command::new(env!("CARGO_BIN_EXE_foam"))
+            .current_dir(d.path())
+            .args(["sweep", "b.toml", "--point", k])
+            .env("FOAM_ABORT_AFTER_CHECKPOINT", "1,20")
+            .output()
+            .unwrap();
+        assert!(!o.status.success(), "point {k} was not killed");
+    }
     let point = d.path().join("b/phi=1/seed=1");
     assert!(point.join("checkpoint.json").is_file());
+    let broken = d.path().join("b/phi=0.9/seed=1/checkpoint.json");
+    let bytes = std::fs::read(&broken).unwrap();
+    std::fs::write(&broken, &bytes[..bytes.len() - 100]).unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_foam"))
+        .current_dir(d.path())
+        .args(["sweep", "b.toml", "--jobs", "1", "--strict-checkpoint"])
+        .output()
+        .unwrap();
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "strict: the corrupt point must fail"
+    );
+    assert!(lines_with(&o, ": resumed") == 1);
     let o = foam(d.path(), &["sweep", "b.toml", "--jobs", "1"]);
     assert_eq!(
-        (lines_with(&o, ": resumed"), lines_with(&o, ": ran")),
-        (1, 1)
+        lines_with(&o, ": restarted (corrupt checkpoint set aside)"),
+        1
+    );
+    assert!(String::from_utf8_lossy(&o.stderr).contains("warning"));
+    assert!(d
+        .path()
+        .join("b/phi=0.9/seed=1/corrupt/1/reason.txt")
+        .is_file());
+    let point1 = d.path().join("b/phi=0.9/seed=1");
+    assert!(
+        common::comparable(&point1, "timeseries.csv")
+            == common::comparable(&d.path().join("a/phi=0.9/seed=1"), "timeseries.csv"),
+        "the restarted point differs"
     );
     for f in [
         "config.toml",
@@ -160,4 +229,135 @@ fn a_killed_point_resumes_to_the_same_files_as_an_uninterrupted_one() {
             "{f} differs after the resume"
         );
     }
+}
+
+/// The array script without Slurm: the time-limit warning (SIGUSR1 to the script) makes
+/// foam checkpoint and exit 3 and the script call `scontrol requeue` (a stand-in here);
+/// the requeued task resumes to the files of an uninterrupted run.
+#[test]
+fn the_time_limit_warning_checkpoints_and_requeues() {
+    let d = tempfile::tempdir().unwrap();
+    let sweep = |dir: &str| {
+        format!(
+            "dir = \"{dir}\"\n[base]\nsystem.n_bubbles = 100\ndynamics.dissipation = \"local\"\n\
+             shear.strain = 1.5\nshear.transient = 0.25\noutput.checkpoint_interval = 0.25\n"
+        )
+    };
+    std::fs::write(d.path().join("a.toml"), sweep("a")).unwrap();
+    std::fs::write(d.path().join("b.toml"), sweep("b b")).unwrap();
+    foam(d.path(), &["sweep", "a.toml", "--jobs", "1"]);
+    foam(d.path(), &["sweep", "b.toml", "--slurm"]);
+    let bin = d.path().join("fake-bin");
+    std::fs::create_dir_all(&bin).unwrap();
+    let calls = d.path().join("scontrol.calls");
+    std::fs::write(
+        bin.join("scontrol"),
+        format!("#!/bin/sh\necho \"$@\" >> '{}'\n", calls.display()),
+    )
+    .unwrap();
+    Command::new("chmod")
+        .arg("+x")
+        .arg(bin.join("scontrol"))
+        .status()
+        .unwrap();
+    let path = format!("{}:{}", bin.display(), std::env::var("PATH").unwrap());
+    let script = d.path().join("b b/sweep.sbatch");
+    let task = || {
+        let mut c = Command::new("bash");
+        c.arg(&script)
+            .current_dir("/")
+            .env("SLURM_ARRAY_TASK_ID", "0")
+            .env("SLURM_JOB_ID", "77")
+            .env("PATH", &path)
+            .env_remove("FOAM");
+        c
+    };
+    let point = d.path().join("b b/base/seed=1");
+    let mut child = task()
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let started = std::time::Instant::now();
+    while !point.join("checkpoint.json").is_file() {
+        assert!(started.elapsed().as_secs() < 120, "no checkpoint");
+        assert!(child.try_wait().unwrap().is_none(), "the task ended early");
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    // SAFETY: kill(2) on our child's pid, not waited for yet
+    assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGUSR1) }, 0);
+    let o = child.wait_with_output().unwrap();
+    let out = String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(3), "{out}");
+    assert!(out.contains("requeueing"), "{out}");
+    assert_eq!(std::fs::read_to_string(&calls).unwrap(), "requeue 77\n");
+    let summary = std::fs::read_to_string(point.join("summary.json")).unwrap();
+    assert!(summary.contains("\"interrupted\""), "{summary}");
+
+    let o = task().output().unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.contains("resumed"), "{out}");
+    for f in [
+        "config.toml",
+        "start.csv",
+        "final.csv",
+        "timeseries.csv",
+        "drops.csv",
+        "t1.csv",
+        "events.csv",
+        "summary.json",
+    ] {
+        assert!(
+            common::comparable(&point, f) == common::comparable(&d.path().join("a/base/seed=1"), f),
+            "{f} differs after the requeue"
+        );
+    }
+    assert_eq!(
+        std::fs::read_to_string(&calls).unwrap(),
+        "requeue 77\n",
+        "a finished task requeued"
+    );
+}
+
+/// Ctrl-C (SIGINT) on a local sweep: the running points checkpoint, no other starts, the
+/// sweep exits 3, and the same sweep again resumes them.
+#[test]
+fn an_interrupted_local_sweep_exits_3_and_resumes() {
+    let d = tempfile::tempdir().unwrap();
+    std::fs::write(
+        d.path().join("s.toml"),
+        "dir = \"out\"\nseeds = 3\n[base]\nsystem.n_bubbles = 100\n\
+         dynamics.dissipation = \"local\"\nshear.strain = 1.5\n\
+         output.checkpoint_interval = 0.25\n",
+    )
+    .unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_foam"))
+        .current_dir(d.path())
+        .args(["sweep", "s.toml", "--jobs", "1"])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let first = d.path().join("out/base/seed=1/checkpoint.json");
+    let started = std::time::Instant::now();
+    while !first.is_file() {
+        assert!(started.elapsed().as_secs() < 120, "no checkpoint");
+        assert!(child.try_wait().unwrap().is_none(), "the sweep ended early");
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    // SAFETY: kill(2) on our child's pid, not waited for yet
+    assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGINT) }, 0);
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(3), "{err}");
+    assert!(err.contains("sweep interrupted"), "{err}");
+    assert!(
+        !d.path().join("out/base/seed=3").exists(),
+        "a point started after the signal"
+    );
+    let o = foam(d.path(), &["sweep", "s.toml", "--jobs", "1"]);
+    assert_eq!(
+        (lines_with(&o, ": resumed"), lines_with(&o, ": ran")),
+        (1, 2)
+    );
 }

@@ -10,6 +10,11 @@ use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::time::Instant;
 
+/// The exit codes of `foam run` and `foam sweep`, for their `--help`.
+const EXIT_CODES: &str = "Exit codes: 0 done; 2 error (bad input, failed run, folder locked by \
+another run); 3 interrupted by SIGTERM or SIGINT after writing a checkpoint (resumable: \
+`foam run --resume DIR`, or the same sweep again). A second SIGINT kills at once.";
+
 #[derive(Parser)]
 #[command(
     name = "foam",
@@ -28,6 +33,7 @@ pub struct Cli {
 #[derive(Subcommand)]
 pub enum Command {
     /// Shear one foam and write its run folder.
+    #[command(after_help = EXIT_CODES)]
     Run(RunArgs),
     /// Print the default configuration, every key with its comment.
     Config,
@@ -54,6 +60,7 @@ pub enum Command {
     },
     /// Run a sweep (base config x lists/ranges of keys x seeds) in parallel, or as a Slurm
     /// array; `foam sweep collect FILE` analyses every finished group.
+    #[command(after_help = EXIT_CODES)]
     Sweep(SweepArgs),
     /// Run the sweeps behind the paper's Figs. 1-10, analyse them, draw the figures and
     /// write a report with the paper's numbers beside ours.
@@ -106,6 +113,10 @@ pub struct RunArgs {
     /// come from the folder).
     #[arg(long, value_name = "DIR", conflicts_with_all = ["config", "set", "out", "start", "force"])]
     pub resume: Option<PathBuf>,
+    /// With --resume: a corrupt checkpoint is an error (exit 2), instead of being moved to
+    /// DIR/corrupt/K/ with its reason while the run restarts from its start.
+    #[arg(long, requires = "resume")]
+    pub strict_checkpoint: bool,
 }
 
 #[derive(Args)]
@@ -134,21 +145,71 @@ pub struct SweepArgs {
     /// Points run at once (default: all cores).
     #[arg(long)]
     pub jobs: Option<usize>,
-    /// Write <dir>/sweep.sbatch, a Slurm array script with one task per point, and stop.
+    /// Write `<dir>/sweep.sbatch` (a Slurm array script, one task per point; sweep-K.sbatch
+    /// per --array-max points past that) and `<dir>/collect.sbatch`, copy this binary to
+    /// `<dir>/.foam-bin/foam`, print how to submit them, and stop.
     #[arg(long, conflicts_with = "point")]
     pub slurm: bool,
+    /// With --slurm: each task's time limit, e.g. 2:00:00 (default: estimated per point
+    /// from its size and strain, x3, at least 10 min; see `foam::app::sweep::Resources`).
+    #[arg(long, requires = "slurm")]
+    pub time: Option<String>,
+    /// With --slurm: each task's memory, e.g. 2G (default: estimated per point, x2 + 100M).
+    #[arg(long, requires = "slurm")]
+    pub mem: Option<String>,
+    /// With --slurm: #SBATCH --partition.
+    #[arg(long, requires = "slurm")]
+    pub partition: Option<String>,
+    /// With --slurm: #SBATCH --account.
+    #[arg(long, requires = "slurm")]
+    pub account: Option<String>,
+    /// With --slurm: #SBATCH --qos.
+    #[arg(long, requires = "slurm")]
+    pub qos: Option<String>,
+    /// With --slurm: a further #SBATCH line, e.g. `--slurm-opt=--constraint=avx2`
+    /// (repeatable).
+    #[arg(
+        long,
+        requires = "slurm",
+        value_name = "OPTION",
+        allow_hyphen_values = true
+    )]
+    pub slurm_opt: Vec<String>,
+    /// With --slurm: at most N tasks of an array running at once (`--array=...%N`).
+    #[arg(long, requires = "slurm", value_name = "N")]
+    pub throttle: Option<usize>,
+    /// With --slurm: points per array script (the cluster's MaxArraySize - 1 at most).
+    #[arg(long, requires = "slurm", default_value_t = 1000, value_name = "N")]
+    pub array_max: usize,
+    /// Refuse to run unless the sweep file's hash is H (what the Slurm scripts pass).
+    #[arg(long, value_name = "H")]
+    pub sweep_hash: Option<String>,
     /// Run only point K (0-based; what each Slurm array task does).
     #[arg(long, value_name = "K")]
     pub point: Option<usize>,
     /// List the points and their folders, run nothing.
     #[arg(long)]
     pub list: bool,
+    /// A point's corrupt checkpoint fails the point, instead of being moved aside (to
+    /// `<point>/corrupt/K/` with its reason) while the point restarts from its start.
+    #[arg(long)]
+    pub strict_checkpoint: bool,
 }
 
 #[derive(Subcommand)]
 pub enum SweepAction {
-    /// Analyse every group of finished runs into <dir>/analysis and write sweep.csv.
-    Collect { file: PathBuf },
+    /// Analyse every group of finished runs into `<dir>/analysis` and write sweep.csv; list
+    /// the missing points (exit 2 if any, unless --partial) and run folders that are no
+    /// point of the sweep.
+    Collect {
+        file: PathBuf,
+        /// Exit 0 even when points are missing.
+        #[arg(long)]
+        partial: bool,
+        /// Refuse to run unless the sweep file's hash is H (what collect.sbatch passes).
+        #[arg(long, value_name = "H")]
+        sweep_hash: Option<String>,
+    },
 }
 
 #[derive(Args)]
@@ -263,6 +324,13 @@ impl Progress for Reporter {
             self.next_tenth += 1;
         }
     }
+
+    fn warn(&mut self, message: &str) {
+        match &self.bar {
+            Some(bar) => bar.println(format!("warning: {message}")),
+            None => eprintln!("warning: {message}"),
+        }
+    }
 }
 
 impl Drop for Reporter {
@@ -283,6 +351,11 @@ fn pool(n: usize) -> Result<rayon::ThreadPool> {
 }
 
 pub fn main_with(cli: Cli) -> Result<()> {
+    if matches!(&cli.command, Command::Run(_))
+        || matches!(&cli.command, Command::Sweep(a) if a.action.is_none())
+    {
+        crate::app::interrupt::install()?;
+    }
     if let Command::Run(a) = &cli.command {
         let pool = pool(a.threads)?;
         return pool.install(|| main_with_pool(cli));
@@ -299,7 +372,7 @@ fn main_with_pool(cli: Cli) -> Result<()> {
         Command::Run(a) if a.resume.is_some() => {
             let dir = a.resume.expect("guarded");
             let mut reporter = Reporter::new(a.quiet);
-            let s = crate::app::run::resume(&dir, &mut reporter)?;
+            let s = crate::app::run::resume(&dir, a.strict_checkpoint, &mut reporter)?.summary;
             drop(reporter);
             if !a.quiet {
                 eprintln!(
@@ -448,20 +521,51 @@ fn main_with_pool(cli: Cli) -> Result<()> {
 }
 
 fn sweep_command(a: SweepArgs) -> Result<()> {
-    use crate::app::sweep::{collect, run_all, slurm_script, Sweep};
-    if let Some(SweepAction::Collect { file }) = a.action {
+    use crate::app::sweep::{collect, run_all, write_slurm, SlurmOptions, Sweep};
+    if let Some(SweepAction::Collect {
+        file,
+        partial,
+        sweep_hash,
+    }) = a.action
+    {
         let sweep = Sweep::load(&file)?;
-        let n = collect(&sweep)?.len();
+        if let Some(h) = &sweep_hash {
+            sweep.check_hash(h)?;
+        }
+        let c = collect(&sweep)?;
         println!(
-            "{n} groups analysed: {}",
+            "{} groups analysed: {}",
+            c.groups.len(),
             sweep.dir.join("analysis/sweep.csv").display()
         );
+        for d in &c.extra {
+            eprintln!(
+                "warning: {} is no point of {} (left out)",
+                d.display(),
+                file.display()
+            );
+        }
+        for d in &c.missing {
+            eprintln!("missing: {}", d.display());
+        }
+        if !c.missing.is_empty() && !partial {
+            anyhow::bail!(
+                "{} of {} points have no finished run (listed above); `foam sweep {}` runs \
+                 them, --partial accepts what there is",
+                c.missing.len(),
+                sweep.points.len(),
+                file.display()
+            );
+        }
         return Ok(());
     }
     let file = a
         .file
         .ok_or_else(|| anyhow::anyhow!("foam sweep: give a sweep file (or `collect FILE`)"))?;
     let sweep = Sweep::load(&file)?;
+    if let Some(h) = &a.sweep_hash {
+        sweep.check_hash(h)?;
+    }
     if a.list {
         for (k, p) in sweep.points.iter().enumerate() {
             println!("{k}\t{}\t{}", p.dir.display(), p.overrides.join(" "));
@@ -469,15 +573,25 @@ fn sweep_command(a: SweepArgs) -> Result<()> {
         return Ok(());
     }
     if a.slurm {
-        std::fs::create_dir_all(&sweep.dir)?;
-        let path = sweep.dir.join("sweep.sbatch");
-        let exe = std::env::current_exe()?;
-        crate::io::files::write_atomic(&path, slurm_script(&sweep, &exe)?.as_bytes())?;
+        let opts = SlurmOptions {
+            time: a.time,
+            mem: a.mem,
+            partition: a.partition,
+            account: a.account,
+            qos: a.qos,
+            extra: a.slurm_opt,
+            throttle: a.throttle,
+            array_max: a.array_max,
+            strict_checkpoint: a.strict_checkpoint,
+        };
+        let (scripts, submit) = write_slurm(&sweep, &std::env::current_exe()?, &opts)?;
+        for s in &scripts {
+            println!("{}", s.display());
+        }
         println!(
-            "{} ({} array tasks): sbatch {}",
-            path.display(),
+            "{} points in {} array script(s); submit them, and collect after them, with:\n{submit}",
             sweep.points.len(),
-            path.display()
+            scripts.len() - 1
         );
         return Ok(());
     }
@@ -489,7 +603,7 @@ fn sweep_command(a: SweepArgs) -> Result<()> {
                 sweep.points.len()
             )
         })?;
-        let what = p.run(&sweep.base)?;
+        let what = p.run(&sweep.base, a.strict_checkpoint)?;
         println!("{}: {what}", p.dir.display());
         return Ok(());
     }
@@ -512,6 +626,7 @@ fn sweep_command(a: SweepArgs) -> Result<()> {
     let report = |p: &crate::app::sweep::Point, r: &Result<&'static str>| {
         let line = match r {
             Ok(what) => format!("{}: {what}", p.dir.display()),
+            Err(e) if e.is::<crate::app::interrupt::Interrupted>() => format!("{e:#}"),
             Err(e) => format!("{}: FAILED: {e:#}", p.dir.display()),
         };
         bar.println(&line);
@@ -520,8 +635,15 @@ fn sweep_command(a: SweepArgs) -> Result<()> {
         }
         bar.inc(1);
     };
-    let failures = run_all(&sweep, jobs, &report)?;
+    let failures = run_all(&sweep, jobs, a.strict_checkpoint, &report)?;
     bar.finish_and_clear();
+    if crate::app::interrupt::requested() {
+        return Err(crate::app::interrupt::Interrupted {
+            dir: sweep.dir.clone(),
+            strain: None,
+        }
+        .into());
+    }
     if failures > 0 {
         anyhow::bail!(
             "{failures} of {} points failed (see above; their folders say why)",
