@@ -523,11 +523,11 @@ fn finite_positive(key: &str, v: f64) -> Result<(), ConfigError> {
 }
 
 /// `dynamics.background_drag` under `shear.protocol = "aqs"` when not given. Without it a
-/// bubble whose contacts all lie inside the drag ramp has a mobility `~ delta_w / overlap`
-/// that diverges as it lets go, and relaxations at fixed strain crawl: measured on 64
-/// bubbles, every integrator stalled (BS3 at strain 0.019, ROS2 at 0.135, RKC at 0.179,
-/// each past 10^6 steps or 10^7 tau_d), while with 1e-3 or 1e-2 all 350 steps relaxed to the
-/// same states (energies equal to 1e-11). The drag changes paths, not minima.
+/// bubble whose contacts all lie inside the drag ramp has a mobility `~ delta_w / overlap`,
+/// the relaxation is stiff and RKC crawls: measured on 144 bubbles, aqs_step 4e-4, seed 2,
+/// one step at strain 0.3556 took 1.5 million integration steps (27.6 million evaluations,
+/// 1e5 tau_d); with 1e-3 the whole strain 1 took 8.4 s, no step more than 324 integration
+/// steps. The drag changes relaxation paths, not the minima.
 pub const AQS_BACKGROUND_DRAG: f64 = 1e-3;
 
 impl Config {

@@ -6,6 +6,10 @@ use foam::dynamics::integrate::Tolerance;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+fn safety() -> f64 {
+    rkc::Settings::default().rho_safety
+}
+
 /// The (b) system: spectrum log-spaced in [1, 1e3], `A = M^{-1} H` not symmetric.
 fn modal_system() -> (Linear, Vec<foam::dynamics::integrate::V2>) {
     let modal = Modal::new(log_spaced(1.0, 1e3, 20), 7);
@@ -32,7 +36,7 @@ fn d_power_iteration_finds_the_largest_eigenvalue_and_stages_follow() {
             (sigma / 1e3 - 1.0).abs() < 0.05,
             "σ = {sigma} for λ_max = 1000"
         );
-        assert_eq!(st.rho, 1.2 * sigma);
+        assert_eq!(st.rho, safety() * sigma);
         let s = it.last_stages();
         assert_eq!(s, stages_for(h, st.rho), "stages at h = {h}");
         // The true radius is inside the stability interval.
@@ -70,7 +74,7 @@ fn d_stage_count_against_h_rho_with_fixed_steps() {
         let mut y = vec![[1.0, 1.0]; 8];
         fixed_steps(&mut it, &mut sys, &mut y, h, 3);
         let rho = it.spectral_radius().unwrap();
-        assert!((rho / 1.2e4 - 1.0).abs() < 0.05 * 1.2, "ρ = {rho}");
+        assert!((rho / (safety() * 1e4) - 1.0).abs() < 0.05, "ρ = {rho}");
         let s = it.last_stages();
         assert_eq!(s, 1 + (1.0 + 1.54 * h * rho).sqrt().floor() as usize);
         assert!(
@@ -175,7 +179,7 @@ fn d_spectral_bound_caps_the_estimate() {
     let (sigma, _) = it.raw_spectral_radius();
     assert_eq!(
         it.spectral_radius(),
-        Some(1.2 * sigma),
+        Some(safety() * sigma),
         "a loose bound must not raise ρ"
     );
     sys.bound = Some(1.1e3);

@@ -44,7 +44,7 @@
 //! `rkcrho`: perturbations `v` of Euclidean norm `sqrt(ε_mach) |y_n|`, iterated as
 //! `v <- (f(y_n + v) - f(y_n))` rescaled, warm-started with the last eigenvector (first time
 //! `F_n`), stopped when `σ = |f(y_n + v) - f(y_n)| / |v|` changes by at most 1% (or after
-//! `rho_max_iterations`). The radius used is `rho_safety * σ`, but never more than the
+//! `rho_max_iterations`). The radius used is `rho_safety * σ` (2.5, measured), but never more than the
 //! system's `spectral_bound` (nor, if the iteration did not converge, anything but that bound
 //! when there is one). It is re-estimated after `refresh`, after every rejection, every
 //! `rho_interval` accepted steps, and when the system's `structure_version` changes.
@@ -176,7 +176,12 @@ pub struct Settings {
     pub max_stages: usize,
     /// Re-estimate the spectral radius after this many accepted steps.
     pub rho_interval: u64,
-    /// Factor on the power-iteration value, which approaches the radius from below.
+    /// Factor on the power-iteration value, which approaches the radius from below (and
+    /// the radius moves between estimates). Measured on 144 bubbles at rate 1e-6 (seed 2,
+    /// strain 4): with 1.2 or 1.5 the steps leave the stability interval unseen by the error
+    /// estimate and E zig-zags (357 and 1,932 drops shorter than 2 tau_d); with 2.0, 2.5
+    /// and 3.0 there are none, and fewer evaluations (1.86, 1.96, 2.13 million against 2.96
+    /// million at 1.2), since the unstable steps were being rejected.
     pub rho_safety: f64,
     pub rho_max_iterations: usize,
 }
@@ -190,7 +195,7 @@ impl Default for Settings {
             max_steps: u64::MAX,
             max_stages: 500,
             rho_interval: 25,
-            rho_safety: 1.2,
+            rho_safety: 2.5,
             rho_max_iterations: 20,
         }
     }
