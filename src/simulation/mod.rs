@@ -200,6 +200,23 @@ impl Simulation {
         {
             return Err(anyhow!("the checkpoint's state is not finite"));
         }
+        // under constant rate the strain is the rate times the time (to round-off); no
+        // protocol passes the run's total strain
+        let total = cfg.shear.transient + cfg.shear.strain;
+        let on_clock = match cfg.shear.protocol {
+            crate::protocol::ProtocolKind::Rate => {
+                (st.t * cfg.shear.rate - st.strain).abs() <= 1e-9 * (1.0 + st.strain)
+            }
+            crate::protocol::ProtocolKind::Aqs => true,
+        };
+        if !on_clock || st.strain > total * (1.0 + 1e-12) {
+            return Err(anyhow!(
+                "the checkpoint's time {} and strain {} do not fit shear.rate = {} and a total strain of {total}",
+                st.t,
+                st.strain,
+                cfg.shear.rate
+            ));
+        }
         saved.measurements.validate(n).map_err(|e| anyhow!(e))?;
         let mut sim = Simulation::new(foam, cfg)?;
         sim.model.restore(saved.model).map_err(|e| anyhow!(e))?;
@@ -472,6 +489,14 @@ mod tests {
         let mut s = saved.clone();
         s.state.t = f64::NAN;
         refused(s, "not finite");
+        // a regression found by the fuzzer: a time far from strain / rate made a negative
+        // step cap (an assertion in RKC)
+        let mut s = saved.clone();
+        s.state.t = 1.8e19;
+        refused(s, "do not fit shear.rate");
+        let mut s = saved.clone();
+        s.state.strain = 1e3;
+        refused(s, "do not fit shear.rate");
         let mut s = saved.clone();
         s.measurements = Measurements::new(40, (0.05, 1.0), 2.0, (3.0, 0.01));
         refused(s, "drop detector");
