@@ -110,6 +110,12 @@ impl Run {
 }
 
 /// `x` with four significant figures, or `-` when missing.
+/// The spread across runs of a summary field, when every run has it.
+fn across(runs: &[Run], field: fn(&Summary) -> Option<f64>) -> Option<Spread> {
+    let values: Option<Vec<f64>> = runs.iter().map(|r| field(&r.summary)).collect();
+    values.map(|v| Spread::of(&v))
+}
+
 fn num(x: Option<f64>) -> String {
     match x {
         None => "-".into(),
@@ -161,6 +167,15 @@ impl AnalysisReport {
                 num(ev.mean),
                 num(ev.std),
                 num(self.mean_event_bubbles)
+            );
+        }
+        if let (Some(sxy), Some(p)) = (&self.stress_xy, &self.pressure) {
+            let _ = writeln!(
+                t,
+                "shear stress {} +- {} (across runs), pressure {} (units F0/<R>)",
+                num(sxy.mean),
+                num(sxy.std),
+                num(p.mean)
             );
         }
         if let Some(fr) = &self.fraction_in_drops {
@@ -389,6 +404,8 @@ pub fn analyze(
         )),
         mean_drop_duration_tau: stats::mean(&drop_durations_tau),
         floor_table,
+        stress_xy: across(&runs, |s| s.stress_xy_mean),
+        pressure: across(&runs, |s| s.pressure_mean),
         runs: rates,
     };
 
@@ -495,6 +512,8 @@ mod tests {
             t1_counted,
             rate_drops: drops_counted as f64 / 20.0,
             rate_t1: t1_counted as f64 / 20.0,
+            stress_xy_mean: Some(1e-3 * seed as f64),
+            pressure_mean: Some(0.04),
             steps_accepted: 100,
             version: "test".into(),
             ..Summary::default()
@@ -550,6 +569,13 @@ mod tests {
         assert!((report.rate_drops.std.unwrap() - 0.00125f64.sqrt()).abs() < 1e-12);
         assert!((report.rate_t1.mean.unwrap() - 0.075).abs() < 1e-12);
         assert_eq!(report.e_b.mean, Some(0.75));
+        let sxy = report.stress_xy.as_ref().unwrap();
+        assert!((sxy.mean.unwrap() - 1.5e-3).abs() < 1e-15, "{sxy:?}");
+        assert!(
+            (sxy.std.unwrap() - 0.5f64.sqrt() * 1e-3).abs() < 1e-15,
+            "{sxy:?}"
+        );
+        assert_eq!(report.pressure.as_ref().unwrap().mean, Some(0.04));
         assert!((report.mean_delta_e_over_eb.unwrap() - 6.72 / 5.0).abs() < 1e-12);
         assert!((report.mean_n_over_nbub.unwrap() - 0.6).abs() < 1e-12);
 

@@ -730,6 +730,9 @@ pub fn collect(sweep: &Sweep) -> Result<Collected> {
             mean_delta_e_over_eb: r.mean_delta_e_over_eb,
             slope: r.slope_fit.as_ref().map(|f| f.slope),
             slope_err: r.slope_fit.as_ref().map(|f| f.slope_err),
+            stress_xy: r.stress_xy.as_ref().and_then(|s| s.mean),
+            stress_xy_std: r.stress_xy.as_ref().and_then(|s| s.std),
+            pressure: r.pressure.as_ref().and_then(|s| s.mean),
         });
         groups.push(Group {
             name: group,

@@ -82,6 +82,11 @@ pub struct SweepRow {
     pub mean_delta_e_over_eb: Option<f64>,
     pub slope: Option<f64>,
     pub slope_err: Option<f64>,
+    /// Mean shear stress across the group's runs and its spread (a flow curve over a
+    /// swept rate), and the mean pressure.
+    pub stress_xy: Option<f64>,
+    pub stress_xy_std: Option<f64>,
+    pub pressure: Option<f64>,
 }
 
 impl Table for SweepRow {
@@ -99,6 +104,9 @@ impl Table for SweepRow {
         "mean_delta_e_over_eb",
         "slope",
         "slope_err",
+        "stress_xy",
+        "stress_xy_std",
+        "pressure",
     ];
 }
 
@@ -152,6 +160,12 @@ pub struct AnalysisReport {
     /// How the drop statistics depend on a floor on `Delta E / E_b`.
     #[serde(default)]
     pub floor_table: Vec<FloorRow>,
+    /// Mean shear stress and pressure of the runs (units F0 / <R>), across runs; `None`
+    /// when a run's summary predates them.
+    #[serde(default)]
+    pub stress_xy: Option<Spread>,
+    #[serde(default)]
+    pub pressure: Option<Spread>,
 }
 
 /// The counted drops above a floor on `Delta E / E_b`.
