@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{comparable as read, foam};
+use common::{comparable as read, foam, run_args};
 use foam::dynamics::integrate::Method;
 use foam::io::config::Config;
 use foam::model::packing;
@@ -100,29 +100,18 @@ fn aqs_follows_the_slow_rate_elastic_branch() {
 }
 
 fn aqs_args(out: &Path) -> Vec<String> {
-    [
-        "run",
-        "-q",
-        "--out",
-        out.to_str().unwrap(),
-        "--set",
-        "system.n_bubbles=64",
-        "--set",
-        "shear.protocol=aqs",
-        "--set",
-        "shear.aqs_step=1e-3",
-        "--set",
-        "shear.strain=0.3",
-        "--set",
-        "shear.transient=0.05",
-        "--set",
-        "output.checkpoint_interval=0.05",
-        "--set",
-        "output.trajectory_interval=0.01",
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect()
+    run_args(
+        out,
+        &[
+            "system.n_bubbles=64",
+            "shear.protocol=aqs",
+            "shear.aqs_step=1e-3",
+            "shear.strain=0.3",
+            "shear.transient=0.05",
+            "output.checkpoint_interval=0.05",
+            "output.trajectory_interval=0.01",
+        ],
+    )
 }
 
 #[test]

@@ -7,7 +7,7 @@
 use std::path::Path;
 mod common;
 
-use common::{comparable as read, foam};
+use common::{comparable as read, foam, run_args};
 use std::process::Command;
 
 const FILES: [&str; 8] = [
@@ -22,27 +22,17 @@ const FILES: [&str; 8] = [
 ];
 
 fn args(out: &Path) -> Vec<String> {
-    [
-        "run",
-        "-q",
-        "--out",
-        out.to_str().unwrap(),
-        "--set",
-        "system.n_bubbles=100",
-        "--set",
-        "dynamics.dissipation=local",
-        "--set",
-        "shear.strain=1.5",
-        "--set",
-        "shear.transient=0.25",
-        "--set",
-        "output.checkpoint_interval=0.25",
-        "--set",
-        "output.trajectory_interval=0.01",
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect()
+    run_args(
+        out,
+        &[
+            "system.n_bubbles=100",
+            "dynamics.dissipation=local",
+            "shear.strain=1.5",
+            "shear.transient=0.25",
+            "output.checkpoint_interval=0.25",
+            "output.trajectory_interval=0.01",
+        ],
+    )
 }
 
 #[test]

@@ -109,13 +109,13 @@ impl Run {
     }
 }
 
-/// `x` with four significant figures, or `-` when missing.
 /// The spread across runs of a summary field, when every run has it.
 fn across(runs: &[Run], field: fn(&Summary) -> Option<f64>) -> Option<Spread> {
     let values: Option<Vec<f64>> = runs.iter().map(|r| field(&r.summary)).collect();
     values.map(|v| Spread::of(&v))
 }
 
+/// `x` with four significant figures, or `-` when missing.
 fn num(x: Option<f64>) -> String {
     match x {
         None => "-".into(),

@@ -40,17 +40,17 @@ impl TrapezoidMean {
     }
 }
 
-/// A [`TrapezoidMean`] with its standard error from block averages: the measured range
-/// `[from, to]` is cut into `BLOCKS` blocks of equal length, each interval goes to the block
-/// of its midpoint, and `sem = std(block means) / sqrt(blocks)` over the blocks seen
-/// (correlations shorter than a block do not bias it; `None` with fewer than 2 blocks).
+/// A trapezoid mean (as [`TrapezoidMean`]) with its standard error from block averages:
+/// the measured range `[from, to]` is cut into `BLOCKS` blocks of equal length, each
+/// interval goes to the block of its midpoint, and `sem = std(block means) / sqrt(blocks)`
+/// over the blocks seen (correlations shorter than a block do not bias it; `None` with
+/// fewer than 2 blocks). The mean is the sum of the blocks' integrals over their lengths.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct BlockMean {
-    pub total: TrapezoidMean,
+    from: f64,
     block: f64,
-    /// Index, integral and length of the block being filled.
-    current: (u64, f64, f64),
-    means: Vec<f64>,
+    /// Index, integral and length of each block seen, in order.
+    blocks: Vec<(u64, f64, f64)>,
     last: Option<(f64, f64)>,
 }
 
@@ -61,7 +61,7 @@ pub const BLOCKS: f64 = 16.0;
 impl BlockMean {
     pub fn new(from: f64, to: f64) -> Self {
         BlockMean {
-            total: TrapezoidMean::new(from),
+            from,
             block: ((to - from) / BLOCKS).max(f64::MIN_POSITIVE),
             ..Self::default()
         }
@@ -69,46 +69,39 @@ impl BlockMean {
 
     /// Adds the state at `x` with value `q` (increasing `x`, as [`TrapezoidMean::observe`]).
     pub fn observe(&mut self, x: f64, q: f64) {
-        self.total.observe(x, q);
-        if x < self.total.from {
+        if x < self.from {
             return;
         }
-        if let Some((x0, q0)) = self.last {
-            let k = ((0.5 * (x + x0) - self.total.from) / self.block).floor() as u64;
-            if k != self.current.0 {
-                self.close_block();
-                self.current.0 = k;
+        // a zero-length interval would open a block of no length
+        if let Some((x0, q0)) = self.last.filter(|l| x > l.0) {
+            let k = ((0.5 * (x + x0) - self.from) / self.block).floor() as u64;
+            if self.blocks.last().is_none_or(|b| b.0 != k) {
+                self.blocks.push((k, 0.0, 0.0));
             }
-            self.current.1 += 0.5 * (q + q0) * (x - x0);
-            self.current.2 += x - x0;
+            let b = self.blocks.last_mut().expect("pushed above");
+            b.1 += 0.5 * (q + q0) * (x - x0);
+            b.2 += x - x0;
         }
         self.last = Some((x, q));
     }
 
-    fn close_block(&mut self) {
-        if self.current.2 > 0.0 {
-            self.means.push(self.current.1 / self.current.2);
-        }
-        self.current.1 = 0.0;
-        self.current.2 = 0.0;
-    }
-
     pub fn mean(&self) -> Option<f64> {
-        self.total.mean()
+        let (integral, length) = self
+            .blocks
+            .iter()
+            .fold((0.0, 0.0), |(i, l), b| (i + b.1, l + b.2));
+        (length > 0.0).then(|| integral / length)
     }
 
-    /// Standard error of the mean from the block means, the open block included.
+    /// Standard error of the mean from the block means.
     pub fn sem(&self) -> Option<f64> {
-        let mut means = self.means.clone();
-        if self.current.2 > 0.0 {
-            means.push(self.current.1 / self.current.2);
-        }
-        let n = means.len() as f64;
-        if means.len() < 2 {
+        if self.blocks.len() < 2 {
             return None;
         }
-        let m = means.iter().sum::<f64>() / n;
-        let var = means.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (n - 1.0);
+        let n = self.blocks.len() as f64;
+        let means = || self.blocks.iter().map(|b| b.1 / b.2);
+        let m = means().sum::<f64>() / n;
+        let var = means().map(|x| (x - m) * (x - m)).sum::<f64>() / (n - 1.0);
         Some((var / n).sqrt())
     }
 }

@@ -39,9 +39,8 @@ pub struct Mechanics {
 }
 
 impl Measurements {
-    /// Measurements on `n_bubbles` bubbles from strain `measure_from` on; rearrangements
-    /// link T1s within `link = (distance, strain)`.
-    /// Detectors and averages of a run measured over strains `measure_from..measure_to`.
+    /// Measurements on `n_bubbles` bubbles over strains `measure_from..measure_to`;
+    /// rearrangements link T1s within `link = (distance, strain)`.
     pub fn new(
         n_bubbles: usize,
         (measure_from, measure_to): (f64, f64),

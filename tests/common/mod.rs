@@ -21,6 +21,18 @@ pub fn foam<S: AsRef<OsStr>>(args: &[S]) -> Output {
     foam_in(None, args)
 }
 
+/// `foam run -q --out OUT --set S ...` for each `section.key=value` in `sets`.
+pub fn run_args(out: &Path, sets: &[&str]) -> Vec<String> {
+    let mut args: Vec<String> = ["run", "-q", "--out", out.to_str().unwrap()]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    for s in sets {
+        args.extend(["--set".to_string(), s.to_string()]);
+    }
+    args
+}
+
 /// Panics with the command's stderr unless it succeeded.
 pub fn ok(out: &Output) {
     assert!(
