@@ -41,6 +41,7 @@ fn frame_json(foam: &foam::model::Foam, strain: f64) -> serde_json::Value {
         "typeid": foam.kinds.iter().map(|k| foam::simulation::outputs::typeid(*k)).collect::<Vec<_>>(),
         "box": [lx, ly, 0.0, 0.0, 0.0, 0.0],
         "log": { "foam/strain": strain },
+        "particle_log_sums": { "foam/energy": "foam/energy" },
     })
 }
 

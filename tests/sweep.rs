@@ -131,6 +131,30 @@ fn sweep_runs_skips_reruns_and_writes_a_slurm_array() {
     );
 }
 
+/// Regression: a finished point was reported "done already" after its sweep file changed,
+/// so the old parameters were pooled under the new ones.
+#[test]
+fn a_changed_sweep_file_does_not_reuse_finished_points() {
+    let d = tempfile::tempdir().unwrap();
+    let sweep = |transient: f64| {
+        format!("dir = \"out\"\nseeds = 1\n[base]\nsystem.n_bubbles = 36\nshear.strain = 0.1\nshear.transient = {transient:?}\n")
+    };
+    std::fs::write(d.path().join("s.toml"), sweep(0.1)).unwrap();
+    foam(d.path(), &["sweep", "s.toml", "--jobs", "1"]);
+    std::fs::write(d.path().join("s.toml"), sweep(0.2)).unwrap();
+    let o = common::foam_in(Some(d.path()), &["sweep", "s.toml", "--jobs", "1"]);
+    let text = String::from_utf8_lossy(&o.stderr).to_string() + &String::from_utf8_lossy(&o.stdout);
+    assert_ne!(o.status.code(), Some(0), "{text}");
+    assert!(
+        text.contains("shear.transient = 0.1") && text.contains("shear.transient = 0.2"),
+        "{text}"
+    );
+    // restored, the point is done again
+    std::fs::write(d.path().join("s.toml"), sweep(0.1)).unwrap();
+    let o = foam(d.path(), &["sweep", "s.toml", "--jobs", "1"]);
+    assert_eq!(lines_with(&o, ": done already"), 1);
+}
+
 #[test]
 fn bad_sweep_files_are_refused_with_the_reason() {
     let d = tempfile::tempdir().unwrap();

@@ -169,6 +169,14 @@ impl AnalysisReport {
                 num(self.mean_event_bubbles)
             );
         }
+        if let Some(e) = &self.e_b_without_plates {
+            let _ = writeln!(
+                t,
+                "E_b without same-plate pairs (constant, rigid): {} +- {}",
+                num(e.mean),
+                num(e.std)
+            );
+        }
         if let (Some(sxy), Some(p)) = (&self.stress_xy, &self.pressure) {
             let _ = writeln!(
                 t,
@@ -367,6 +375,7 @@ pub fn analyze(
         rate_drops: Spread::of(&per_run(|r| r.rate_drops)),
         rate_t1: Spread::of(&per_run(|r| r.rate_t1)),
         e_b: Spread::of(&per_run(|r| r.e_b)),
+        e_b_without_plates: across(&runs, |s| s.e_b_plates.map(|p| s.e_b - p)),
         drops_counted: delta_e.len(),
         t1_counted: t1_durations.len(),
         mean_delta_e_over_eb: stats::mean(&delta_e),

@@ -65,12 +65,17 @@ pub enum Command {
     /// Run the sweeps behind the paper's Figs. 1-10, analyse them, draw the figures and
     /// write a report with the paper's numbers beside ours.
     Reproduce {
-        /// Short strains: about ten minutes on 2 cores (the default).
+        /// Short strains: a few minutes on 2 cores (the default).
         #[arg(long, conflicts_with = "paper")]
         quick: bool,
-        /// The paper's sizes and strains (hours).
-        #[arg(long)]
+        /// The paper's sizes and strains at the paper's rate 1e-3 (about half an hour on 2
+        /// cores).
+        #[arg(long, conflicts_with = "quasistatic")]
         paper: bool,
+        /// The paper's sizes and strains at the quasistatic rate 1e-5, Fig. 8 from 1e-3 to
+        /// 1e-6 (about an hour on 2 cores).
+        #[arg(long, conflicts_with = "quick")]
+        quasistatic: bool,
         /// Only these figures, e.g. `--figures 1,7`.
         #[arg(long, value_delimiter = ',', default_values_t = vec![1u32, 2, 3, 4, 5, 6, 7, 8, 9, 10])]
         figures: Vec<u32>,
@@ -353,6 +358,7 @@ fn pool(n: usize) -> Result<rayon::ThreadPool> {
 pub fn main_with(cli: Cli) -> Result<()> {
     if matches!(&cli.command, Command::Run(_))
         || matches!(&cli.command, Command::Sweep(a) if a.action.is_none())
+        || matches!(&cli.command, Command::Reproduce { .. })
     {
         crate::app::interrupt::install()?;
     }
@@ -496,19 +502,18 @@ fn main_with_pool(cli: Cli) -> Result<()> {
         Command::Reproduce {
             quick: _,
             paper,
+            quasistatic,
             figures,
             out,
             jobs,
         } => {
             use crate::app::reproduce::{reproduce, Mode};
-            let mode = if paper { Mode::Paper } else { Mode::Quick };
-            let out = out.unwrap_or_else(|| {
-                PathBuf::from(if paper {
-                    "reproduce-paper"
-                } else {
-                    "reproduce-quick"
-                })
-            });
+            let mode = match (paper, quasistatic) {
+                (true, _) => Mode::Paper,
+                (_, true) => Mode::Quasistatic,
+                _ => Mode::Quick,
+            };
+            let out = out.unwrap_or_else(|| PathBuf::from(format!("reproduce-{}", mode.name())));
             let jobs = jobs
                 .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
                 .max(1);

@@ -5,17 +5,45 @@
 //! [`crate::app::sweep`], so any part can be re-run, resumed or sent to a cluster on its own.
 
 use crate::app::sweep::{collect, run_all, Group, Sweep};
+use crate::io::analysis::AnalysisReport;
 use crate::pictures::plot::{save, Distributions, Fig1, Rates, Series};
 use crate::pictures::render::{render_drop, render_t1, Pick};
 use anyhow::{Context, Result};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-/// `--quick` (about ten minutes on 2 cores) or `--paper` (the paper's sizes and strains).
+/// `--quick` (a few minutes on 2 cores), `--paper` (the paper's sizes and strains), or
+/// `--quasistatic` (the paper's sizes at the quasistatic rate 1e-5, where the literal
+/// detector sees single events; Fig. 8 then spans 1e-3 to 1e-6).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Mode {
     Quick,
     Paper,
+    Quasistatic,
+}
+
+/// The shear rate of `--quasistatic` for every figure but Fig. 8 (docs/VALIDATION.md: the
+/// rate plateau of E_b, N/N_bub and S(events) starts between 1e-4 and 1e-5).
+const QUASISTATIC_RATE: &str = "1e-5";
+
+impl Mode {
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Quick => "quick",
+            Mode::Paper => "paper",
+            Mode::Quasistatic => "quasistatic",
+        }
+    }
+
+    fn what(self) -> &'static str {
+        match self {
+            Mode::Quick => "short strains (not the paper's), rate 1e-3",
+            Mode::Paper => "the paper's sizes, strains and rate (1e-3)",
+            Mode::Quasistatic => {
+                "the paper's sizes and strains at rate 1e-5 (Fig. 9: strain 20), Fig. 8 from 1e-3 to 1e-6"
+            }
+        }
+    }
 }
 
 /// One sweep: a name, fixed keys, varied keys, strain.
@@ -47,12 +75,28 @@ impl Spec {
 fn sizes_strains(mode: Mode, quick: &[(usize, f64)], paper: &[(usize, f64)]) -> Vec<(usize, f64)> {
     match mode {
         Mode::Quick => quick.to_vec(),
-        Mode::Paper => paper.to_vec(),
+        Mode::Paper | Mode::Quasistatic => paper.to_vec(),
     }
 }
 
 /// The sweeps of one figure.
 fn specs(figure: u32, mode: Mode) -> Vec<Spec> {
+    let mut specs = figure_specs(figure, mode);
+    for s in &mut specs {
+        // the paper's T1 proximity for wet foams, a = 1/phi (it is 1 at phi = 1)
+        if s.vary.iter().any(|(k, _)| *k == "system.phi")
+            || s.base.iter().any(|(k, v)| *k == "system.phi" && v != "1.0")
+        {
+            s.base.push(("analysis.proximity", "\"auto\"".into()));
+        }
+        if mode == Mode::Quasistatic && !s.base.iter().any(|(k, _)| *k == "shear.rate") {
+            s.base.push(("shear.rate", QUASISTATIC_RATE.into()));
+        }
+    }
+    specs
+}
+
+fn figure_specs(figure: u32, mode: Mode) -> Vec<Spec> {
     let q = mode == Mode::Quick;
     let fixed = |n: usize, strain: f64, phi: f64| {
         vec![
@@ -111,6 +155,8 @@ fn specs(figure: u32, mode: Mode) -> Vec<Spec> {
                     (1e-2, 10.0),
                     (1e-1, 10.0),
                 ]
+            } else if mode == Mode::Quasistatic {
+                &[(1e-6, 5.0), (1e-5, 20.0), (1e-4, 20.0), (1e-3, 20.0)]
             } else {
                 &[
                     (1e-5, 20.0),
@@ -137,7 +183,12 @@ fn specs(figure: u32, mode: Mode) -> Vec<Spec> {
         9 => ["mean-field", "local"]
             .iter()
             .map(|form| {
-                let mut base = fixed(144, if q { 5.0 } else { 80.0 }, 1.0);
+                let strain = match mode {
+                    Mode::Quick => 5.0,
+                    Mode::Paper => 80.0,
+                    Mode::Quasistatic => 20.0,
+                };
+                let mut base = fixed(144, strain, 1.0);
                 base.retain(|(k, _)| *k != "system.phi");
                 base.push(("dynamics.dissipation", format!("\"{form}\"")));
                 Spec {
@@ -204,6 +255,13 @@ pub fn reproduce(
                 Err(e) => log(&format!("{}: FAILED: {e:#}", p.dir.display())),
             };
             let failures = run_all(&sweep, jobs, false, &report)?;
+            if crate::app::interrupt::requested() {
+                return Err(crate::app::interrupt::Interrupted {
+                    dir: out.to_path_buf(),
+                    strain: None,
+                }
+                .into());
+            }
             if failures > 0 {
                 anyhow::bail!("{failures} runs of {} failed", file.display());
             }
@@ -341,25 +399,25 @@ fn report(mode: Mode, done: &[Done], seconds: f64) -> String {
     let _ = writeln!(
         r,
         "# Reproduction of Tewari et al., PRE 60, 4385 (1999)\n\n`foam reproduce --{}`: {}.\nThe runs took {:.0} s of single-core time in all ({:.0} s wall for this invocation,\nwhich skips runs already finished). Every number is from `foam analyze` over 3 seeds\n(± = sample standard deviation across seeds). Figures are in `figures/`; every\nsweep's file is in `fig*/`.\n",
-        if mode == Mode::Quick { "quick" } else { "paper" },
-        if mode == Mode::Quick { "short strains (not the paper's)" } else { "the paper's sizes and strains" },
+        mode.name(),
+        mode.what(),
         run_seconds,
         seconds,
     );
     let get = |fig: u32| done.iter().find(|d| d.figure == fig);
     for d in done {
         let _ = writeln!(r, "## Figure {}\n", d.figure);
-        let _ = writeln!(r, "| group | N_bub | phi | rate | dissipation | strain / run | drops | S(ΔE) | S(T1) | E_b | ⟨ΔE/E_b⟩ | ⟨N/N_bub⟩ | max N/N_bub | slope (LS) |");
+        let _ = writeln!(r, "| group | N_bub | phi | rate | dissipation | strain / run | drops | S(ΔE) | S(T1) | E_b | E_b w/o plates | ⟨ΔE/E_b⟩ | ⟨N/N_bub⟩ | max N/N_bub | slope (LS) | in drops | S(events) | ⟨event size⟩ |");
         let _ = writeln!(
             r,
-            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
         );
         for (name, g) in &d.groups {
             let a = &g.report;
             let strain = a.runs.first().map_or(0.0, |x| x.strain_measured);
             let _ = writeln!(
                 r,
-                "| {name}/{} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                "| {name}/{} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
                 g.name,
                 a.n_bubbles,
                 a.phi,
@@ -370,175 +428,272 @@ fn report(mode: Mode, done: &[Done], seconds: f64) -> String {
                 pm(&a.rate_drops),
                 pm(&a.rate_t1),
                 pm(&a.e_b),
+                a.e_b_without_plates.as_ref().map_or("-".into(), pm),
                 f(a.mean_delta_e_over_eb),
                 f(a.mean_n_over_nbub),
                 f(a.max_n_over_nbub),
                 a.slope_fit.as_ref().map_or("-".into(), |s| format!(
                     "{:.2} ± {:.2}",
                     s.slope, s.slope_err
-                ))
+                )),
+                f(a.fraction_in_drops.as_ref().and_then(|s| s.mean)),
+                a.rate_events.as_ref().map_or("-".into(), pm),
+                f(a.mean_event_bubbles),
             );
         }
         r.push('\n');
     }
-    let _ = writeln!(r, "## Paper (SPEC 8) and measured\n\n| claim | paper | measured here | agrees |\n|---|---|---|---|");
+    let _ = writeln!(
+        r,
+        "## Paper (SPEC 8) and measured\n\n\
+         Literal: the paper's detector, drops of the total energy (SPEC 7). Intensive: \
+         rearrangements, clusters of T1s in space and time (SPEC 10, `events.csv`), per bubble \
+         per unit strain. A verdict `-` means the measure has no counterpart of that claim.\n\n\
+         | claim | paper | literal | holds | intensive | holds |\n|---|---|---|---|---|---|"
+    );
     let rows_of = |fig: u32| {
         get(fig)
             .map(|d| d.groups.iter().map(|(_, g)| &g.report).collect::<Vec<_>>())
             .unwrap_or_default()
     };
-    let yes = |b: bool| if b { "yes" } else { "**no**" };
+    let yes = |b: Option<bool>| match b {
+        Some(true) => "yes",
+        Some(false) => "**no**",
+        None => "-",
+    };
+    let events = |a: &AnalysisReport| a.rate_events.as_ref().and_then(|s| s.mean);
+    let list = |v: &[Option<f64>]| v.iter().map(|x| f(*x)).collect::<Vec<_>>().join(" → ");
+    let mut row = |claim: &str,
+                   paper: &str,
+                   lit: String,
+                   lit_ok: Option<bool>,
+                   int: String,
+                   int_ok: Option<bool>| {
+        let _ = writeln!(
+            r,
+            "| {claim} | {paper} | {lit} | {} | {int} | {} |",
+            yes(lit_ok),
+            yes(int_ok)
+        );
+    };
     let f7 = rows_of(7);
     if let Some(a) = f7.iter().find(|a| a.n_bubbles == 144) {
         let slope = a.slope_fit.as_ref().map(|s| s.slope);
-        let _ = writeln!(
-            r,
-            "| small-event slope of P(ΔE/E_b), N = 144 | about -0.7 | {} | {} |",
+        row(
+            "small-event slope of P(ΔE/E_b), N = 144",
+            "about -0.7",
             f(slope),
-            yes(slope.is_some_and(|s| (s + 0.7).abs() < 0.15))
+            slope.map(|s| (s + 0.7).abs() < 0.15),
+            "-".into(),
+            None,
         );
-        let m = a.mean_delta_e_over_eb;
-        let _ = writeln!(
-            r,
-            "| mean ΔE/E_b | between 2 and 3 | {} | {} |",
-            f(m),
-            yes(m.is_some_and(|m| (2.0..=3.0).contains(&m)))
+        let in_2_3 = |m: Option<f64>| m.map(|m| (2.0..=3.0).contains(&m));
+        row(
+            "mean ΔE/E_b, N = 144",
+            "between 2 and 3",
+            f(a.mean_delta_e_over_eb),
+            in_2_3(a.mean_delta_e_over_eb),
+            f(a.mean_event_delta_e_over_eb),
+            in_2_3(a.mean_event_delta_e_over_eb),
         );
-        let t1 = a.rate_t1.mean;
-        let _ = writeln!(
-            r,
-            "| S(T1) | of order one | {} | {} |",
-            f(t1),
-            yes(t1.is_some_and(|t| (0.2..5.0).contains(&t)))
+        let order_one = |m: Option<f64>| m.map(|t| (0.2..5.0).contains(&t));
+        row(
+            "S(T1) (intensive: S(events)), N = 144",
+            "of order one",
+            f(a.rate_t1.mean),
+            order_one(a.rate_t1.mean),
+            f(events(a)),
+            order_one(events(a)),
         );
     }
     if f7.len() >= 2 {
-        let s: Vec<f64> = f7.iter().filter_map(|a| a.rate_drops.mean).collect();
-        let t: Vec<f64> = f7.iter().filter_map(|a| a.rate_t1.mean).collect();
-        let list = |v: &[f64]| {
-            v.iter()
-                .map(|x| format!("{x:.3}"))
-                .collect::<Vec<_>>()
-                .join(" → ")
-        };
         // "slightly" and "saturates": within a factor 2 overall, the last two within 25%
-        let slight = s.len() >= 2
-            && s[0] <= 2.0 * s[s.len() - 1]
-            && (s[s.len() - 2] - s[s.len() - 1]).abs() <= 0.25 * s[s.len() - 2];
-        let _ = writeln!(
-            r,
-            "| S(ΔE) vs N (36 → 900) | falls slightly, saturates | {} | {} |",
-            list(&s),
-            yes(slight)
+        let slight = |s: &[Option<f64>]| -> Option<bool> {
+            let s: Option<Vec<f64>> = s.iter().copied().collect();
+            let s = s?;
+            let n = s.len();
+            Some(s[0] <= 2.0 * s[n - 1] && (s[n - 2] - s[n - 1]).abs() <= 0.25 * s[n - 2])
+        };
+        let lit: Vec<Option<f64>> = f7.iter().map(|a| a.rate_drops.mean).collect();
+        let int: Vec<Option<f64>> = f7.iter().map(|a| events(a)).collect();
+        row(
+            "S(ΔE) (intensive: S(events)) vs N, 36 → 900",
+            "falls slightly, saturates",
+            list(&lit),
+            slight(&lit),
+            list(&int),
+            slight(&int),
         );
-        let _ = writeln!(
-            r,
-            "| S(T1) vs N | rises slightly | {} | {} |",
+        let t: Vec<Option<f64>> = f7.iter().map(|a| a.rate_t1.mean).collect();
+        row(
+            "S(T1) vs N",
+            "rises slightly",
             list(&t),
-            yes(t.first() <= t.last())
+            Some(t.first() <= t.last()),
+            "-".into(),
+            None,
         );
     }
     let f8 = rows_of(8);
     if f8.len() >= 2 {
-        let s: Vec<String> = f8
-            .iter()
-            .map(|a| format!("{:e}: {}", a.rate, f(a.rate_drops.mean)))
-            .collect();
-        let falls = f8
-            .windows(2)
-            .all(|w| w[0].rate_drops.mean >= w[1].rate_drops.mean);
-        let _ = writeln!(
-            r,
-            "| S(ΔE) vs shear rate | falls with rate | {} | {} |",
-            s.join(", "),
-            yes(falls)
+        // Fig. 8's runs are listed from the lowest rate up
+        let falls = |get: &dyn Fn(&AnalysisReport) -> Option<f64>| {
+            Some(f8.windows(2).all(|w| get(w[0]) >= get(w[1])))
+        };
+        let by_rate = |get: &dyn Fn(&AnalysisReport) -> Option<f64>| {
+            f8.iter()
+                .map(|a| format!("{:e}: {}", a.rate, f(get(a))))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        row(
+            "S(ΔE) (intensive: S(events)) vs shear rate",
+            "falls with rate",
+            by_rate(&|a| a.rate_drops.mean),
+            falls(&|a| a.rate_drops.mean),
+            by_rate(&events),
+            falls(&events),
         );
+        let close = |a: Option<f64>, b: Option<f64>| match (a, b) {
+            (Some(a), Some(b)) => Some((a - b).abs() <= 0.25 * b),
+            _ => None,
+        };
         let at = |rate: f64| f8.iter().find(|a| (a.rate / rate - 1.0).abs() < 1e-6);
-        if let (Some(lo), Some(mid)) = (at(1e-4), at(1e-3)) {
-            let close = |a: Option<f64>, b: Option<f64>| matches!((a, b), (Some(a), Some(b)) if (a - b).abs() <= 0.25 * b);
-            let _ = writeln!(
-                r,
-                "| quasistatic limit: rates at 1e-4 equal those at 1e-3 | yes | S(ΔE) {} vs {}, S(T1) {} vs {} | {} |",
-                f(lo.rate_drops.mean), f(mid.rate_drops.mean), f(lo.rate_t1.mean), f(mid.rate_t1.mean),
-                yes(close(lo.rate_drops.mean, mid.rate_drops.mean) && close(lo.rate_t1.mean, mid.rate_t1.mean))
+        // the literal and intensive cells of "the rates at lo equal those at hi"
+        let plateau = |lo: &AnalysisReport, hi: &AnalysisReport| {
+            let lit_ok = match (
+                close(lo.rate_drops.mean, hi.rate_drops.mean),
+                close(lo.rate_t1.mean, hi.rate_t1.mean),
+            ) {
+                (Some(a), Some(b)) => Some(a && b),
+                _ => None,
+            };
+            (
+                format!(
+                    "S(ΔE) {} vs {}, S(T1) {} vs {}",
+                    f(lo.rate_drops.mean),
+                    f(hi.rate_drops.mean),
+                    f(lo.rate_t1.mean),
+                    f(hi.rate_t1.mean)
+                ),
+                lit_ok,
+                format!("S(events) {} vs {}", f(events(lo)), f(events(hi))),
+                close(events(lo), events(hi)),
+            )
+        };
+        if let (Some(lo), Some(hi)) = (at(1e-4), at(1e-3)) {
+            let (l, lok, i, iok) = plateau(lo, hi);
+            row(
+                "quasistatic limit: rates at 1e-4 equal those at 1e-3",
+                "yes",
+                l,
+                lok,
+                i,
+                iok,
+            );
+        }
+        if let [lo, hi, ..] = f8.as_slice() {
+            let (l, lok, i, iok) = plateau(lo, hi);
+            row(
+                &format!(
+                    "rates at the two lowest rates ({:e}, {:e}) equal",
+                    lo.rate, hi.rate
+                ),
+                "(a quasistatic limit)",
+                l,
+                lok,
+                i,
+                iok,
             );
         }
     }
-    let f9 = get(9);
-    if let Some(d) = f9 {
+    if let Some(d) = get(9) {
         let by = |form: &str, phi: f64| {
             d.groups
                 .iter()
                 .find(|(n, g)| n == form && g.report.phi == phi)
                 .map(|(_, g)| &g.report)
         };
-        let mut cells = Vec::new();
-        let mut agree = true;
-        for phi in [1.0, 0.85] {
-            if let (Some(m), Some(l)) = (by("mean-field", phi), by("local", phi)) {
-                cells.push(format!(
-                    "φ {phi}: S(T1) {} vs {}",
-                    f(m.rate_t1.mean),
-                    f(l.rate_t1.mean)
-                ));
-                if let (Some(a), Some(b), Some(e)) = (m.rate_t1.mean, l.rate_t1.mean, m.rate_t1.std)
-                {
-                    agree &= (a - b).abs() <= 3.0 * e.max(0.02);
+        // agreement within three seed spreads (at least 0.02 per bubble per strain)
+        // a measure and its seed spread
+        type Measure = (Option<f64>, Option<f64>);
+        let same = |get: &dyn Fn(&AnalysisReport) -> Measure| {
+            let mut cells = Vec::new();
+            let mut agree = None;
+            for phi in [1.0, 0.85] {
+                if let (Some(m), Some(l)) = (by("mean-field", phi), by("local", phi)) {
+                    let ((a, e), (b, _)) = (get(m), get(l));
+                    cells.push(format!("φ {phi}: {} vs {}", f(a), f(b)));
+                    if let (Some(a), Some(b)) = (a, b) {
+                        let ok = (a - b).abs() <= 3.0 * e.unwrap_or(0.0).max(0.02);
+                        agree = Some(agree.unwrap_or(true) && ok);
+                    }
                 }
             }
-        }
-        let _ = writeln!(
-            r,
-            "| mean-field and local give the same statistics | same | {} | {} |",
-            cells.join("; "),
-            yes(agree)
-        );
-        let cells: Vec<String> = [1.0, 0.95, 0.9, 0.85]
-            .iter()
-            .filter_map(|&p| by("mean-field", p))
-            .map(|a| {
-                format!(
-                    "{}: {} / {}",
-                    a.phi,
-                    f(a.mean_delta_e_over_eb),
-                    f(a.mean_n_over_nbub)
-                )
-            })
-            .collect();
-        type Get = fn(&crate::io::analysis::AnalysisReport) -> Option<f64>;
-        let grow = |get: Get| {
-            matches!(
-                (by("mean-field", 0.85).and_then(get), by("mean-field", 1.0).and_then(get)),
-                (Some(a), Some(b)) if a > 1.1 * b
-            )
+            (cells.join("; "), agree)
         };
-        let verdict = match (
-            grow(|a| a.mean_delta_e_over_eb),
-            grow(|a| a.mean_n_over_nbub),
+        let (lit, lit_ok) = same(&|a| (a.rate_t1.mean, a.rate_t1.std));
+        let (int, int_ok) = same(&|a| {
+            let s = a.rate_events.as_ref();
+            (s.and_then(|s| s.mean), s.and_then(|s| s.std))
+        });
+        row(
+            "mean-field and local give the same S(T1) (intensive: S(events))",
+            "same",
+            lit,
+            lit_ok,
+            int,
+            int_ok,
+        );
+        let cells = |get: &dyn Fn(&AnalysisReport) -> String| {
+            [1.0, 0.95, 0.9, 0.85]
+                .iter()
+                .filter_map(|&p| by("mean-field", p))
+                .map(|a| format!("{}: {}", a.phi, get(a)))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        let grow = |get: &dyn Fn(&AnalysisReport) -> Option<f64>| match (
+            by("mean-field", 0.85).and_then(get),
+            by("mean-field", 1.0).and_then(get),
         ) {
-            (true, true) => "yes",
-            (true, false) => "in ΔE/E_b yes; in N/N_bub **no**",
-            (false, true) => "in N/N_bub yes; in ΔE/E_b **no**",
-            _ => "**no**",
+            (Some(a), Some(b)) => Some(a > 1.1 * b),
+            _ => None,
         };
-        let _ = writeln!(
-            r,
-            "| events grow as φ → 0.84 (mean ΔE/E_b / mean N/N_bub) | grow | {} | {verdict} |",
-            cells.join(", ")
+        let lit_ok = match (
+            grow(&|a| a.mean_delta_e_over_eb),
+            grow(&|a| a.mean_n_over_nbub),
+        ) {
+            (Some(a), Some(b)) => Some(a && b),
+            _ => None,
+        };
+        row(
+            "events grow as φ → 0.84 (mean-field; literal: ⟨ΔE/E_b⟩ / ⟨N/N_bub⟩, intensive: ⟨event size⟩ in bubbles)",
+            "grow",
+            cells(&|a| format!("{} / {}", f(a.mean_delta_e_over_eb), f(a.mean_n_over_nbub))),
+            lit_ok,
+            cells(&|a| f(a.mean_event_bubbles)),
+            grow(&|a| a.mean_event_bubbles),
         );
     }
-    let f10 = rows_of(10);
-    if let Some(a) = f10.last() {
-        let _ = writeln!(
-            r,
-            "| largest events at φ = 0.85, largest N | N/N_bub ~ 0.75 | {} (N = {}) | {} |",
-            f(a.max_n_over_nbub),
-            a.n_bubbles,
-            yes(a.max_n_over_nbub.is_some_and(|m| m > 0.5))
+    if let Some(a) = rows_of(10).last() {
+        row(
+            "largest events at φ = 0.85, largest N",
+            "N/N_bub ~ 0.75",
+            format!("{} (N = {})", f(a.max_n_over_nbub), a.n_bubbles),
+            a.max_n_over_nbub.map(|m| m > 0.5),
+            "-".into(),
+            None,
         );
     }
-    r.push_str("\nWith `--quick` the strains are far shorter than the paper's, so distributions are noisier and\n\
-                the large-event tails less sampled; `--paper` runs the paper's sizes and strains.\n");
+    r.push_str(match mode {
+        Mode::Quick => "\nWith `--quick` the strains are far shorter than the paper's, so distributions are noisier and\n\
+                        the large-event tails less sampled; `--paper` runs the paper's sizes and strains.\n",
+        Mode::Paper => "\nAt the paper's rate 1e-3 concurrent events merge in the total energy (see `in drops`, the\n\
+                        fraction of the strain inside drops): `--quasistatic` runs the same sizes at rate 1e-5.\n",
+        Mode::Quasistatic => "\nAt rate 1e-5 the literal detector sees single events (`in drops` small) and the two\n\
+                              measures should agree; `--paper` gives the paper's rate 1e-3 for comparison.\n",
+    });
     r
 }
 
@@ -549,8 +704,9 @@ mod tests {
     #[test]
     fn every_figure_has_valid_sweeps_in_both_modes() {
         let d = tempfile::tempdir().unwrap();
-        for mode in [Mode::Quick, Mode::Paper] {
-            for (fig, points) in [(1, 1), (7, 12), (8, 15), (9, 24), (10, 9)] {
+        for mode in [Mode::Quick, Mode::Paper, Mode::Quasistatic] {
+            let fig8 = if mode == Mode::Quasistatic { 12 } else { 15 };
+            for (fig, points) in [(1, 1), (7, 12), (8, fig8), (9, 24), (10, 9)] {
                 let specs = specs(fig, mode);
                 let mut n = 0;
                 for s in &specs {
@@ -578,5 +734,27 @@ mod tests {
             f7.iter().map(strain).collect::<Vec<_>>(),
             ["80.0", "80.0", "31.0", "10.0"]
         );
+        let value = |s: &Spec, key: &str| {
+            s.base
+                .iter()
+                .find(|(k, _)| *k == key)
+                .map(|(_, v)| v.clone())
+        };
+        // the quasistatic variant: the same sizes and strains at rate 1e-5
+        let qs = specs(7, Mode::Quasistatic);
+        assert_eq!(
+            qs.iter().map(strain).collect::<Vec<_>>(),
+            f7.iter().map(strain).collect::<Vec<_>>()
+        );
+        assert!(qs
+            .iter()
+            .all(|s| value(s, "shear.rate").as_deref() == Some("1e-5")));
+        // a = 1/phi where phi < 1 (the paper's wet foams), a = 1 at phi = 1
+        for fig in [9, 10] {
+            assert!(specs(fig, Mode::Paper)
+                .iter()
+                .all(|s| value(s, "analysis.proximity").as_deref() == Some("\"auto\"")));
+        }
+        assert!(f7.iter().all(|s| value(s, "analysis.proximity").is_none()));
     }
 }

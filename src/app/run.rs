@@ -455,6 +455,11 @@ fn finish(
         rate_t1: rate(t1_counted),
         ..Summary::default()
     };
+    let fin = sim.foam();
+    summary.e_b_plates = Some(
+        crate::model::forces::same_plate_energy(&fin.pos, &fin.radii, &fin.kinds, &fin.bx)
+            / n as f64,
+    );
     let m = &sim.measurements;
     summary.stress_xy_mean = m.stress_xy.mean();
     summary.stress_xy_sem = m.stress_xy.sem();
@@ -474,7 +479,7 @@ fn finish(
     write_atomic(&dir.join("drops.csv"), &to_csv(&drop_rows)?)?;
     let t1_rows: Vec<T1Row> = t1s.iter().map(T1Row::from).collect();
     write_atomic(&dir.join("t1.csv"), &to_csv(&t1_rows)?)?;
-    write_atomic(&dir.join("final.csv"), &foam_csv(&sim.foam())?)?;
+    write_atomic(&dir.join("final.csv"), &foam_csv(&fin)?)?;
     summary.wall_seconds = info.wall_seconds + clock.elapsed().as_secs_f64();
     summary.peak_memory_bytes = crate::simulation::memory::peak_resident().unwrap_or(0);
     match &result {

@@ -246,9 +246,35 @@ impl Point {
         Ok(cfg)
     }
 
+    /// Refuses a folder whose finished or checkpointed run has another configuration than
+    /// the point asks for now (the sweep file changed): reusing it would pool the old
+    /// parameters under the new name. Keys present in only one of the two (a key added by a
+    /// newer version) do not count; `output.dir` does not (folders may move).
+    fn check_folder_config(&self, base: &toml::Table) -> Result<()> {
+        let stored = self.dir.join("config.toml");
+        let has_run = summary::is_completed(&self.dir)
+            || self.dir.join(crate::io::checkpoint::FILE).is_file();
+        if !has_run || !stored.is_file() {
+            return Ok(());
+        }
+        let old: toml::Table = std::fs::read_to_string(&stored)?
+            .parse()
+            .with_context(|| format!("{}: not TOML", stored.display()))?;
+        let new: toml::Table = self.config(base)?.to_toml().parse()?;
+        if let Some((key, was, now)) = first_difference(&old, &new, "") {
+            bail!(
+                "{}: holds a run with {key} = {was}, but the sweep now asks for {key} = {now}; \
+                 restore the sweep file, or move the folder away to run the point again",
+                self.dir.display()
+            );
+        }
+        Ok(())
+    }
+
     /// `done`, or runs (fresh, or resumed from a checkpoint; a corrupt checkpoint is set
     /// aside and the point restarted, unless `strict`). Returns what happened.
     pub fn run(&self, base: &toml::Table, strict: bool) -> Result<&'static str> {
+        self.check_folder_config(base)?;
         if summary::is_completed(&self.dir) {
             return Ok("done already");
         }
@@ -263,6 +289,36 @@ impl Point {
         run(&self.config(base)?, None, &self.dir, true, &mut Silent)?;
         Ok("ran")
     }
+}
+
+/// The first key (dotted) whose value differs between two TOML tables, among the keys
+/// both have, with both values; `output.dir` excluded.
+fn first_difference(
+    a: &toml::Table,
+    b: &toml::Table,
+    prefix: &str,
+) -> Option<(String, String, String)> {
+    for (k, va) in a {
+        let key = if prefix.is_empty() {
+            k.clone()
+        } else {
+            format!("{prefix}.{k}")
+        };
+        let Some(vb) = b.get(k) else { continue };
+        if key == "output.dir" {
+            continue;
+        }
+        match (va, vb) {
+            (toml::Value::Table(ta), toml::Value::Table(tb)) => {
+                if let Some(d) = first_difference(ta, tb, &key) {
+                    return Some(d);
+                }
+            }
+            _ if va != vb => return Some((key, va.to_string(), vb.to_string())),
+            _ => {}
+        }
+    }
+    None
 }
 
 /// Runs every point not finished yet, `jobs` at a time; `report` sees each finished point.

@@ -96,6 +96,31 @@ impl Shear {
     }
 }
 
+/// Each bubble's non-affine power `P_i = F_i . (v_i - gamma_dot y_i x_hat)` (units
+/// F0 <R> / tau_d): the work rate of its elastic and wall forces `F_i` along its motion
+/// relative to the imposed flow. Under mean-field drag `F_i = b (N_i + eps)(v_i - v_aff)`,
+/// so `P_i = b (N_i + eps) |v_i - v_aff|^2`, the drag's dissipation rate; under local drag
+/// it is the elastic energy a bubble feeds into non-affine motion. Between rearrangements
+/// it is small, in one it marks the bubbles that release energy: the per-bubble
+/// dissipation of issue 12. Plate bubbles get 0 (they move with the plates).
+pub fn nonaffine_power(
+    pos: &[[f64; 2]],
+    vel: &[[f64; 2]],
+    force: &[[f64; 2]],
+    kinds: &[Kind],
+    shear: Shear,
+    out: &mut Vec<f64>,
+) {
+    out.clear();
+    out.extend((0..pos.len()).map(|i| match kinds[i] {
+        Kind::Interior => {
+            let dvx = vel[i][0] - shear.affine(pos[i][1]);
+            force[i][0] * dvx + force[i][1] * vel[i][1]
+        }
+        Kind::Bottom | Kind::Top => 0.0,
+    }));
+}
+
 /// A form of the viscous drag: velocities from the interactions. Sets every bubble's
 /// velocity (boundary bubbles move with their plates) and fails on a non-finite one.
 pub trait Dissipation {
@@ -390,6 +415,31 @@ mod tests {
             Box::new(MeanField::default()),
         );
         (m, foam.pos)
+    }
+
+    #[test]
+    fn nonaffine_power_is_the_mean_field_dissipation_rate() {
+        // the pair off the centre line, so the affine flow differs between the bubbles
+        let (mut m, mut pos) = pair(1.0, 0.5, 1.2, 0.0);
+        pos[1] = [pos[1][0] - 0.1, 20.7];
+        m.shear.rate = 0.01;
+        let mut v = vec![[0.0; 2]; 2];
+        m.eval_observed(&pos, &mut v).unwrap();
+        let mut p = Vec::new();
+        nonaffine_power(&pos, &v, &m.inter.force, &m.kinds, m.shear, &mut p);
+        for i in 0..2 {
+            let dv = [v[i][0] - m.shear.affine(pos[i][1]), v[i][1]];
+            let rate = m.inter.drag[i] * (dv[0] * dv[0] + dv[1] * dv[1]);
+            assert!(
+                rate > 1e-4 && (p[i] - rate).abs() < 1e-14,
+                "{i}: {} vs {rate}",
+                p[i]
+            );
+        }
+        // the affine motion alone releases nothing
+        let affine: Vec<[f64; 2]> = pos.iter().map(|q| [m.shear.affine(q[1]), 0.0]).collect();
+        nonaffine_power(&pos, &affine, &m.inter.force, &m.kinds, m.shear, &mut p);
+        assert_eq!(p, [0.0, 0.0]);
     }
 
     #[test]

@@ -125,6 +125,10 @@ pub struct AnalysisReport {
     /// `S(T1)` across runs.
     pub rate_t1: Spread,
     pub e_b: Spread,
+    /// `E_b` without the constant energy of same-plate pairs (summary `e_b - e_b_plates`);
+    /// `None` when a run's summary predates it.
+    #[serde(default)]
+    pub e_b_without_plates: Option<Spread>,
     /// Counted events pooled over all runs.
     pub drops_counted: usize,
     pub t1_counted: usize,

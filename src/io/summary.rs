@@ -56,6 +56,11 @@ pub struct Summary {
     pub strain_measured: f64,
     /// Time average of E over the measured part divided by N_bub.
     pub e_b: f64,
+    /// The part of `e_b` held in pairs of bubbles glued to the same plate: constant, since
+    /// those bubbles move rigidly (`e_b - e_b_plates` is what rearrangements can change);
+    /// `None` for runs written before it.
+    #[serde(default)]
+    pub e_b_plates: Option<f64>,
     pub drops_total: usize,
     pub drops_counted: usize,
     pub t1_total: usize,

@@ -129,6 +129,29 @@ pub fn bubble_energies(
     0.5 * virial / bx.area()
 }
 
+/// Elastic energy of the pairs whose two bubbles are glued to the same plate,
+/// `sum k delta^2 / 2` over such overlapping pairs (units F0 <R>). Those bubbles move
+/// rigidly with their plate, so this part of `E` is a constant of the run: it sets a floor
+/// under `E_b` that no rearrangement can release (issue 12 asks for `E_b` without it).
+/// Plates hold about `sqrt(N)` bubbles each, so the all-pairs loop is cheap.
+pub fn same_plate_energy(pos: &[[f64; 2]], radii: &[f64], kinds: &[Kind], bx: &SimBox) -> f64 {
+    let mut e = 0.0;
+    for plate in [Kind::Bottom, Kind::Top] {
+        let on: Vec<usize> = (0..pos.len()).filter(|&i| kinds[i] == plate).collect();
+        for (a, &i) in on.iter().enumerate() {
+            for &j in &on[a + 1..] {
+                let d = bx.separation(pos[i], pos[j]);
+                let sum = radii[i] + radii[j];
+                let delta = sum - (d[0] * d[0] + d[1] * d[1]).sqrt();
+                if delta > 0.0 {
+                    e += 0.5 * delta * delta / sum;
+                }
+            }
+        }
+    }
+    e
+}
+
 /// Drag weight of SPEC 4: `w = min(1, overlap / delta_w)`, or 1 for `delta_w = 0`.
 #[inline(always)]
 pub fn drag_weight(overlap: f64, drag_ramp: f64) -> f64 {
@@ -933,6 +956,24 @@ pub(crate) mod tests {
         let along_extension = vec![[5.0, 5.0], [5.6, 5.6]];
         let s2 = eval(&along_extension, &[1.0, 1.0], &[Kind::Interior; 2], &bx).stress_xy(&bx);
         assert!(s1 > 0.0 && s2 < 0.0, "{s1} {s2}");
+    }
+
+    #[test]
+    fn same_plate_energy_counts_only_pairs_on_one_plate() {
+        let bx = SimBox { lx: 10.0, ly: 10.0 };
+        // bottom pair across the x seam (distance 1.8: delta 0.2), a top bubble
+        // overlapping the first of them, an interior bubble overlapping the second
+        let pos = vec![[0.4, 1.0], [8.6, 1.0], [0.4, 2.5], [8.6, 2.0]];
+        let radii = [1.0; 4];
+        let kinds = [Kind::Bottom, Kind::Bottom, Kind::Top, Kind::Interior];
+        let e = same_plate_energy(&pos, &radii, &kinds, &bx);
+        assert!((e - 0.5 * 0.04 / 2.0).abs() < 1e-12, "{e}");
+        // all on one plate: every pair counts, as in the full energy without walls
+        let (pos, radii, bx) = random_foam(40, 3);
+        let kinds = vec![Kind::Top; pos.len()];
+        let all = eval(&pos, &radii, &kinds, &bx).energy;
+        let e = same_plate_energy(&pos, &radii, &kinds, &bx);
+        assert!(all > 0.0 && (e - all).abs() < 1e-9 * all, "{e} {all}");
     }
 
     #[test]

@@ -48,6 +48,10 @@ pub struct StepView<'a> {
     /// Accepted states before this one.
     pub step: u64,
     pub pos: &'a [[f64; 2]],
+    /// `dr/dt` at this state.
+    pub vel: &'a [[f64; 2]],
+    /// Each bubble's elastic energy (half of each of its pairs').
+    pub bubble_energy: &'a [f64],
     pub model: &'a Model,
     /// How the step to this state relaxed, for a quasistatic protocol.
     pub relaxation: Option<Relaxation>,
@@ -343,6 +347,8 @@ impl Simulation {
             h,
             step: self.state.steps,
             pos: &self.state.pos,
+            vel: self.integrator.velocity(),
+            bubble_energy: &self.bubble_energy,
             model: &self.model,
             relaxation,
         };
@@ -427,6 +433,8 @@ impl Simulation {
             h: 0.0,
             step: self.state.steps,
             pos: &self.state.pos,
+            vel: self.integrator.velocity(),
+            bubble_energy: &self.bubble_energy,
             model: &self.model,
             relaxation: None,
         };

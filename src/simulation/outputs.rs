@@ -2,6 +2,7 @@
 //! byte-for-byte after a resume from the state it saved.
 
 use super::{Output, StepView, Trigger};
+use crate::dynamics::nonaffine_power;
 use crate::io::gsd::{GsdWriter, HoomdFrame};
 use crate::io::tables::{AqsRow, Counting, Table, TableWriter, TimeseriesRow};
 use crate::model::Kind;
@@ -179,6 +180,13 @@ pub struct Trajectory {
     images: Vec<[i32; 3]>,
     diameters: Vec<f32>,
     typeids: Vec<u32>,
+    /// Per-bubble elastic energy and non-affine power ([`nonaffine_power`]) as
+    /// `log/particles/foam/{energy,power}`, unless resuming a file whose frame 0 lacks
+    /// them (written by an older version: `gsd.hoomd` needs every frame's names in frame 0).
+    particle_logs: bool,
+    energy: Vec<f32>,
+    power: Vec<f32>,
+    scratch: Vec<f64>,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -210,6 +218,10 @@ impl Trajectory {
 
     fn with_writer(writer: GsdWriter, interval: f64, radii: &[f64], kinds: &[Kind]) -> Trajectory {
         Trajectory {
+            particle_logs: writer.may_log("particles/foam/energy"),
+            energy: Vec::with_capacity(radii.len()),
+            power: Vec::with_capacity(radii.len()),
+            scratch: Vec::with_capacity(radii.len()),
             writer,
             interval,
             positions: Vec::with_capacity(radii.len()),
@@ -241,6 +253,27 @@ impl Output for Trajectory {
             self.images.push([image as i32, 0, 0]);
         }
         let inter = &s.model.inter;
+        self.energy.clear();
+        self.power.clear();
+        if self.particle_logs {
+            self.energy
+                .extend(s.bubble_energy.iter().map(|&e| e as f32));
+            let m = s.model;
+            nonaffine_power(
+                s.pos,
+                s.vel,
+                &inter.force,
+                &m.kinds,
+                m.shear,
+                &mut self.scratch,
+            );
+            self.power.extend(self.scratch.iter().map(|&p| p as f32));
+        }
+        let particle_log: &[(&str, &[f32])] = if self.particle_logs {
+            &[("foam/energy", &self.energy), ("foam/power", &self.power)]
+        } else {
+            &[]
+        };
         self.writer.write_hoomd_frame(&HoomdFrame {
             step: s.step,
             box_lx: bx.lx as f32,
@@ -257,6 +290,7 @@ impl Output for Trajectory {
                 ("foam/stress_xy", inter.stress_xy(bx)),
                 ("foam/contacts", inter.contacts() as f64),
             ],
+            particle_log,
         })
     }
 

@@ -21,6 +21,9 @@ EXPECTED.json::
       # optional:
       "step": 1000, "box": [Lx, Ly, Lz, xy, xz, yz], "image": [[ix, iy, iz], ...],
       "log": {"name": value, ...}   # each log/<name>, a 1x1 float64 chunk
+      "particle_log_sums": {"name": "scalar"}
+                                    # log/particles/<name> (float32, N) sums to
+                                    # log/<scalar> (to float32 precision)
     }
 
 The file is read three ways: the HOOMD schema layer (``gsd.hoomd.open``), the
@@ -112,6 +115,19 @@ def check_frame(frame, expected, label):
             f'{label} log/{name}: {data.dtype} {data.shape}, expected float64 (1,)',
         )
         require(data[0] == value, f'{label} log/{name}: {data[0]} != {value}')
+    for name, scalar in expected.get('particle_log_sums', {}).items():
+        key = f'particles/{name}'
+        require(key in frame.log, f'{label}: log/{key} missing')
+        data = frame.log[key]
+        require(
+            data.dtype == numpy.float32 and data.shape == (frame.particles.N,),
+            f'{label} log/{key}: {data.dtype} {data.shape}',
+        )
+        total, want = float(data.astype(numpy.float64).sum()), float(frame.log[scalar][0])
+        require(
+            abs(total - want) <= 1e-5 * max(abs(want), 1e-12),
+            f'{label} log/{key} sums to {total}, log/{scalar} is {want}',
+        )
 
 
 def check_hoomd(path, expected):
@@ -172,7 +188,11 @@ def check_file_layer(path, expected):
             require(f.read_chunk(frame=0, name='configuration/dimensions')[0] == 2, 'dimensions')
             for name in f.find_matching_chunk_names('log/'):
                 data = f.read_chunk(frame=0, name=name)
-                require(data.dtype == numpy.float64 and data.shape == (1,), f'{name} layout')
+                if name.startswith('log/particles/'):
+                    layout_ok = data.dtype == numpy.float32 and data.shape == (n,)
+                else:
+                    layout_ok = data.dtype == numpy.float64 and data.shape == (1,)
+                require(layout_ok, f'{name} layout: {data.dtype} {data.shape}')
 
 
 def check_pygsd(path, expected):

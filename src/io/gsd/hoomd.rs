@@ -25,6 +25,10 @@ pub struct HoomdFrame<'a> {
     pub types: &'a [&'a str],
     /// Each as `log/<name>`, a 1x1 float64 chunk.
     pub log: &'a [(&'a str, f64)],
+    /// Per-particle quantities, each as `log/particles/<name>`, an Nx1 float32 chunk (how
+    /// HOOMD logs per-particle quantities; `gsd.hoomd` gives them as
+    /// `frame.log["particles/<name>"]`, OVITO as particle properties).
+    pub particle_log: &'a [(&'a str, &'a [f32])],
 }
 
 impl GsdWriter {
@@ -65,9 +69,13 @@ impl GsdWriter {
         for (name, value) in f.log {
             self.write_chunk(&format!("log/{name}"), 1, 1, ChunkData::F64(&[*value]))?;
         }
+        for (name, values) in f.particle_log {
+            let data = ChunkData::F32(values);
+            self.write_chunk(&format!("log/particles/{name}"), rows, 1, data)?;
+        }
         self.end_frame()?;
         if first {
-            self.hoomd_log_names = f.log.iter().map(|(k, _)| k.to_string()).collect();
+            self.hoomd_log_names = log_names(f);
         }
         Ok(())
     }
@@ -90,10 +98,21 @@ impl GsdWriter {
         if let Some(&bad) = f.typeid.iter().find(|&&t| t as usize >= f.types.len()) {
             bail!("HOOMD frame: typeid {bad} but only {} types", f.types.len());
         }
-        for (name, _) in f.log {
+        for name in f
+            .log
+            .iter()
+            .map(|l| l.0)
+            .chain(f.particle_log.iter().map(|l| l.0))
+        {
             ensure!(
                 !name.is_empty() && !name.contains('\0'),
                 "HOOMD log name {name:?} must be non-empty and contain no NUL"
+            );
+        }
+        if let Some((name, v)) = f.particle_log.iter().find(|(_, v)| v.len() != n) {
+            bail!(
+                "HOOMD log/particles/{name}: {} values for {n} particles",
+                v.len()
             );
         }
         if self.frames == 0 {
@@ -101,15 +120,24 @@ impl GsdWriter {
                 f.types.iter().all(|t| !t.contains('\0')),
                 "HOOMD type names must not contain NUL"
             );
-        } else if let Some((name, _)) = f
-            .log
-            .iter()
-            .find(|(name, _)| !self.hoomd_log_names.iter().any(|k| k == name))
+        } else if let Some(name) = log_names(f)
+            .into_iter()
+            .find(|name| !self.hoomd_log_names.contains(name))
         {
             bail!("HOOMD log/{name} was not logged in frame 0, so gsd.hoomd could not read it");
         }
         Ok(n_u32)
     }
+}
+
+/// The names of a frame's `log/` chunks without the prefix (`particles/<name>` for the
+/// per-particle ones), as [`GsdWriter::hoomd_log_names`] keeps them.
+fn log_names(f: &HoomdFrame) -> Vec<String> {
+    f.log
+        .iter()
+        .map(|(k, _)| k.to_string())
+        .chain(f.particle_log.iter().map(|(k, _)| format!("particles/{k}")))
+        .collect()
 }
 
 /// The `particles/types` table: one row per type, each the UTF-8 name padded
@@ -155,9 +183,18 @@ mod tests {
             image: &[[0; 3]; 2],
             types: &["A"],
             log,
+            particle_log: &[],
         };
         // Frame 1 of this file; the hoomd checks do not depend on the frame.
         assert!(w.write_hoomd_frame(&frame(&[0, 1], &[])).is_err(), "typeid");
+        let short = HoomdFrame {
+            particle_log: &[("energy", &[1.0])],
+            ..frame(&[0, 0], &[])
+        };
+        assert!(
+            w.write_hoomd_frame(&short).is_err(),
+            "one value for two particles"
+        );
         assert_eq!(w.frames(), 1);
         drop(w);
 

@@ -252,6 +252,7 @@ mod tests {
         let mut w = GsdWriter::create(&path, "test").unwrap();
         for k in 0..3u64 {
             let pos: Vec<[f32; 3]> = (0..5).map(|i| [i as f32 + k as f32, -1.5, 0.0]).collect();
+            let energy: Vec<f32> = (0..5).map(|i| 0.25 * (i + k) as f32).collect();
             w.write_hoomd_frame(&HoomdFrame {
                 step: k,
                 box_lx: 10.0,
@@ -262,6 +263,7 @@ mod tests {
                 image: &[[0; 3]; 5],
                 types: &["interior", "bottom", "top"],
                 log: &[("foam/strain", 0.5 * k as f64)],
+                particle_log: &[("foam/energy", &energy)],
             })
             .unwrap();
         }
@@ -270,6 +272,10 @@ mod tests {
         let p = r.read_f64(2, "particles/position").unwrap();
         assert_eq!(&p[..3], &[2.0, -1.5, 0.0]);
         assert_eq!(r.read_f64(1, "log/foam/strain").unwrap(), vec![0.5]);
+        assert_eq!(
+            r.read_f64(2, "log/particles/foam/energy").unwrap(),
+            vec![0.5, 0.75, 1.0, 1.25, 1.5]
+        );
         assert_eq!(
             r.read_u32(2, "particles/typeid").unwrap(),
             vec![0, 1, 2, 0, 0]

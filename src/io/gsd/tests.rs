@@ -181,6 +181,7 @@ pub(super) fn write_sample(w: &mut GsdWriter, k: u64, n: usize, logs: &[&str]) -
         image: &s.image,
         types: &TYPES,
         log: &log,
+        particle_log: &[],
     })
 }
 

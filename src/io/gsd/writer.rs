@@ -131,6 +131,12 @@ impl GsdWriter {
         self.frames
     }
 
+    /// Whether later HOOMD frames may log `name` (`log/<name>`): frame 0 logged it, or
+    /// there is no frame yet.
+    pub fn may_log(&self, name: &str) -> bool {
+        self.frames == 0 || self.hoomd_log_names.iter().any(|k| k == name)
+    }
+
     /// Writes one chunk of the current frame: `n` rows of `m` columns (data.len() == n*m).
     ///
     /// The `N * M` elements are appended at the end of the file; their
