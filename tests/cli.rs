@@ -112,6 +112,21 @@ fn run_folder_has_the_contracted_files_and_columns() {
     }
     assert_eq!(s["status"], "completed");
     assert!(s["e_b"].as_f64().unwrap() > 0.0);
+    // the same-plate pairs move rigidly: their energy at the end (the summary's) is that
+    // of the start, and a part of E_b
+    let start = foam::io::files::read_foam_csv(&dir.join("start.csv")).unwrap();
+    let at_start =
+        foam::model::forces::same_plate_energy(&start.pos, &start.radii, &start.kinds, &start.bx)
+            / start.len() as f64;
+    let plates = s["e_b_plates"].as_f64().unwrap();
+    assert!(
+        plates > 0.0 && plates < s["e_b"].as_f64().unwrap(),
+        "{plates}"
+    );
+    assert!(
+        (plates - at_start).abs() < 1e-12 * at_start,
+        "{plates} vs {at_start}"
+    );
     // the time series sits on the strain grid 0, 0.01, ..., 0.4
     let rows: Vec<String> = read(&dir, "timeseries.csv")
         .lines()

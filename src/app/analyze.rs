@@ -55,7 +55,14 @@ struct Run {
 impl Run {
     fn load(dir: &Path) -> Result<Self> {
         let label = dir.display().to_string();
-        let summary = summary::read(dir)?;
+        let mut summary = summary::read(dir)?;
+        if summary.e_b_plates.is_none() {
+            // an older run: the plate bubbles are rigid, so their energy is that of start.csv
+            if let Ok(f) = crate::io::files::read_foam_csv(&dir.join("start.csv")) {
+                let e = crate::model::forces::same_plate_energy(&f.pos, &f.radii, &f.kinds, &f.bx);
+                summary.e_b_plates = Some(e / f.len() as f64);
+            }
+        }
         let drops: Vec<DropRow> = read_table::<DropRow>(&dir.join("drops.csv"))?
             .into_iter()
             .filter(|d| d.counted)
@@ -162,10 +169,11 @@ impl AnalysisReport {
         if let Some(ev) = &self.rate_events {
             let _ = writeln!(
                 t,
-                "rearrangements (intensive): {} counted, S(events) = {} +- {} per bubble per strain, <size> = {} bubbles",
+                "rearrangements (intensive): {} counted, S(events) = {} +- {} per bubble per strain ({} per interior bubble), <size> = {} bubbles",
                 self.events_counted,
                 num(ev.mean),
                 num(ev.std),
+                num(self.rate_events_interior.as_ref().and_then(|s| s.mean)),
                 num(self.mean_event_bubbles)
             );
         }
@@ -389,6 +397,17 @@ pub fn analyze(
                 &runs
                     .iter()
                     .map(|r| r.summary.rate_events)
+                    .collect::<Vec<_>>(),
+            )
+        }),
+        rate_events_interior: with_events.as_ref().map(|_| {
+            Spread::of(
+                &runs
+                    .iter()
+                    .map(|r| {
+                        let s = &r.summary;
+                        s.rate_events * s.n_bubbles as f64 / s.n_interior.max(1) as f64
+                    })
                     .collect::<Vec<_>>(),
             )
         }),

@@ -407,17 +407,17 @@ fn report(mode: Mode, done: &[Done], seconds: f64) -> String {
     let get = |fig: u32| done.iter().find(|d| d.figure == fig);
     for d in done {
         let _ = writeln!(r, "## Figure {}\n", d.figure);
-        let _ = writeln!(r, "| group | N_bub | phi | rate | dissipation | strain / run | drops | S(ΔE) | S(T1) | E_b | E_b w/o plates | ⟨ΔE/E_b⟩ | ⟨N/N_bub⟩ | max N/N_bub | slope (LS) | in drops | S(events) | ⟨event size⟩ |");
+        let _ = writeln!(r, "| group | N_bub | phi | rate | dissipation | strain / run | drops | S(ΔE) | S(T1) | E_b | E_b w/o plates | ⟨ΔE/E_b⟩ | ⟨N/N_bub⟩ | max N/N_bub | slope (LS) | in drops | S(events) | S(events) per interior bubble | ⟨event size⟩ |");
         let _ = writeln!(
             r,
-            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
         );
         for (name, g) in &d.groups {
             let a = &g.report;
             let strain = a.runs.first().map_or(0.0, |x| x.strain_measured);
             let _ = writeln!(
                 r,
-                "| {name}/{} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                "| {name}/{} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
                 g.name,
                 a.n_bubbles,
                 a.phi,
@@ -438,6 +438,7 @@ fn report(mode: Mode, done: &[Done], seconds: f64) -> String {
                 )),
                 f(a.fraction_in_drops.as_ref().and_then(|s| s.mean)),
                 a.rate_events.as_ref().map_or("-".into(), pm),
+                a.rate_events_interior.as_ref().map_or("-".into(), pm),
                 f(a.mean_event_bubbles),
             );
         }
@@ -488,13 +489,17 @@ fn report(mode: Mode, done: &[Done], seconds: f64) -> String {
             None,
         );
         let in_2_3 = |m: Option<f64>| m.map(|m| (2.0..=3.0).contains(&m));
+        // a rearrangement's own release is not a drop of the total energy: shown, not judged
         row(
             "mean ΔE/E_b, N = 144",
             "between 2 and 3",
             f(a.mean_delta_e_over_eb),
             in_2_3(a.mean_delta_e_over_eb),
-            f(a.mean_event_delta_e_over_eb),
-            in_2_3(a.mean_event_delta_e_over_eb),
+            format!(
+                "{} (a cluster's own release)",
+                f(a.mean_event_delta_e_over_eb)
+            ),
+            None,
         );
         let order_one = |m: Option<f64>| m.map(|t| (0.2..5.0).contains(&t));
         row(
@@ -515,9 +520,12 @@ fn report(mode: Mode, done: &[Done], seconds: f64) -> String {
             Some(s[0] <= 2.0 * s[n - 1] && (s[n - 2] - s[n - 1]).abs() <= 0.25 * s[n - 2])
         };
         let lit: Vec<Option<f64>> = f7.iter().map(|a| a.rate_drops.mean).collect();
-        let int: Vec<Option<f64>> = f7.iter().map(|a| events(a)).collect();
+        let int: Vec<Option<f64>> = f7
+            .iter()
+            .map(|a| a.rate_events_interior.as_ref().and_then(|s| s.mean))
+            .collect();
         row(
-            "S(ΔE) (intensive: S(events)) vs N, 36 → 900",
+            "S(ΔE) (intensive: S(events) per interior bubble) vs N, 36 → 900",
             "falls slightly, saturates",
             list(&lit),
             slight(&lit),
@@ -660,18 +668,19 @@ fn report(mode: Mode, done: &[Done], seconds: f64) -> String {
             (Some(a), Some(b)) => Some(a > 1.1 * b),
             _ => None,
         };
-        let lit_ok = match (
-            grow(&|a| a.mean_delta_e_over_eb),
-            grow(&|a| a.mean_n_over_nbub),
-        ) {
-            (Some(a), Some(b)) => Some(a && b),
-            _ => None,
-        };
         row(
-            "events grow as φ → 0.84 (mean-field; literal: ⟨ΔE/E_b⟩ / ⟨N/N_bub⟩, intensive: ⟨event size⟩ in bubbles)",
+            "events grow as φ → 0.84: energy (mean-field; ⟨ΔE/E_b⟩)",
             "grow",
-            cells(&|a| format!("{} / {}", f(a.mean_delta_e_over_eb), f(a.mean_n_over_nbub))),
-            lit_ok,
+            cells(&|a| f(a.mean_delta_e_over_eb)),
+            grow(&|a| a.mean_delta_e_over_eb),
+            "-".into(),
+            None,
+        );
+        row(
+            "events grow as φ → 0.84: size (mean-field; ⟨N/N_bub⟩, intensive: ⟨event size⟩ in bubbles)",
+            "grow",
+            cells(&|a| f(a.mean_n_over_nbub)),
+            grow(&|a| a.mean_n_over_nbub),
             cells(&|a| f(a.mean_event_bubbles)),
             grow(&|a| a.mean_event_bubbles),
         );

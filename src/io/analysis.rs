@@ -149,6 +149,10 @@ pub struct AnalysisReport {
     /// written before events.csv existed.
     #[serde(default)]
     pub rate_events: Option<Spread>,
+    /// The same per interior bubble, `rate_events N_bub / N_interior`: the plates' bubbles
+    /// move rigidly, and their share falls with size (a third at 36 bubbles, 7% at 900).
+    #[serde(default)]
+    pub rate_events_interior: Option<Spread>,
     #[serde(default)]
     pub events_counted: usize,
     #[serde(default)]
