@@ -88,6 +88,10 @@ pub enum Command {
     },
     /// Measure throughput: right-hand-side evaluations and a short sheared run.
     Bench(crate::app::bench::BenchArgs),
+    /// The foam as a material: `foam rheology flow-curve` (stress against rate, with a
+    /// Herschel–Bulkley fit).
+    #[command(subcommand, after_help = EXIT_CODES)]
+    Rheology(crate::app::rheology::RheologyCommand),
 }
 
 #[derive(Args)]
@@ -358,7 +362,10 @@ fn pool(n: usize) -> Result<rayon::ThreadPool> {
 pub fn main_with(cli: Cli) -> Result<()> {
     if matches!(&cli.command, Command::Run(_))
         || matches!(&cli.command, Command::Sweep(a) if a.action.is_none())
-        || matches!(&cli.command, Command::Reproduce { .. })
+        || matches!(
+            &cli.command,
+            Command::Reproduce { .. } | Command::Rheology(_)
+        )
     {
         crate::app::interrupt::install()?;
     }
@@ -522,6 +529,12 @@ fn main_with_pool(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Bench(b) => crate::app::bench::run(&b),
+        Command::Rheology(crate::app::rheology::RheologyCommand::FlowCurve(a)) => {
+            let curve = crate::app::rheology::flow_curve(&a, &|line| eprintln!("{line}"))?;
+            print!("{}", curve.table());
+            println!("{}", a.out.join("flow_curve.json").display());
+            Ok(())
+        }
     }
 }
 

@@ -7,5 +7,6 @@ pub mod bench;
 pub mod cli;
 pub mod interrupt;
 pub mod reproduce;
+pub mod rheology;
 pub mod run;
 pub mod sweep;

@@ -776,7 +776,9 @@ fn clean_de_error(e: toml::de::Error) -> String {
     e.message().trim().to_string()
 }
 
-fn apply_override(table: &mut toml::Table, item: &str) -> Result<(), ConfigError> {
+/// Applies one `--set section.key=value` to a TOML table (a value that is not TOML is taken
+/// as a string, so `dynamics.dissipation=local` works unquoted).
+pub fn apply_override(table: &mut toml::Table, item: &str) -> Result<(), ConfigError> {
     let (key, raw) = item
         .split_once('=')
         .ok_or_else(|| ConfigError(format!("--set {item}: expected section.key=value")))?;

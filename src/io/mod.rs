@@ -10,6 +10,7 @@ pub mod checkpoint;
 pub mod config;
 pub mod files;
 pub mod gsd;
+pub mod rheology;
 pub mod run_folder;
 pub mod summary;
 pub mod tables;

@@ -1,13 +1,14 @@
 //! Measurement: what is measured on the sequence of accepted states, as plain data.
 //!
-//! The event detectors of SPEC 7 ([`events`]), averages ([`energy`]) and the statistics of
-//! `foam analyze` ([`stats`]). Detectors see a [`events::Frame`] (strain, energy, pair
+//! The event detectors of SPEC 7 ([`events`]), averages ([`energy`]), the statistics of
+//! `foam analyze` ([`stats`]) and fits of flow laws ([`rheology`]). Detectors see a [`events::Frame`] (strain, energy, pair
 //! lists), never the simulation itself, so they are tested on constructed trajectories.
 //! Uses no other layer of the crate.
 
 pub mod energy;
 pub mod events;
 pub mod rearrangements;
+pub mod rheology;
 pub mod stats;
 
 use energy::{BlockMean, TrapezoidMean};

@@ -558,3 +558,74 @@ fn rate_series<'a, DB: DrawingBackend + 'a, X: Ranged<ValueType = f64>>(
         .map_err(pe)?;
     Ok(())
 }
+
+/// `foam rheology flow-curve`: shear stress against shear rate, log-log, with error bars,
+/// the Herschel–Bulkley fit and its yield stress.
+pub struct FlowCurvePlot {
+    pub title: String,
+    /// `(rate, mean stress, standard error)`.
+    pub points: Vec<(f64, f64, f64)>,
+    pub fit: Option<crate::measure::rheology::HerschelBulkley>,
+}
+
+impl Figure for FlowCurvePlot {
+    fn size(&self) -> (u32, u32) {
+        (800, 600)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {
+        let root = root.titled(&self.title, ("sans-serif", 18)).map_err(pe)?;
+        let (x_lo, x_hi) = log_range(self.points.iter().map(|p| p.0));
+        let (y_lo, y_hi) = log_range(
+            self.points
+                .iter()
+                .flat_map(|p| [p.1 - p.2, p.1 + p.2])
+                .chain(self.fit.map(|f| f.yield_stress)),
+        );
+        let mut c = chart(&root, (x_lo..x_hi).log_scale(), (y_lo..y_hi).log_scale())?;
+        c.configure_mesh()
+            .x_desc("shear rate dγ/dt (1/τ_d)")
+            .y_desc("shear stress σ_xy (F0/<R>)")
+            .x_label_formatter(&log_label)
+            .y_label_formatter(&|v| format!("{v:.0e}"))
+            .draw()
+            .map_err(pe)?;
+        // error bars clipped to the positive axis
+        c.draw_series(self.points.iter().map(|&(x, y, e)| {
+            ErrorBar::new_vertical(x, (y - e).max(y_lo), y, y + e, BLACK.filled(), 8)
+        }))
+        .map_err(pe)?
+        .label("measured (mean ± s.e. over seeds)")
+        .legend(|(x, y)| Circle::new((x + 10, y), 4, BLACK.filled()));
+        if let Some(f) = self.fit {
+            let xs: Vec<f64> = (0..=100)
+                .map(|i| x_lo * (x_hi / x_lo).powf(i as f64 / 100.0))
+                .collect();
+            c.draw_series(LineSeries::new(xs.iter().map(|&x| (x, f.stress(x))), RED))
+                .map_err(pe)?
+                .label(format!(
+                    "σ_y + K γ̇^n: σ_y = {:.2e}, K = {:.3}, n = {:.2}",
+                    f.yield_stress, f.consistency, f.exponent
+                ))
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
+            if f.yield_stress > y_lo {
+                c.draw_series(DashedLineSeries::new(
+                    [(x_lo, f.yield_stress), (x_hi, f.yield_stress)],
+                    6,
+                    4,
+                    BLUE.into(),
+                ))
+                .map_err(pe)?
+                .label("yield stress σ_y")
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
+            }
+        }
+        c.configure_series_labels()
+            .position(SeriesLabelPosition::UpperLeft)
+            .border_style(BLACK)
+            .background_style(WHITE)
+            .draw()
+            .map_err(pe)?;
+        Ok(())
+    }
+}

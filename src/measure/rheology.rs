@@ -1,0 +1,207 @@
+//! Fits of rheological laws to measured stresses: the Herschel–Bulkley flow curve
+//! `sigma = sigma_y + K gamma_dot^n` (issue 13, SPEC 10 `foam rheology flow-curve`).
+
+use serde::{Deserialize, Serialize};
+
+/// A Herschel–Bulkley fit with its standard errors (from the linearised covariance,
+/// scaled by the reduced chi-square when there are degrees of freedom left).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct HerschelBulkley {
+    /// `sigma_y` (units F0 / <R>); held at 0 when the free fit would make it negative.
+    pub yield_stress: f64,
+    pub yield_stress_err: f64,
+    /// `K` (units F0 <R>^-1 tau_d^n).
+    pub consistency: f64,
+    pub consistency_err: f64,
+    /// `n`.
+    pub exponent: f64,
+    pub exponent_err: f64,
+    /// `chi^2 / (points - 3)` with the weights given (NaN-free: 0 without dof).
+    pub chi2_per_dof: f64,
+    pub points: usize,
+}
+
+impl HerschelBulkley {
+    pub fn stress(&self, rate: f64) -> f64 {
+        self.yield_stress + self.consistency * rate.powf(self.exponent)
+    }
+}
+
+/// Exponents searched: `n` in `[0.02, 2]`, then refined by golden section.
+const N_RANGE: (f64, f64) = (0.02, 2.0);
+
+/// Weighted least-squares fit of `sigma = sigma_y + K gamma_dot^n` to `(rate, stress,
+/// sem)` points (`sem` the standard error of each stress; weights `1/sem^2`, with `sem`
+/// floored at 1e-3 of the stress so one tiny error bar cannot take the fit over). For each
+/// `n` the best `(sigma_y, K)` is linear, so the fit is a one-dimensional search over `n`;
+/// `sigma_y >= 0` and `K >= 0` are enforced. `None` with fewer than 4 points, a rate that
+/// is not positive, or no positive stress.
+pub fn fit_herschel_bulkley(points: &[(f64, f64, f64)]) -> Option<HerschelBulkley> {
+    if points.len() < 4
+        || points
+            .iter()
+            .any(|&(x, y, s)| !(x > 0.0 && x.is_finite() && y.is_finite() && s.is_finite()))
+        || points.iter().all(|p| p.1 <= 0.0)
+    {
+        return None;
+    }
+    let w: Vec<f64> = points
+        .iter()
+        .map(|&(_, y, s)| 1.0 / s.max(1e-3 * y.abs()).max(1e-300).powi(2))
+        .collect();
+    let chi2 = |n: f64| -> (f64, f64, f64) {
+        let (a, k) = linear_part(points, &w, n);
+        let c = points
+            .iter()
+            .zip(&w)
+            .map(|(&(x, y, _), w)| w * (y - a - k * x.powf(n)).powi(2))
+            .sum::<f64>();
+        (c, a, k)
+    };
+    let steps = 400;
+    let (lo, hi) = N_RANGE;
+    let grid = |i: usize| lo + (hi - lo) * i as f64 / steps as f64;
+    let best = (0..=steps)
+        .min_by(|&i, &j| chi2(grid(i)).0.total_cmp(&chi2(grid(j)).0))
+        .unwrap_or(0);
+    // golden section on the bracket around the best grid point
+    let (mut a, mut b) = (grid(best.saturating_sub(1)), grid((best + 1).min(steps)));
+    let g = 0.5 * (5f64.sqrt() - 1.0);
+    for _ in 0..60 {
+        let (c, d) = (b - g * (b - a), a + g * (b - a));
+        if chi2(c).0 < chi2(d).0 {
+            b = d;
+        } else {
+            a = c;
+        }
+    }
+    let n = 0.5 * (a + b);
+    let (c, sy, k) = chi2(n);
+    let dof = points.len() - 3;
+    let scale = if dof > 0 { c / dof as f64 } else { 1.0 };
+    // covariance of (sigma_y, K, n) from J^T W J, J = [1, x^n, K x^n ln x]
+    let mut m = [[0.0f64; 3]; 3];
+    for (&(x, _, _), w) in points.iter().zip(&w) {
+        let xn = x.powf(n);
+        let j = [1.0, xn, k * xn * x.ln()];
+        for r in 0..3 {
+            for s in 0..3 {
+                m[r][s] += w * j[r] * j[s];
+            }
+        }
+    }
+    let cov = invert3(m)?;
+    let err = |i: usize| (cov[i][i] * scale).max(0.0).sqrt();
+    Some(HerschelBulkley {
+        yield_stress: sy,
+        yield_stress_err: err(0),
+        consistency: k,
+        consistency_err: err(1),
+        exponent: n,
+        exponent_err: err(2),
+        chi2_per_dof: if dof > 0 { scale } else { 0.0 },
+        points: points.len(),
+    })
+}
+
+/// The weighted linear least squares `(sigma_y, K)` at fixed `n`, with `sigma_y >= 0`
+/// and `K >= 0` (a negative one is held at 0 and the other refitted).
+fn linear_part(points: &[(f64, f64, f64)], w: &[f64], n: f64) -> (f64, f64) {
+    let (mut sw, mut sx, mut sxx, mut sy, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for (&(x, y, _), &w) in points.iter().zip(w) {
+        let u = x.powf(n);
+        sw += w;
+        sx += w * u;
+        sxx += w * u * u;
+        sy += w * y;
+        sxy += w * u * y;
+    }
+    let det = sw * sxx - sx * sx;
+    let (a, k) = if det > 0.0 {
+        ((sxx * sy - sx * sxy) / det, (sw * sxy - sx * sy) / det)
+    } else {
+        (sy / sw, 0.0)
+    };
+    if a < 0.0 {
+        (0.0, (sxy / sxx).max(0.0))
+    } else if k < 0.0 {
+        (sy / sw, 0.0)
+    } else {
+        (a, k)
+    }
+}
+
+fn invert3(m: [[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
+    let det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+        - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+        + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
+    if !(det.abs() > 0.0 && det.is_finite()) {
+        return None;
+    }
+    let mut inv = [[0.0; 3]; 3];
+    for (r, row) in inv.iter_mut().enumerate() {
+        for (c, v) in row.iter_mut().enumerate() {
+            // cofactor of (c, r), the transpose
+            let (r1, r2) = ((c + 1) % 3, (c + 2) % 3);
+            let (c1, c2) = ((r + 1) % 3, (r + 2) % 3);
+            *v = (m[r1][c1] * m[r2][c2] - m[r1][c2] * m[r2][c1]) / det;
+        }
+    }
+    Some(inv)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rates() -> Vec<f64> {
+        (0..7).map(|i| 1e-4 * 10f64.powf(0.5 * i as f64)).collect()
+    }
+
+    #[test]
+    fn exact_herschel_bulkley_data_give_back_their_parameters() {
+        let pts: Vec<(f64, f64, f64)> = rates()
+            .iter()
+            .map(|&x| (x, 0.002 + 0.05 * x.powf(0.45), 1e-5))
+            .collect();
+        let f = fit_herschel_bulkley(&pts).unwrap();
+        assert!((f.yield_stress - 0.002).abs() < 1e-7, "{f:?}");
+        assert!((f.consistency - 0.05).abs() < 1e-5, "{f:?}");
+        assert!((f.exponent - 0.45).abs() < 1e-5, "{f:?}");
+        assert!(f.chi2_per_dof < 1e-6);
+        assert!((f.stress(1e-3) - (0.002 + 0.05 * 1e-3f64.powf(0.45))).abs() < 1e-8);
+    }
+
+    #[test]
+    fn noisy_data_lie_within_the_stated_errors_and_a_power_law_has_no_yield_stress() {
+        // +-1 sem alternating: the fitted parameters move by about their errors
+        let pts: Vec<(f64, f64, f64)> = rates()
+            .iter()
+            .enumerate()
+            .map(|(i, &x)| {
+                let s = 2e-5;
+                let sign = if i % 2 == 0 { 1.0 } else { -1.0 };
+                (x, 0.002 + 0.05 * x.powf(0.45) + sign * s, s)
+            })
+            .collect();
+        let f = fit_herschel_bulkley(&pts).unwrap();
+        assert!(
+            (f.yield_stress - 0.002).abs() < 3.0 * f.yield_stress_err,
+            "{f:?}"
+        );
+        assert!((f.exponent - 0.45).abs() < 3.0 * f.exponent_err, "{f:?}");
+        assert!(f.yield_stress_err > 0.0 && f.exponent_err > 0.0);
+        // a shear-thinning fluid without yield stress: sigma_y held at 0, not negative
+        let pl: Vec<(f64, f64, f64)> = rates()
+            .iter()
+            .map(|&x| (x, 0.3 * x.powf(0.8) - 1e-4 * x.powf(0.1), 1e-6))
+            .collect();
+        let f = fit_herschel_bulkley(&pl).unwrap();
+        assert!(f.yield_stress >= 0.0 && f.yield_stress < 1e-4, "{f:?}");
+        // too few points, or a rate of zero
+        assert!(fit_herschel_bulkley(&pts[..3]).is_none());
+        let mut bad = pts.clone();
+        bad[0].0 = 0.0;
+        assert!(fit_herschel_bulkley(&bad).is_none());
+    }
+}
