@@ -88,3 +88,105 @@ fn bad_flow_curve_input_is_refused_with_the_option_named() {
         assert!(!err.contains("panicked"), "{err}");
     }
 }
+
+fn oscillation(out: &std::path::Path, omega: &str) -> Vec<String> {
+    // 36 bubbles at phi = 1, amplitude 1e-3 (no rearrangement): one cycle (4e-3 of
+    // accumulated strain) of transient, three measured
+    common::run_args(
+        out,
+        &[
+            "system.n_bubbles=36",
+            "shear.protocol=oscillatory",
+            "shear.amplitude=1e-3",
+            &format!("shear.frequency={omega}"),
+            "shear.transient=0.004",
+            "shear.strain=0.012",
+            "output.interval=0.0002",
+            "output.checkpoint_interval=0.002",
+            "output.trajectory_interval=0.001",
+        ],
+    )
+}
+
+fn summary(dir: &std::path::Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+}
+
+/// An elastic solid with a viscous part: G' stays, G'' vanishes with the frequency.
+#[test]
+fn a_small_oscillation_is_elastic_as_the_frequency_goes_to_zero() {
+    let d = tempfile::tempdir().unwrap();
+    let moduli: Vec<(f64, f64)> = ["1e-2", "1e-3"]
+        .iter()
+        .map(|w| {
+            let out = d.path().join(w);
+            common::ok(&common::foam(&oscillation(&out, w)));
+            let s = summary(&out);
+            assert_eq!(s["cycles_measured"], 3, "{s}");
+            assert_eq!(s["t1_total"], 0, "a rearrangement: not the elastic regime");
+            (
+                s["storage_modulus"].as_f64().unwrap(),
+                s["loss_modulus"].as_f64().unwrap(),
+            )
+        })
+        .collect();
+    let [(g1, l1), (g2, l2)] = [moduli[0], moduli[1]];
+    assert!(g1 > 0.0 && g2 > 0.0 && l1 > 0.0 && l2 > 0.0, "{moduli:?}");
+    assert!(
+        (g1 - g2).abs() < 0.1 * g2,
+        "G' changes with omega: {moduli:?}"
+    );
+    // G'' ~ eta omega: a tenth of the frequency, about a tenth of the loss
+    assert!(l2 < 0.2 * l1, "{moduli:?}");
+    assert!(l2 < 0.05 * g2, "{moduli:?}");
+}
+
+#[test]
+fn an_oscillation_resumes_exactly_and_its_keys_belong_to_it() {
+    let d = tempfile::tempdir().unwrap();
+    let (a, b) = (d.path().join("a"), d.path().join("b"));
+    common::ok(&common::foam(&oscillation(&a, "1e-2")));
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_foam"))
+        .args(oscillation(&b, "1e-2"))
+        .env("FOAM_ABORT_AFTER_CHECKPOINT", "3,7")
+        .output()
+        .unwrap();
+    assert!(!o.status.success(), "the run was not aborted");
+    common::ok(&common::foam(&[
+        "run",
+        "-q",
+        "--resume",
+        b.to_str().unwrap(),
+    ]));
+    for f in [
+        "final.csv",
+        "timeseries.csv",
+        "trajectory.gsd",
+        "summary.json",
+    ] {
+        assert!(
+            common::comparable(&a, f) == common::comparable(&b, f),
+            "{f} differs after resume"
+        );
+    }
+    // keys of another protocol, and bad values, are refused with the key named
+    for (sets, needle) in [
+        (
+            &["shear.amplitude=0.1"][..],
+            "shear.amplitude belongs to shear.protocol = \"oscillatory\", not \"rate\"",
+        ),
+        (
+            &["shear.protocol=oscillatory", "shear.frequency=-1"][..],
+            "shear.frequency",
+        ),
+        (
+            &["shear.protocol=oscillatory", "shear.aqs_step=1e-3"][..],
+            "shear.aqs_step belongs",
+        ),
+    ] {
+        let o = common::foam(&common::run_args(&d.path().join("bad"), sets));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{sets:?}: {err}");
+        assert!(err.contains(needle), "{sets:?}: `{err}` lacks `{needle}`");
+    }
+}

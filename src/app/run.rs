@@ -431,6 +431,8 @@ fn finish(
         rate: match cfg.shear.protocol {
             ProtocolKind::Rate => cfg.shear.rate,
             ProtocolKind::Aqs => 0.0,
+            // the peak rate
+            ProtocolKind::Oscillatory => cfg.shear.amplitude() * cfg.shear.frequency(),
         },
         dissipation: cfg.dynamics.dissipation,
         drag_ramp: cfg.dynamics.drag_ramp,
@@ -465,6 +467,15 @@ fn finish(
     summary.stress_xy_sem = m.stress_xy.sem();
     summary.pressure_mean = m.pressure.mean();
     summary.pressure_sem = m.pressure.sem();
+    if cfg.shear.protocol == ProtocolKind::Oscillatory {
+        summary.amplitude = Some(cfg.shear.amplitude());
+        summary.frequency = Some(cfg.shear.frequency());
+        if let Some((g1, g2, n)) = m.moduli.as_ref().and_then(|m| m.moduli()) {
+            summary.storage_modulus = Some(g1);
+            summary.loss_modulus = Some(g2);
+            summary.cycles_measured = Some(n);
+        }
+    }
     let events = sim.measurements.rearrangements.events();
     summary.events_total = events.len();
     summary.events_counted = events.iter().filter(|e| e.counted).count();

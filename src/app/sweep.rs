@@ -381,10 +381,13 @@ impl Resources {
         let (mean_field, local, aqs) = SECONDS_PER_BUBBLE_STRAIN;
         let per = match cfg.shear.protocol {
             crate::protocol::ProtocolKind::Aqs => aqs * 1e-4 / cfg.shear.aqs_step(),
-            crate::protocol::ProtocolKind::Rate => match cfg.dynamics.dissipation {
-                DissipationForm::MeanField => mean_field,
-                DissipationForm::Local => local,
-            },
+            // an oscillation's steps per accumulated strain are those of its peak rate or fewer
+            crate::protocol::ProtocolKind::Rate | crate::protocol::ProtocolKind::Oscillatory => {
+                match cfg.dynamics.dissipation {
+                    DissipationForm::MeanField => mean_field,
+                    DissipationForm::Local => local,
+                }
+            }
         };
         let seconds = (3.0 * (60.0 + per * n * strain)).max(600.0).ceil() as u64;
         let bytes =

@@ -74,6 +74,10 @@ pub struct Shear {
     pub aqs_force_tol: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub aqs_max_relax: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub amplitude: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub frequency: Option<f64>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -203,6 +207,8 @@ impl Default for Shear {
             aqs_step: None,
             aqs_force_tol: None,
             aqs_max_relax: None,
+            amplitude: None,
+            frequency: None,
         }
     }
 }
@@ -296,7 +302,7 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     (
         "shear",
         "protocol",
-        "rate (constant shear rate between the plates) | aqs (athermal quasistatic: affine strain steps of aqs_step, each relaxed at fixed strain)",
+        "rate (constant shear rate between the plates) | aqs (athermal quasistatic: affine strain steps of aqs_step, each relaxed at fixed strain) | oscillatory (strain amplitude sin(frequency t))",
     ),
     (
         "shear",
@@ -430,6 +436,18 @@ pub const PROTOCOL_KEYS: &[(&str, ProtocolKind, f64, &str)] = &[
         1e7,
         "limit on the relaxation time of one step (units tau_d), > 0",
     ),
+    (
+        "amplitude",
+        ProtocolKind::Oscillatory,
+        0.01,
+        "strain amplitude gamma_0 of gamma_0 sin(omega t), > 0; shear.strain and shear.transient count accumulated strain, 4 gamma_0 per cycle",
+    ),
+    (
+        "frequency",
+        ProtocolKind::Oscillatory,
+        1e-2,
+        "angular frequency omega (units rad/tau_d), > 0",
+    ),
 ];
 
 impl Shear {
@@ -438,6 +456,8 @@ impl Shear {
             "aqs_step" => &mut self.aqs_step,
             "aqs_force_tol" => &mut self.aqs_force_tol,
             "aqs_max_relax" => &mut self.aqs_max_relax,
+            "amplitude" => &mut self.amplitude,
+            "frequency" => &mut self.frequency,
             _ => unreachable!("PROTOCOL_KEYS names only fields of Shear"),
         }
     }
@@ -471,6 +491,16 @@ impl Shear {
 
     pub fn aqs_max_relax(&self) -> f64 {
         self.aqs_max_relax.unwrap_or(1e7)
+    }
+
+    /// `shear.amplitude` (its default when not resolved).
+    pub fn amplitude(&self) -> f64 {
+        self.amplitude.unwrap_or(0.01)
+    }
+
+    /// `shear.frequency`, the angular frequency.
+    pub fn frequency(&self) -> f64 {
+        self.frequency.unwrap_or(1e-2)
     }
 }
 
@@ -662,6 +692,8 @@ impl Config {
             ("shear.aqs_step", sh.aqs_step),
             ("shear.aqs_force_tol", sh.aqs_force_tol),
             ("shear.aqs_max_relax", sh.aqs_max_relax),
+            ("shear.amplitude", sh.amplitude),
+            ("shear.frequency", sh.frequency),
         ] {
             if let Some(v) = v {
                 finite_positive(key, v)?;

@@ -92,6 +92,18 @@ pub struct Summary {
     pub pressure_mean: Option<f64>,
     #[serde(default)]
     pub pressure_sem: Option<f64>,
+    /// Under oscillatory shear: amplitude, angular frequency, and the storage and loss
+    /// moduli `G'`, `G''` (units F0 / <R>) over the complete cycles after the transient.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub amplitude: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frequency: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub storage_modulus: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub loss_modulus: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cycles_measured: Option<u64>,
     pub steps_accepted: u64,
     pub steps_rejected: u64,
     pub rhs_evaluations: u64,
@@ -120,6 +132,8 @@ impl Summary {
             ("rate", self.rate.to_string()),
             ("dissipation", self.dissipation.to_string()),
             ("protocol", self.protocol.to_string()),
+            ("amplitude", format!("{:?}", self.amplitude)),
+            ("frequency", format!("{:?}", self.frequency)),
         ]
     }
 }

@@ -31,6 +31,9 @@ pub struct Measurements {
     /// Pressure of the bubble-bubble repulsion (virial, units F0 / <R>).
     #[serde(default)]
     pub pressure: BlockMean,
+    /// Storage and loss moduli, under oscillatory shear.
+    #[serde(default)]
+    pub moduli: Option<rheology::Moduli>,
 }
 
 /// What the averages of one accepted state take besides the detectors' frame.
@@ -55,6 +58,7 @@ impl Measurements {
             drops: DropDetector::new(n_bubbles, measure_from),
             t1: T1Detector::new(t1_max_duration, measure_from),
             rearrangements: RearrangementDetector::new(link.0, link.1, measure_from),
+            moduli: None,
         }
     }
 
@@ -63,6 +67,9 @@ impl Measurements {
         self.energy.observe(x, frame.energy);
         self.stress_xy.observe(x, mech.stress_xy);
         self.pressure.observe(x, mech.pressure);
+        if let Some(m) = &mut self.moduli {
+            m.observe(frame.time, mech.stress_xy);
+        }
         self.drops.observe(frame);
         self.t1.observe(frame);
         self.rearrangements.observe(self.t1.events(), snapshot);

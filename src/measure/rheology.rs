@@ -1,5 +1,6 @@
-//! Fits of rheological laws to measured stresses: the Herschel–Bulkley flow curve
-//! `sigma = sigma_y + K gamma_dot^n` (issue 13, SPEC 10 `foam rheology flow-curve`).
+//! Rheology from measured stresses: the Herschel–Bulkley flow curve
+//! `sigma = sigma_y + K gamma_dot^n` (issue 13, SPEC 10 `foam rheology flow-curve`) and the
+//! moduli of an oscillation.
 
 use serde::{Deserialize, Serialize};
 
@@ -150,12 +151,106 @@ fn invert3(m: [[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
     Some(inv)
 }
 
+/// Storage and loss moduli of an oscillation `gamma_0 sin(omega t)` from the stress,
+/// over whole cycles: `G' = (omega / (pi gamma_0 n)) int sigma sin(omega t) dt` and
+/// `G'' = (omega / (pi gamma_0 n)) int sigma cos(omega t) dt` over `n` complete cycles
+/// from `t_from` (trapezoids between accepted states; the protocol lands on every cycle
+/// boundary, so no interval straddles one). Units F0 / <R>.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Moduli {
+    amplitude: f64,
+    omega: f64,
+    t_from: f64,
+    /// Sums of the complete cycles, and of the running one.
+    done: [f64; 2],
+    cycles: u64,
+    running: [f64; 2],
+    last: Option<(f64, f64)>,
+}
+
+impl Moduli {
+    /// Moduli of the cycles starting at or after `t_from` (a cycle boundary).
+    pub fn new(amplitude: f64, omega: f64, t_from: f64) -> Moduli {
+        Moduli {
+            amplitude,
+            omega,
+            t_from,
+            done: [0.0; 2],
+            cycles: 0,
+            running: [0.0; 2],
+            last: None,
+        }
+    }
+
+    fn period(&self) -> f64 {
+        2.0 * std::f64::consts::PI / self.omega
+    }
+
+    /// Feeds the stress `sigma` at time `t`.
+    pub fn observe(&mut self, t: f64, sigma: f64) {
+        if t < self.t_from * (1.0 - 1e-12) - 1e-12 {
+            return;
+        }
+        let f = |t: f64| {
+            let (s, c) = (self.omega * t).sin_cos();
+            [sigma * s, sigma * c]
+        };
+        if let Some((t0, s0)) = self.last {
+            let (a0, c0) = (self.omega * t0).sin_cos();
+            let now = f(t);
+            let h = t - t0;
+            self.running[0] += 0.5 * h * (s0 * a0 + now[0]);
+            self.running[1] += 0.5 * h * (s0 * c0 + now[1]);
+            // a cycle ends on this state
+            let cycles = (t - self.t_from) / self.period();
+            if cycles.round() as u64 > self.cycles && (cycles - cycles.round()).abs() < 1e-9 {
+                self.done[0] += self.running[0];
+                self.done[1] += self.running[1];
+                self.running = [0.0; 2];
+                self.cycles += 1;
+            }
+        }
+        self.last = Some((t, sigma));
+    }
+
+    /// `(G', G'', complete cycles)`; `None` before a cycle completed.
+    pub fn moduli(&self) -> Option<(f64, f64, u64)> {
+        if self.cycles == 0 {
+            return None;
+        }
+        let k = self.omega / (std::f64::consts::PI * self.amplitude * self.cycles as f64);
+        Some((k * self.done[0], k * self.done[1], self.cycles))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     fn rates() -> Vec<f64> {
         (0..7).map(|i| 1e-4 * 10f64.powf(0.5 * i as f64)).collect()
+    }
+
+    #[test]
+    fn moduli_of_a_kelvin_voigt_stress_over_whole_cycles_only() {
+        // sigma = G gamma + eta gamma_dot: G' = G, G'' = eta omega
+        let (g0, w, g, eta) = (0.01, 0.3, 0.7, 2.0);
+        let period = 2.0 * std::f64::consts::PI / w;
+        let mut m = Moduli::new(g0, w, period);
+        let n = 2000;
+        for i in 0..=(n * 7 / 2) {
+            let t = period * i as f64 / n as f64;
+            let sigma = g * g0 * (w * t).sin() + eta * g0 * w * (w * t).cos();
+            m.observe(t, sigma);
+        }
+        // 3.5 periods observed, the first is before t_from: 2 complete cycles count
+        let (gp, gpp, cycles) = m.moduli().unwrap();
+        assert_eq!(cycles, 2);
+        assert!(
+            (gp - g).abs() < 1e-5 && (gpp - eta * w).abs() < 1e-5,
+            "{gp} {gpp}"
+        );
+        assert!(Moduli::new(g0, w, 0.0).moduli().is_none());
     }
 
     #[test]

@@ -6,6 +6,7 @@
 //! exactly on it when it would. Uses the dynamics and model layers.
 
 pub mod aqs;
+pub mod oscillatory;
 pub mod rate;
 
 use crate::dynamics::integrate::{IntegrationError, Integrator, V2};
@@ -22,6 +23,8 @@ pub enum ProtocolKind {
     Rate,
     /// Athermal quasistatic shear: affine strain steps, each relaxed (SPEC 10).
     Aqs,
+    /// Strain `gamma_0 sin(omega t)` between the plates (SPEC 10).
+    Oscillatory,
 }
 
 impl fmt::Display for ProtocolKind {
@@ -29,6 +32,7 @@ impl fmt::Display for ProtocolKind {
         f.write_str(match self {
             ProtocolKind::Rate => "rate",
             ProtocolKind::Aqs => "aqs",
+            ProtocolKind::Oscillatory => "oscillatory",
         })
     }
 }
@@ -121,6 +125,17 @@ pub trait Protocol: Send {
         integrator: &mut dyn Integrator,
         limit: f64,
     ) -> Result<Advance, ProtocolError>;
+
+    /// Sets the model's drive for `state` (the plates' current rate) before the first
+    /// evaluation, fresh or after a restore; most protocols fix it once when the model is
+    /// built.
+    fn prepare(&self, _state: &State, _model: &mut Model) {}
+
+    /// The progress variable a state at time `t` must have, for protocols on a clock
+    /// (checks a checkpoint); `None` when it does not follow from the time (AQS).
+    fn progress_at(&self, _t: f64) -> Option<f64> {
+        None
+    }
 
     /// What a checkpoint needs to continue (most protocols have no state of their own).
     fn save(&self) -> serde_json::Value {

@@ -16,6 +16,10 @@ impl Protocol for Rate {
         ProtocolKind::Rate
     }
 
+    fn progress_at(&self, t: f64) -> Option<f64> {
+        Some(self.rate * t)
+    }
+
     fn advance(
         &mut self,
         state: &mut State,

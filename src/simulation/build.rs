@@ -5,6 +5,7 @@ use crate::dynamics::{Dissipation, DissipationForm, LocalDrag, MeanField, Model}
 use crate::io::config::Config;
 use crate::model::Foam;
 use crate::protocol::aqs::Aqs;
+use crate::protocol::oscillatory::Oscillatory;
 use crate::protocol::rate::Rate;
 use crate::protocol::{Protocol, ProtocolKind};
 
@@ -21,10 +22,11 @@ pub fn model(foam: &Foam, cfg: &Config) -> Model {
             Box::new(d)
         }
     };
-    // quasistatic steps relax at fixed strain: no imposed flow
+    // quasistatic steps relax at fixed strain: no imposed flow; an oscillation sets its
+    // rate piece by piece (Protocol::prepare)
     let rate = match cfg.shear.protocol {
         ProtocolKind::Rate => cfg.shear.rate,
-        ProtocolKind::Aqs => 0.0,
+        ProtocolKind::Aqs | ProtocolKind::Oscillatory => 0.0,
     };
     Model::new(
         foam,
@@ -46,11 +48,16 @@ pub fn integrator_settings(cfg: &Config) -> Settings {
     }
 }
 
-/// The error allowed per integration step: `tol + tol_strain * (strain of the step)`.
+/// The error allowed per integration step: `tol + tol_strain * (strain of the step)`
+/// (under oscillation, at the peak rate `gamma_0 omega`).
 pub fn tolerance(cfg: &Config) -> Tolerance {
+    let rate = match cfg.shear.protocol {
+        ProtocolKind::Oscillatory => cfg.shear.amplitude() * cfg.shear.frequency(),
+        _ => cfg.shear.rate,
+    };
     Tolerance {
         abs: cfg.integrator.tol,
-        per_time: cfg.integrator.tol_strain * cfg.shear.rate,
+        per_time: cfg.integrator.tol_strain * rate,
     }
 }
 
@@ -70,6 +77,11 @@ pub fn protocol(cfg: &Config) -> Box<dyn Protocol> {
                 cfg.integrator.tol + cfg.integrator.tol_strain * sh.aqs_step(),
             ),
             before: Vec::new(),
+        }),
+        ProtocolKind::Oscillatory => Box::new(Oscillatory {
+            amplitude: sh.amplitude(),
+            omega: sh.frequency(),
+            tol: tolerance(cfg),
         }),
     }
 }

@@ -149,31 +149,42 @@ pub struct Simulation {
 impl Simulation {
     /// A simulation of `foam` as `cfg` describes it, at strain 0 (no output yet).
     pub fn new(foam: &Foam, cfg: &Config) -> Result<Simulation> {
-        let model = build::model(foam, cfg);
+        let mut model = build::model(foam, cfg);
+        let protocol = build::protocol(cfg);
+        let state = State {
+            t: 0.0,
+            strain: 0.0,
+            pos: foam.pos.clone(),
+            steps: 0,
+        };
+        protocol.prepare(&state, &mut model);
+        let mut measurements = Measurements::new(
+            foam.len(),
+            (cfg.shear.transient, cfg.shear.transient + cfg.shear.strain),
+            cfg.analysis.t1_max_duration,
+            (
+                cfg.analysis.event_link_distance,
+                cfg.analysis.event_link_strain,
+            ),
+        );
+        if cfg.shear.protocol == crate::protocol::ProtocolKind::Oscillatory {
+            // whole cycles from the first cycle boundary after the transient
+            let (g0, w) = (cfg.shear.amplitude(), cfg.shear.frequency());
+            let first = (cfg.shear.transient / (4.0 * g0) - 1e-9).ceil().max(0.0);
+            let t_from = first * 2.0 * std::f64::consts::PI / w;
+            measurements.moduli = Some(crate::measure::rheology::Moduli::new(g0, w, t_from));
+        }
         let integrator = crate::dynamics::integrate::new(
             cfg.integrator.method,
             build::integrator_settings(cfg),
             foam.len(),
         );
         Ok(Simulation {
-            state: State {
-                t: 0.0,
-                strain: 0.0,
-                pos: foam.pos.clone(),
-                steps: 0,
-            },
+            state,
             model,
             integrator,
-            protocol: build::protocol(cfg),
-            measurements: Measurements::new(
-                foam.len(),
-                (cfg.shear.transient, cfg.shear.transient + cfg.shear.strain),
-                cfg.analysis.t1_max_duration,
-                (
-                    cfg.analysis.event_link_distance,
-                    cfg.analysis.event_link_strain,
-                ),
-            ),
+            protocol,
+            measurements,
             proximity: cfg.proximity(),
             transient: cfg.shear.transient,
             grid: cfg.output.interval,
@@ -204,25 +215,32 @@ impl Simulation {
         {
             return Err(anyhow!("the checkpoint's state is not finite"));
         }
-        // under constant rate the strain is the rate times the time (to round-off); no
-        // protocol passes the run's total strain
+        // a protocol on a clock fixes the strain by the time (to round-off); no protocol
+        // passes the run's total strain
         let total = cfg.shear.transient + cfg.shear.strain;
-        let on_clock = match cfg.shear.protocol {
-            crate::protocol::ProtocolKind::Rate => {
-                (st.t * cfg.shear.rate - st.strain).abs() <= 1e-9 * (1.0 + st.strain)
-            }
-            crate::protocol::ProtocolKind::Aqs => true,
-        };
+        let protocol = build::protocol(cfg);
+        let on_clock = protocol
+            .progress_at(st.t)
+            .is_none_or(|p| (p - st.strain).abs() <= 1e-9 * (1.0 + st.strain));
         if !on_clock || st.strain > total * (1.0 + 1e-12) {
             return Err(anyhow!(
-                "the checkpoint's time {} and strain {} do not fit shear.rate = {} and a total strain of {total}",
+                "the checkpoint's time {} and strain {} do not fit shear.protocol = \"{}\" ({}) and a total strain of {total}",
                 st.t,
                 st.strain,
-                cfg.shear.rate
+                cfg.shear.protocol,
+                match cfg.shear.protocol {
+                    crate::protocol::ProtocolKind::Oscillatory => format!(
+                        "amplitude {}, frequency {}",
+                        cfg.shear.amplitude(),
+                        cfg.shear.frequency()
+                    ),
+                    _ => format!("shear.rate = {}", cfg.shear.rate),
+                }
             ));
         }
         saved.measurements.validate(n).map_err(|e| anyhow!(e))?;
         let mut sim = Simulation::new(foam, cfg)?;
+        sim.protocol.prepare(&saved.state, &mut sim.model);
         sim.model.restore(saved.model).map_err(|e| anyhow!(e))?;
         sim.integrator
             .refresh(&mut sim.model, &saved.state.pos)
@@ -501,10 +519,10 @@ mod tests {
         // step cap (an assertion in RKC)
         let mut s = saved.clone();
         s.state.t = 1.8e19;
-        refused(s, "do not fit shear.rate");
+        refused(s, "shear.rate = 0.01) and a total strain");
         let mut s = saved.clone();
         s.state.strain = 1e3;
-        refused(s, "do not fit shear.rate");
+        refused(s, "shear.rate = 0.01) and a total strain");
         let mut s = saved.clone();
         s.measurements = Measurements::new(40, (0.05, 1.0), 2.0, (3.0, 0.01));
         refused(s, "drop detector");
