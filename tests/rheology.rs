@@ -76,7 +76,7 @@ fn bad_flow_curve_input_is_refused_with_the_option_named() {
         (&["--rates", "1e-3,-1e-2,1e-2,0.1"][..], "--rates: -0.01"),
         (&["--rates", "1e-3,1e-2,1e-1"][..], "at least 4"),
         (&["--phi", "0"][..], "system.phi"),
-        (&["--set", "shear.rate=1e-3"][..], "--rates"),
+        (&["--set", "shear.rate=1e-3"][..], "sets shear.rate itself"),
         (&["--set", "shear.rat=1"][..], "rat"),
     ] {
         let mut args = vec!["rheology", "flow-curve", "--out", out.to_str().unwrap()];
@@ -189,4 +189,59 @@ fn an_oscillation_resumes_exactly_and_its_keys_belong_to_it() {
         assert_eq!(o.status.code(), Some(2), "{sets:?}: {err}");
         assert!(err.contains(needle), "{sets:?}: `{err}` lacks `{needle}`");
     }
+}
+
+/// A small and a large amplitude: solid (G' > G'') and yielded (G'' > G'), with the
+/// crossing between them, from `foam rheology oscillation`.
+#[test]
+fn an_amplitude_sweep_finds_the_yielding_crossing() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("osc");
+    let o = common::foam(&[
+        "rheology",
+        "oscillation",
+        "--out",
+        out.to_str().unwrap(),
+        "--n-bubbles",
+        "36",
+        "--frequency",
+        "1e-2",
+        "--amplitudes",
+        "1e-3,1",
+        "--cycles",
+        "2",
+        "--seeds",
+        "1",
+    ]);
+    common::ok(&o);
+    let csv = std::fs::read_to_string(out.join("oscillation.csv")).unwrap();
+    assert!(
+        csv.starts_with(
+            "amplitude,frequency,storage_modulus,storage_sem,loss_modulus,loss_sem,runs\n"
+        ),
+        "{csv}"
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("oscillation.json")).unwrap())
+            .unwrap();
+    let p = &json["points"];
+    let g = |i: usize, k: &str| p[i][k].as_f64().unwrap();
+    assert!(
+        g(0, "storage_modulus") > 3.0 * g(0, "loss_modulus"),
+        "{json}"
+    );
+    assert!(g(1, "loss_modulus") > g(1, "storage_modulus"), "{json}");
+    let c = json["crossing_amplitude"].as_f64().unwrap();
+    assert!(c > 1e-3 && c < 1.0, "{c}");
+    assert!(out.join("oscillation.png").is_file() && out.join("oscillation.svg").is_file());
+    let o = common::foam(&[
+        "rheology",
+        "oscillation",
+        "--out",
+        out.to_str().unwrap(),
+        "--amplitudes",
+        "0",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--amplitudes: 0"));
 }

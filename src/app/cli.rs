@@ -89,7 +89,7 @@ pub enum Command {
     /// Measure throughput: right-hand-side evaluations and a short sheared run.
     Bench(crate::app::bench::BenchArgs),
     /// The foam as a material: `foam rheology flow-curve` (stress against rate, with a
-    /// Herschel–Bulkley fit).
+    /// Herschel–Bulkley fit) and `foam rheology oscillation` (G', G'' against amplitude).
     #[command(subcommand, after_help = EXIT_CODES)]
     Rheology(crate::app::rheology::RheologyCommand),
 }
@@ -533,6 +533,12 @@ fn main_with_pool(cli: Cli) -> Result<()> {
             let curve = crate::app::rheology::flow_curve(&a, &|line| eprintln!("{line}"))?;
             print!("{}", curve.table());
             println!("{}", a.out.join("flow_curve.json").display());
+            Ok(())
+        }
+        Command::Rheology(crate::app::rheology::RheologyCommand::Oscillation(a)) => {
+            let result = crate::app::rheology::oscillation(&a, &|line| eprintln!("{line}"))?;
+            print!("{}", result.table());
+            println!("{}", a.out.join("oscillation.json").display());
             Ok(())
         }
     }

@@ -8,11 +8,12 @@
 use crate::app::sweep::{collect, run_all, Sweep};
 use crate::io::config::{apply_override, Config};
 use crate::io::files::write_atomic;
-use crate::io::rheology::{FlowCurve, FlowPoint};
+use crate::io::rheology::{FlowCurve, FlowPoint, Oscillation, OscillationPoint};
 use crate::io::summary;
 use crate::io::tables::to_csv;
 use crate::measure::rheology::fit_herschel_bulkley;
-use crate::pictures::plot::{save, FlowCurvePlot};
+use crate::measure::stats::Spread;
+use crate::pictures::plot::{save, FlowCurvePlot, ModuliPlot};
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 use std::path::{Path, PathBuf};
@@ -22,6 +23,43 @@ pub enum RheologyCommand {
     /// Shear stress against shear rate at one gas fraction, with a Herschel–Bulkley fit:
     /// `<out>/flow_curve.{csv,json,png,svg}`.
     FlowCurve(FlowCurveArgs),
+    /// Storage and loss moduli against strain amplitude at one frequency, and the
+    /// amplitude where G' = G'' (yielding): `<out>/oscillation.{csv,json,png,svg}`.
+    Oscillation(OscillationArgs),
+}
+
+#[derive(Args, Clone, Debug)]
+pub struct OscillationArgs {
+    /// Strain amplitudes gamma_0, at least 2.
+    #[arg(long, value_delimiter = ',', default_values_t = vec![1e-3, 3e-3, 0.01, 0.03, 0.1, 0.3])]
+    pub amplitudes: Vec<f64>,
+    /// Angular frequency omega (units rad / tau_d).
+    #[arg(long, default_value_t = 1e-3)]
+    pub frequency: f64,
+    /// Gas area fraction.
+    #[arg(long, default_value_t = 1.0)]
+    pub phi: f64,
+    /// Bubbles per foam.
+    #[arg(long, default_value_t = 144)]
+    pub n_bubbles: usize,
+    /// Cycles measured per run, after `--transient-cycles`.
+    #[arg(long, default_value_t = 3)]
+    pub cycles: u32,
+    /// Cycles discarded first.
+    #[arg(long, default_value_t = 1)]
+    pub transient_cycles: u32,
+    /// Seeds per amplitude.
+    #[arg(long, default_value_t = 2)]
+    pub seeds: u32,
+    /// Any other run key, e.g. `--set dynamics.dissipation=local`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+    /// Runs at once (default: all cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Output folder: the sweep files, their runs, the table and the figure.
+    #[arg(long)]
+    pub out: PathBuf,
 }
 
 #[derive(Args, Clone, Debug)]
@@ -67,69 +105,33 @@ pub fn flow_curve(args: &FlowCurveArgs, log: &(dyn Fn(&str) + Sync)) -> Result<F
             rates.len()
         );
     }
-    if args.seeds == 0 {
-        bail!("--seeds 0: must be >= 1");
-    }
-    for s in &args.sets {
-        let key = s.split_once('=').map_or(s.as_str(), |(k, _)| k).trim();
-        if key == "shear.rate" || key == "shear.protocol" || key == "system.phi" {
-            bail!(
-                "--set {s}: flow-curve sets {key} itself (use --rates and --phi; the protocol is \"rate\")"
-            );
-        }
-    }
-    let mut base = toml::Table::new();
-    for item in [
-        format!("system.n_bubbles={}", args.n_bubbles),
-        format!("system.phi={:?}", args.phi),
-        format!("shear.strain={:?}", args.strain),
-        "output.trajectory_interval=0.0".into(),
-    ]
-    .iter()
-    .chain(&args.sets)
-    {
-        apply_override(&mut base, item).map_err(|e| anyhow::anyhow!("{e}"))?;
-    }
-    // a bad key or value fails here, named, before anything runs
-    let cfg =
-        Config::from_toml_str(&toml::to_string(&base)?, &[]).map_err(|e| anyhow::anyhow!("{e}"))?;
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("cannot create {}", args.out.display()))?;
-    let mut doc = toml::Table::new();
-    doc.insert(
-        "dir".into(),
-        toml::Value::String(args.out.join("runs").display().to_string()),
-    );
-    doc.insert("seeds".into(), toml::Value::Integer(args.seeds.into()));
-    doc.insert("base".into(), toml::Value::Table(base));
-    let mut vary = toml::Table::new();
-    vary.insert(
-        "shear.rate".into(),
-        toml::Value::Array(rates.iter().map(|&r| toml::Value::Float(r)).collect()),
-    );
-    doc.insert("vary".into(), toml::Value::Table(vary));
+    refuse_own_keys(
+        &args.sets,
+        "flow-curve",
+        &["shear.rate", "shear.protocol", "system.phi"],
+    )?;
+    let (base, cfg) = base_config(
+        [
+            format!("system.n_bubbles={}", args.n_bubbles),
+            format!("system.phi={:?}", args.phi),
+            format!("shear.strain={:?}", args.strain),
+        ],
+        &args.sets,
+    )?;
     let file = args.out.join("flow_curve.toml");
-    write_atomic(&file, toml::to_string(&doc)?.as_bytes())?;
-    let sweep = Sweep::load(&file)?;
-    let jobs = args
-        .jobs
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
-        .max(1);
-    let report = |p: &crate::app::sweep::Point, r: &Result<&'static str>| match r {
-        Ok(what) => log(&format!("{}: {what}", p.dir.display())),
-        Err(e) => log(&format!("{}: FAILED: {e:#}", p.dir.display())),
-    };
-    let failures = run_all(&sweep, jobs, false, &report)?;
-    if crate::app::interrupt::requested() {
-        return Err(crate::app::interrupt::Interrupted {
-            dir: args.out.clone(),
-            strain: None,
-        }
-        .into());
-    }
-    if failures > 0 {
-        bail!("{failures} runs of {} failed", file.display());
-    }
+    let vary = [(
+        "shear.rate",
+        toml::Value::Array(rates.iter().map(|&r| toml::Value::Float(r)).collect()),
+    )];
+    let sweep = run_sweeps(
+        &args.out,
+        &[(file, base, &vary[..])],
+        args.seeds,
+        args.jobs,
+        log,
+    )?
+    .pop()
+    .context("one sweep")?;
     let mut points = Vec::new();
     for g in collect(&sweep)?.groups {
         let a = &g.report;
@@ -192,4 +194,219 @@ pub fn flow_curve(args: &FlowCurveArgs, log: &(dyn Fn(&str) + Sync)) -> Result<F
         &args.out.join("flow_curve"),
     )?;
     Ok(curve)
+}
+
+/// Runs (or resumes) one oscillatory run per amplitude and seed into `args.out`, then
+/// writes the moduli against amplitude, the crossing `G' = G''` and the figure.
+pub fn oscillation(args: &OscillationArgs, log: &(dyn Fn(&str) + Sync)) -> Result<Oscillation> {
+    let mut amps = args.amplitudes.clone();
+    if let Some(a) = amps.iter().find(|a| !(a.is_finite() && **a > 0.0)) {
+        bail!("--amplitudes: {a} is not a strain amplitude (each must be finite and > 0)");
+    }
+    amps.sort_by(f64::total_cmp);
+    amps.dedup();
+    if args.cycles == 0 {
+        bail!("--cycles 0: must be >= 1");
+    }
+    refuse_own_keys(
+        &args.sets,
+        "oscillation",
+        &[
+            "shear.protocol",
+            "shear.amplitude",
+            "shear.frequency",
+            "shear.strain",
+            "shear.transient",
+            "system.phi",
+        ],
+    )?;
+    // the strains count accumulated strain: 4 gamma_0 per cycle
+    let mut sweeps = Vec::new();
+    let mut cfg = None;
+    for &a in &amps {
+        let (base, c) = base_config(
+            [
+                format!("system.n_bubbles={}", args.n_bubbles),
+                format!("system.phi={:?}", args.phi),
+                "shear.protocol=\"oscillatory\"".to_string(),
+                format!("shear.amplitude={a:?}"),
+                format!("shear.frequency={:?}", args.frequency),
+                format!("shear.strain={:?}", 4.0 * a * args.cycles as f64),
+                format!(
+                    "shear.transient={:?}",
+                    4.0 * a * args.transient_cycles as f64
+                ),
+            ],
+            &args.sets,
+        )?;
+        cfg = Some(c);
+        sweeps.push((
+            args.out.join(format!("amplitude={a:e}.toml")),
+            base,
+            &[][..],
+        ));
+    }
+    let cfg = cfg.context("--amplitudes: none given")?;
+    let done = run_sweeps(&args.out, &sweeps, args.seeds, args.jobs, log)?;
+    let mut points = Vec::new();
+    for (sweep, &a) in done.iter().zip(&amps) {
+        let mut g1 = Vec::new();
+        let mut g2 = Vec::new();
+        for p in &sweep.points {
+            let s = summary::read(&p.dir)?;
+            let (Some(x), Some(y)) = (s.storage_modulus, s.loss_modulus) else {
+                bail!(
+                    "{}: no moduli (no complete cycle measured)",
+                    p.dir.display()
+                );
+            };
+            g1.push(x);
+            g2.push(y);
+        }
+        let (s1, s2) = (Spread::of(&g1), Spread::of(&g2));
+        points.push(OscillationPoint {
+            amplitude: a,
+            frequency: args.frequency,
+            storage_modulus: s1.mean.unwrap_or(f64::NAN),
+            storage_sem: s1.std_error.unwrap_or(0.0),
+            loss_modulus: s2.mean.unwrap_or(f64::NAN),
+            loss_sem: s2.std_error.unwrap_or(0.0),
+            runs: g1.len(),
+        });
+    }
+    let result = Oscillation {
+        phi: args.phi,
+        n_bubbles: args.n_bubbles,
+        dissipation: cfg.dynamics.dissipation.to_string(),
+        frequency: args.frequency,
+        cycles: args.cycles,
+        seeds: args.seeds,
+        crossing_amplitude: crossing(&points),
+        points,
+    };
+    write_atomic(&args.out.join("oscillation.csv"), &to_csv(&result.points)?)?;
+    write_atomic(
+        &args.out.join("oscillation.json"),
+        (serde_json::to_string_pretty(&result)? + "\n").as_bytes(),
+    )?;
+    save(
+        &ModuliPlot {
+            title: format!(
+                "oscillation: φ = {}, {} bubbles, ω = {:e}, {} dissipation",
+                result.phi, result.n_bubbles, result.frequency, result.dissipation
+            ),
+            points: result
+                .points
+                .iter()
+                .map(|p| {
+                    (
+                        p.amplitude,
+                        [
+                            (p.storage_modulus, p.storage_sem),
+                            (p.loss_modulus, p.loss_sem),
+                        ],
+                    )
+                })
+                .collect(),
+            crossing: result.crossing_amplitude,
+        },
+        &args.out.join("oscillation"),
+    )?;
+    Ok(result)
+}
+
+/// The first amplitude where `G''` overtakes `G'`, interpolated linearly in
+/// `ln gamma_0` on `ln (G'/G'')` between the two amplitudes that bracket it.
+fn crossing(points: &[OscillationPoint]) -> Option<f64> {
+    let r = |p: &OscillationPoint| (p.storage_modulus / p.loss_modulus).ln();
+    points.windows(2).find_map(|w| {
+        let (a, b) = (r(&w[0]), r(&w[1]));
+        (a.is_finite() && b.is_finite() && a > 0.0 && b <= 0.0).then(|| {
+            let (x0, x1) = (w[0].amplitude.ln(), w[1].amplitude.ln());
+            (x0 + (x1 - x0) * a / (a - b)).exp()
+        })
+    })
+}
+
+/// Refuses `--set` keys that `command` sets itself.
+fn refuse_own_keys(sets: &[String], command: &str, own: &[&str]) -> Result<()> {
+    for s in sets {
+        let key = s.split_once('=').map_or(s.as_str(), |(k, _)| k).trim();
+        if own.contains(&key) {
+            bail!("--set {s}: {command} sets {key} itself (see its options in --help)");
+        }
+    }
+    Ok(())
+}
+
+/// The base of a command's sweeps: its own keys, no trajectory, then the user's `--set`
+/// keys; validated as a run configuration, so a bad key or value fails here, named,
+/// before anything runs.
+fn base_config(
+    own: impl IntoIterator<Item = String>,
+    sets: &[String],
+) -> Result<(toml::Table, Config)> {
+    let mut base = toml::Table::new();
+    let own: Vec<String> = own.into_iter().collect();
+    for item in own
+        .iter()
+        .map(String::as_str)
+        .chain(["output.trajectory_interval=0.0"])
+        .chain(sets.iter().map(String::as_str))
+    {
+        apply_override(&mut base, item).map_err(|e| anyhow::anyhow!("{e}"))?;
+    }
+    let cfg =
+        Config::from_toml_str(&toml::to_string(&base)?, &[]).map_err(|e| anyhow::anyhow!("{e}"))?;
+    Ok((base, cfg))
+}
+
+/// Writes each `(file, base, vary)` as a sweep file with its runs in `<file stem>/`
+/// beside it, and runs them all (finished points are skipped, killed ones resumed).
+fn run_sweeps(
+    out: &Path,
+    sweeps: &[(PathBuf, toml::Table, &[(&str, toml::Value)])],
+    seeds: u32,
+    jobs: Option<usize>,
+    log: &(dyn Fn(&str) + Sync),
+) -> Result<Vec<Sweep>> {
+    if seeds == 0 {
+        bail!("--seeds 0: must be >= 1");
+    }
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let jobs = jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .max(1);
+    let report = |p: &crate::app::sweep::Point, r: &Result<&'static str>| match r {
+        Ok(what) => log(&format!("{}: {what}", p.dir.display())),
+        Err(e) => log(&format!("{}: FAILED: {e:#}", p.dir.display())),
+    };
+    let mut done = Vec::new();
+    for (file, base, vary) in sweeps {
+        let mut doc = toml::Table::new();
+        let dir = file.with_extension("");
+        doc.insert("dir".into(), toml::Value::String(dir.display().to_string()));
+        doc.insert("seeds".into(), toml::Value::Integer(seeds.into()));
+        doc.insert("base".into(), toml::Value::Table(base.clone()));
+        let vary: toml::Table = vary
+            .iter()
+            .map(|(k, v)| (k.to_string(), v.clone()))
+            .collect();
+        doc.insert("vary".into(), toml::Value::Table(vary));
+        write_atomic(file, toml::to_string(&doc)?.as_bytes())?;
+        let sweep = Sweep::load(file)?;
+        let failures = run_all(&sweep, jobs, false, &report)?;
+        if crate::app::interrupt::requested() {
+            return Err(crate::app::interrupt::Interrupted {
+                dir: out.to_path_buf(),
+                strain: None,
+            }
+            .into());
+        }
+        if failures > 0 {
+            bail!("{failures} runs of {} failed", file.display());
+        }
+        done.push(sweep);
+    }
+    Ok(done)
 }

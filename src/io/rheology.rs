@@ -1,4 +1,5 @@
-//! The files of `foam rheology` (SPEC 10): `flow_curve.csv` and `flow_curve.json`.
+//! The files of `foam rheology` (SPEC 10): `flow_curve.{csv,json}` and
+//! `oscillation.{csv,json}`.
 
 use super::tables::Table;
 use crate::measure::rheology::HerschelBulkley;
@@ -76,6 +77,71 @@ impl FlowCurve {
                 );
             }
             None => t.push_str("Herschel–Bulkley: no fit (too few rates with a stress)\n"),
+        }
+        t
+    }
+}
+
+/// One amplitude of an oscillation sweep (`oscillation.csv`): moduli averaged over seeds
+/// (units F0 / <R>), with standard errors (0 for one seed).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OscillationPoint {
+    pub amplitude: f64,
+    pub frequency: f64,
+    pub storage_modulus: f64,
+    pub storage_sem: f64,
+    pub loss_modulus: f64,
+    pub loss_sem: f64,
+    pub runs: usize,
+}
+
+impl Table for OscillationPoint {
+    const COLUMNS: &'static [&'static str] = &[
+        "amplitude",
+        "frequency",
+        "storage_modulus",
+        "storage_sem",
+        "loss_modulus",
+        "loss_sem",
+        "runs",
+    ];
+}
+
+/// `oscillation.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Oscillation {
+    pub phi: f64,
+    pub n_bubbles: usize,
+    pub dissipation: String,
+    pub frequency: f64,
+    pub cycles: u32,
+    pub seeds: u32,
+    /// The amplitude where `G' = G''` (yielding), interpolated; `null` if no crossing
+    /// lies inside the amplitudes run.
+    pub crossing_amplitude: Option<f64>,
+    pub points: Vec<OscillationPoint>,
+}
+
+impl Oscillation {
+    /// The table and the crossing, for the terminal.
+    pub fn table(&self) -> String {
+        let mut t = format!(
+            "oscillation, phi = {}, {} bubbles, {} dissipation, omega = {:e}, {} seeds x {} cycles\n{:>10} {:>12} {:>10} {:>12} {:>10}\n",
+            self.phi, self.n_bubbles, self.dissipation, self.frequency, self.seeds, self.cycles,
+            "amplitude", "G'", "sem", "G''", "sem"
+        );
+        for p in &self.points {
+            let _ = writeln!(
+                t,
+                "{:>10.3e} {:>12.5} {:>10.2e} {:>12.5} {:>10.2e}",
+                p.amplitude, p.storage_modulus, p.storage_sem, p.loss_modulus, p.loss_sem
+            );
+        }
+        match self.crossing_amplitude {
+            Some(a) => {
+                let _ = writeln!(t, "G' = G'' at amplitude {a:.4} (yielding)");
+            }
+            None => t.push_str("G' = G'': no crossing inside the amplitudes run\n"),
         }
         t
     }

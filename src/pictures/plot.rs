@@ -629,3 +629,70 @@ impl Figure for FlowCurvePlot {
         Ok(())
     }
 }
+
+/// `foam rheology oscillation`: `G'` and `G''` against strain amplitude, log-log, with the
+/// crossing amplitude marked.
+pub struct ModuliPlot {
+    pub title: String,
+    /// `(amplitude, [(G', sem), (G'', sem)])`.
+    pub points: Vec<(f64, [(f64, f64); 2])>,
+    pub crossing: Option<f64>,
+}
+
+impl Figure for ModuliPlot {
+    fn size(&self) -> (u32, u32) {
+        (800, 600)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {
+        let root = root.titled(&self.title, ("sans-serif", 18)).map_err(pe)?;
+        let (x_lo, x_hi) = log_range(self.points.iter().map(|p| p.0));
+        let (y_lo, y_hi) = log_range(
+            self.points
+                .iter()
+                .flat_map(|p| p.1.iter().flat_map(|(m, e)| [m - e, m + e])),
+        );
+        let mut c = chart(&root, (x_lo..x_hi).log_scale(), (y_lo..y_hi).log_scale())?;
+        c.configure_mesh()
+            .x_desc("strain amplitude γ_0")
+            .y_desc("modulus (F0/<R>)")
+            .x_label_formatter(&log_label)
+            .y_label_formatter(&|v| format!("{v:.0e}"))
+            .draw()
+            .map_err(pe)?;
+        for (k, name, color) in [(0, "G' (storage)", BLACK), (1, "G'' (loss)", RED)] {
+            let pts: Vec<(f64, f64, f64)> = self
+                .points
+                .iter()
+                .map(|p| (p.0, p.1[k].0, p.1[k].1))
+                .filter(|p| p.1 > 0.0)
+                .collect();
+            c.draw_series(pts.iter().map(|&(x, y, e)| {
+                ErrorBar::new_vertical(x, (y - e).max(y_lo), y, y + e, color.filled(), 8)
+            }))
+            .map_err(pe)?
+            .label(name)
+            .legend(move |(x, y)| Circle::new((x + 10, y), 4, color.filled()));
+            c.draw_series(LineSeries::new(pts.iter().map(|p| (p.0, p.1)), color))
+                .map_err(pe)?;
+        }
+        if let Some(a) = self.crossing {
+            c.draw_series(DashedLineSeries::new(
+                [(a, y_lo), (a, y_hi)],
+                6,
+                4,
+                BLUE.into(),
+            ))
+            .map_err(pe)?
+            .label(format!("G' = G'' at γ_0 = {a:.3}"))
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
+        }
+        c.configure_series_labels()
+            .position(SeriesLabelPosition::LowerLeft)
+            .border_style(BLACK)
+            .background_style(WHITE)
+            .draw()
+            .map_err(pe)?;
+        Ok(())
+    }
+}

@@ -133,6 +133,17 @@ impl Protocol for Oscillatory {
         };
         let t_target = t_target.min(end);
         let cap = t_target - state.t;
+        if cap <= 1e-9 * self.piece() {
+            // already at the target but for round-off of the progress: land without a step
+            // (the state is observed again, unchanged)
+            state.t = state.t.max(t_target);
+            state.strain = if on_limit { limit } else { path_end.min(limit) };
+            return Ok(Advance {
+                h: 0.0,
+                landed: state.strain == limit,
+                relaxation: None,
+            });
+        }
         let h = integrator
             .step(model, &mut state.t, &mut state.pos, cap, self.tol)
             .map_err(fail)?;
