@@ -361,11 +361,14 @@ fn base_config(
     Ok((base, cfg))
 }
 
+/// One sweep file of a command: its path, base configuration and varied keys.
+type SweepSpec<'a> = (PathBuf, toml::Table, &'a [(&'a str, toml::Value)]);
+
 /// Writes each `(file, base, vary)` as a sweep file with its runs in `<file stem>/`
 /// beside it, and runs them all (finished points are skipped, killed ones resumed).
 fn run_sweeps(
     out: &Path,
-    sweeps: &[(PathBuf, toml::Table, &[(&str, toml::Value)])],
+    sweeps: &[SweepSpec],
     seeds: u32,
     jobs: Option<usize>,
     log: &(dyn Fn(&str) + Sync),
