@@ -245,3 +245,87 @@ fn an_amplitude_sweep_finds_the_yielding_crossing() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--amplitudes: 0"));
 }
+
+/// `foam rheology jamming` on small foams: unjammed below phi_c (G = 0), G and Z grow
+/// above; and G matches the finite difference of the stress under quasistatic steps from
+/// the same packing.
+#[test]
+fn jamming_measures_a_modulus_that_matches_the_quasistatic_stress_slope() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("jam");
+    let o = common::foam(&[
+        "rheology",
+        "jamming",
+        "--out",
+        out.to_str().unwrap(),
+        "--n-bubbles",
+        "36",
+        "--phis",
+        "0.7,0.9,1.0",
+        "--seeds",
+        "1",
+        "--frequency",
+        "1e-2",
+        "--slow-rate",
+        "1e-3",
+        "--slow-strain",
+        "0.3",
+    ]);
+    common::ok(&o);
+    let csv = std::fs::read_to_string(out.join("jamming.csv")).unwrap();
+    assert!(csv.starts_with("phi,shear_modulus,shear_modulus_sem,yield_stress,yield_stress_sem,pressure,contact_number,rattler_fraction,runs\n"), "{csv}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("jamming.json")).unwrap()).unwrap();
+    let p = &json["points"];
+    let v = |i: usize, k: &str| p[i][k].as_f64().unwrap();
+    // unjammed at 0.7: nothing but transient contacts of the flow
+    assert!(
+        v(0, "shear_modulus") < 1e-2 * v(2, "shear_modulus")
+            && v(0, "pressure") < 1e-3 * v(2, "pressure"),
+        "{json}"
+    );
+    assert!(
+        v(1, "shear_modulus") > 0.0 && v(2, "shear_modulus") > 0.0,
+        "{json}"
+    );
+    assert!(
+        v(2, "pressure") > v(1, "pressure") && v(2, "contact_number") > v(1, "contact_number"),
+        "{json}"
+    );
+    assert!(
+        v(2, "contact_number") > 4.0 && v(2, "yield_stress") > 0.0,
+        "{json}"
+    );
+    assert!(out.join("jamming.png").is_file() && out.join("jamming.svg").is_file());
+    // the finite difference: quasistatic steps of 1e-4 from the packing at phi = 1
+    let start = out.join("phi=1_modulus/base/seed=1/start.csv");
+    let aqs = d.path().join("aqs");
+    common::ok(&common::foam(&[
+        "run",
+        "-q",
+        "--start",
+        start.to_str().unwrap(),
+        "--out",
+        aqs.to_str().unwrap(),
+        "--set",
+        "shear.protocol=aqs",
+        "--set",
+        "shear.transient=0",
+        "--set",
+        "shear.strain=3e-4",
+        "--set",
+        "output.trajectory_interval=0",
+    ]));
+    let mut rows = csv::Reader::from_path(aqs.join("aqs.csv")).unwrap();
+    let stress: Vec<f64> = rows
+        .records()
+        .map(|r| r.unwrap()[2].parse::<f64>().unwrap())
+        .collect();
+    assert_eq!(stress.len(), 3);
+    let slope = (stress[2] - stress[0]) / 2e-4;
+    let g = v(2, "shear_modulus");
+    assert!(
+        (slope - g).abs() < 0.1 * g,
+        "G {g} vs d sigma / d gamma {slope}"
+    );
+}

@@ -89,7 +89,8 @@ pub enum Command {
     /// Measure throughput: right-hand-side evaluations and a short sheared run.
     Bench(crate::app::bench::BenchArgs),
     /// The foam as a material: `foam rheology flow-curve` (stress against rate, with a
-    /// Herschel–Bulkley fit) and `foam rheology oscillation` (G', G'' against amplitude).
+    /// Herschel–Bulkley fit), `oscillation` (G', G'' against amplitude) and `jamming` (G,
+    /// yield stress, pressure, contact number against phi; phi_c).
     #[command(subcommand, after_help = EXIT_CODES)]
     Rheology(crate::app::rheology::RheologyCommand),
 }
@@ -539,6 +540,12 @@ fn main_with_pool(cli: Cli) -> Result<()> {
             let result = crate::app::rheology::oscillation(&a, &|line| eprintln!("{line}"))?;
             print!("{}", result.table());
             println!("{}", a.out.join("oscillation.json").display());
+            Ok(())
+        }
+        Command::Rheology(crate::app::rheology::RheologyCommand::Jamming(a)) => {
+            let result = crate::app::rheology::jamming(&a, &|line| eprintln!("{line}"))?;
+            print!("{}", result.table());
+            println!("{}", a.out.join("jamming.json").display());
             Ok(())
         }
     }

@@ -8,12 +8,15 @@
 use crate::app::sweep::{collect, run_all, Sweep};
 use crate::io::config::{apply_override, Config};
 use crate::io::files::write_atomic;
-use crate::io::rheology::{FlowCurve, FlowPoint, Oscillation, OscillationPoint};
+use crate::io::rheology::{
+    FlowCurve, FlowPoint, Jamming, JammingPoint, Oscillation, OscillationPoint,
+};
 use crate::io::summary;
 use crate::io::tables::to_csv;
-use crate::measure::rheology::fit_herschel_bulkley;
+use crate::measure::rheology::{fit_critical_power_law, fit_herschel_bulkley};
 use crate::measure::stats::Spread;
-use crate::pictures::plot::{save, FlowCurvePlot, ModuliPlot};
+use crate::model::contacts::{pairs_within, rigid_coordination, NeighbourList};
+use crate::pictures::plot::{save, FlowCurvePlot, JammingPlot, ModuliPlot};
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 use std::path::{Path, PathBuf};
@@ -26,6 +29,45 @@ pub enum RheologyCommand {
     /// Storage and loss moduli against strain amplitude at one frequency, and the
     /// amplitude where G' = G'' (yielding): `<out>/oscillation.{csv,json,png,svg}`.
     Oscillation(OscillationArgs),
+    /// Shear modulus, yield stress, pressure and contact number against gas fraction, and
+    /// the jamming point phi_c with the exponent of G ~ (phi - phi_c)^beta:
+    /// `<out>/jamming.{csv,json,png,svg}`.
+    Jamming(JammingArgs),
+}
+
+#[derive(Args, Clone, Debug)]
+pub struct JammingArgs {
+    /// Gas area fractions.
+    #[arg(long, value_delimiter = ',', default_values_t = vec![0.82, 0.83, 0.835, 0.84, 0.85, 0.86, 0.88, 0.9, 0.95, 1.0])]
+    pub phis: Vec<f64>,
+    /// Bubbles per foam.
+    #[arg(long, default_value_t = 144)]
+    pub n_bubbles: usize,
+    /// Seeds per gas fraction.
+    #[arg(long, default_value_t = 2)]
+    pub seeds: u32,
+    /// Strain amplitude of the oscillation that measures G (small: linear response).
+    #[arg(long, default_value_t = 1e-3)]
+    pub amplitude: f64,
+    /// Its angular frequency (units rad / tau_d; low: G' is the static modulus).
+    #[arg(long, default_value_t = 1e-3)]
+    pub frequency: f64,
+    /// Shear rate of the run that measures the yield stress (its mean stress: the
+    /// flow curve's low-rate end).
+    #[arg(long, default_value_t = 1e-5)]
+    pub slow_rate: f64,
+    /// Strain of that run, after a transient of 0.5.
+    #[arg(long, default_value_t = 2.0)]
+    pub slow_strain: f64,
+    /// Any other run key, e.g. `--set dynamics.dissipation=local`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+    /// Runs at once (default: all cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Output folder: the sweep files, their runs, the table and the figure.
+    #[arg(long)]
+    pub out: PathBuf,
 }
 
 #[derive(Args, Clone, Debug)]
@@ -326,6 +368,151 @@ fn crossing(points: &[OscillationPoint]) -> Option<f64> {
             (x0 + (x1 - x0) * a / (a - b)).exp()
         })
     })
+}
+
+/// Runs (or resumes), per gas fraction, a small slow oscillation (the shear modulus
+/// `G = G'`, the pressure, the packing's contact number) and a slow constant-rate run (the
+/// yield stress as its mean stress), then fits the jamming point.
+pub fn jamming(args: &JammingArgs, log: &(dyn Fn(&str) + Sync)) -> Result<Jamming> {
+    let mut phis = args.phis.clone();
+    phis.sort_by(f64::total_cmp);
+    phis.dedup();
+    if phis.is_empty() {
+        bail!("--phis: none given");
+    }
+    refuse_own_keys(
+        &args.sets,
+        "jamming",
+        &[
+            "shear.protocol",
+            "shear.amplitude",
+            "shear.frequency",
+            "shear.rate",
+            "shear.strain",
+            "shear.transient",
+            "system.phi",
+        ],
+    )?;
+    let (a, w) = (args.amplitude, args.frequency);
+    let mut specs = Vec::new();
+    let mut cfg = None;
+    for &phi in &phis {
+        let common = [
+            format!("system.n_bubbles={}", args.n_bubbles),
+            format!("system.phi={phi:?}"),
+        ];
+        let (modulus, c) = base_config(
+            common.iter().cloned().chain([
+                "shear.protocol=\"oscillatory\"".to_string(),
+                format!("shear.amplitude={a:?}"),
+                format!("shear.frequency={w:?}"),
+                format!("shear.transient={:?}", 4.0 * a),
+                format!("shear.strain={:?}", 8.0 * a),
+            ]),
+            &args.sets,
+        )?;
+        let (slow, _) = base_config(
+            common.iter().cloned().chain([
+                format!("shear.rate={:?}", args.slow_rate),
+                format!("shear.strain={:?}", args.slow_strain),
+                "shear.transient=0.5".to_string(),
+            ]),
+            &args.sets,
+        )?;
+        cfg = Some(c);
+        specs.push((
+            args.out.join(format!("phi={phi}_modulus.toml")),
+            modulus,
+            &[][..],
+        ));
+        specs.push((
+            args.out.join(format!("phi={phi}_yield.toml")),
+            slow,
+            &[][..],
+        ));
+    }
+    let cfg = cfg.context("--phis: none given")?;
+    let done = run_sweeps(&args.out, &specs, args.seeds, args.jobs, log)?;
+    let mut points = Vec::new();
+    for (pair, &phi) in done.chunks(2).zip(&phis) {
+        let (mut g, mut p, mut z, mut rattlers, mut sy) = (vec![], vec![], vec![], vec![], vec![]);
+        for pt in &pair[0].points {
+            let s = summary::read(&pt.dir)?;
+            g.push(s.storage_modulus.unwrap_or(0.0).max(0.0));
+            p.push(s.pressure_mean.unwrap_or(0.0));
+            let f = crate::io::files::read_foam_csv(&pt.dir.join("start.csv"))?;
+            let mut list = NeighbourList::new(0.3, 1.0);
+            list.build(&f.pos, &f.radii, &f.bx);
+            let mut overlaps = Vec::new();
+            pairs_within(&f.pos, &f.bx, &list, 1.0, &mut overlaps);
+            let (zi, r) = rigid_coordination(&f.kinds, &overlaps);
+            z.push(zi);
+            rattlers.push(r as f64 / f.len() as f64);
+        }
+        for pt in &pair[1].points {
+            sy.push(summary::read(&pt.dir)?.stress_xy_mean.unwrap_or(0.0));
+        }
+        let m = |v: &[f64]| Spread::of(v);
+        let (gs, ss) = (m(&g), m(&sy));
+        points.push(JammingPoint {
+            phi,
+            shear_modulus: gs.mean.unwrap_or(0.0),
+            shear_modulus_sem: gs.std_error.unwrap_or(0.0),
+            yield_stress: ss.mean.unwrap_or(0.0),
+            yield_stress_sem: ss.std_error.unwrap_or(0.0),
+            pressure: m(&p).mean.unwrap_or(0.0),
+            contact_number: m(&z).mean.unwrap_or(0.0),
+            rattler_fraction: m(&rattlers).mean.unwrap_or(0.0),
+            runs: g.len(),
+        });
+    }
+    // the jammed points: a modulus above round-off
+    let jammed: Vec<(f64, f64)> = points
+        .iter()
+        .filter(|p| p.shear_modulus > 1e-9)
+        .map(|p| (p.phi, p.shear_modulus))
+        .collect();
+    let g_fit = fit_critical_power_law(&jammed, None);
+    let z_fit = g_fit.and_then(|g| {
+        let excess: Vec<(f64, f64)> = points
+            .iter()
+            .filter(|p| p.phi > g.phi_c && p.contact_number > 4.0)
+            .map(|p| (p.phi, p.contact_number - 4.0))
+            .collect();
+        fit_critical_power_law(&excess, Some(g.phi_c))
+    });
+    let result = Jamming {
+        n_bubbles: args.n_bubbles,
+        dissipation: cfg.dynamics.dissipation.to_string(),
+        seeds: args.seeds,
+        amplitude: a,
+        frequency: w,
+        slow_rate: args.slow_rate,
+        phi_c: g_fit.map(|f| f.phi_c),
+        beta: g_fit.map(|f| f.exponent),
+        beta_err: g_fit.map(|f| f.exponent_err),
+        z_exponent: z_fit.map(|f| f.exponent),
+        z_exponent_err: z_fit.map(|f| f.exponent_err),
+        g_fit,
+        points,
+    };
+    write_atomic(&args.out.join("jamming.csv"), &to_csv(&result.points)?)?;
+    write_atomic(
+        &args.out.join("jamming.json"),
+        (serde_json::to_string_pretty(&result)? + "\n").as_bytes(),
+    )?;
+    save(
+        &JammingPlot {
+            title: format!(
+                "jamming: {} bubbles, {} dissipation, G at γ_0 = {a:e}, ω = {w:e}",
+                result.n_bubbles, result.dissipation
+            ),
+            points: result.points.clone(),
+            fit: result.g_fit,
+        },
+        &args.out.join("jamming"),
+    )?;
+    Ok(result)
 }
 
 /// Refuses `--set` keys that `command` sets itself.

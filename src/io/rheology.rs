@@ -1,8 +1,8 @@
-//! The files of `foam rheology` (SPEC 10): `flow_curve.{csv,json}` and
-//! `oscillation.{csv,json}`.
+//! The files of `foam rheology` (SPEC 10): `flow_curve.{csv,json}`,
+//! `oscillation.{csv,json}` and `jamming.{csv,json}`.
 
 use super::tables::Table;
-use crate::measure::rheology::HerschelBulkley;
+use crate::measure::rheology::{CriticalFit, HerschelBulkley};
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
 
@@ -142,6 +142,93 @@ impl Oscillation {
                 let _ = writeln!(t, "G' = G'' at amplitude {a:.4} (yielding)");
             }
             None => t.push_str("G' = G'': no crossing inside the amplitudes run\n"),
+        }
+        t
+    }
+}
+
+/// One gas fraction of `foam rheology jamming` (`jamming.csv`), averaged over seeds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct JammingPoint {
+    pub phi: f64,
+    /// `G'` of a small slow oscillation (units F0 / <R>), 0 when unjammed.
+    pub shear_modulus: f64,
+    pub shear_modulus_sem: f64,
+    /// Mean shear stress of the slow constant-rate run.
+    pub yield_stress: f64,
+    pub yield_stress_sem: f64,
+    /// Pressure during the oscillation (close to the packing's).
+    pub pressure: f64,
+    /// Contacts per interior bubble of the packing's rigid part (rattlers removed).
+    pub contact_number: f64,
+    pub rattler_fraction: f64,
+    pub runs: usize,
+}
+
+impl Table for JammingPoint {
+    const COLUMNS: &'static [&'static str] = &[
+        "phi",
+        "shear_modulus",
+        "shear_modulus_sem",
+        "yield_stress",
+        "yield_stress_sem",
+        "pressure",
+        "contact_number",
+        "rattler_fraction",
+        "runs",
+    ];
+}
+
+/// `jamming.json`: `phi_c` and `beta` from `G ~ (phi - phi_c)^beta`, and the exponent of
+/// the excess contact number `Z - 4 ~ (phi - phi_c)^z_exponent` at that `phi_c` (O'Hern
+/// et al. 2003: both about 0.5).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Jamming {
+    pub n_bubbles: usize,
+    pub dissipation: String,
+    pub seeds: u32,
+    pub amplitude: f64,
+    pub frequency: f64,
+    pub slow_rate: f64,
+    pub phi_c: Option<f64>,
+    pub beta: Option<f64>,
+    pub beta_err: Option<f64>,
+    pub z_exponent: Option<f64>,
+    pub z_exponent_err: Option<f64>,
+    pub g_fit: Option<CriticalFit>,
+    pub points: Vec<JammingPoint>,
+}
+
+impl Jamming {
+    /// The table and the fits, for the terminal.
+    pub fn table(&self) -> String {
+        let mut t = format!(
+            "jamming, {} bubbles, {} dissipation, {} seeds\n{:>6} {:>10} {:>10} {:>10} {:>8} {:>9}\n",
+            self.n_bubbles, self.dissipation, self.seeds, "phi", "G", "sigma_y", "pressure", "Z", "rattlers"
+        );
+        for p in &self.points {
+            let _ = writeln!(
+                t,
+                "{:>6} {:>10.5} {:>10.5} {:>10.5} {:>8.3} {:>9.3}",
+                p.phi,
+                p.shear_modulus,
+                p.yield_stress,
+                p.pressure,
+                p.contact_number,
+                p.rattler_fraction
+            );
+        }
+        match (self.phi_c, self.beta, self.beta_err) {
+            (Some(c), Some(b), Some(e)) => {
+                let _ = writeln!(
+                    t,
+                    "G ~ (phi - phi_c)^beta: phi_c = {c:.4}, beta = {b:.3} ± {e:.3}"
+                );
+            }
+            _ => t.push_str("G ~ (phi - phi_c)^beta: no fit (fewer than 4 jammed points)\n"),
+        }
+        if let (Some(a), Some(e)) = (self.z_exponent, self.z_exponent_err) {
+            let _ = writeln!(t, "Z - 4 ~ (phi - phi_c)^alpha: alpha = {a:.3} ± {e:.3}");
         }
         t
     }

@@ -151,6 +151,90 @@ fn invert3(m: [[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
     Some(inv)
 }
 
+/// A critical power law `y = A (phi - phi_c)^exponent` fitted to points above `phi_c`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CriticalFit {
+    pub phi_c: f64,
+    pub prefactor: f64,
+    pub exponent: f64,
+    /// Standard error of the exponent at the best `phi_c` (from the log-log regression).
+    pub exponent_err: f64,
+    pub points: usize,
+}
+
+impl CriticalFit {
+    pub fn value(&self, phi: f64) -> f64 {
+        if phi > self.phi_c {
+            self.prefactor * (phi - self.phi_c).powf(self.exponent)
+        } else {
+            0.0
+        }
+    }
+}
+
+/// Least squares of `ln y = ln A + exponent ln (phi - phi_c)` over `(phi, y > 0)`; with
+/// `phi_c = None` also over `phi_c`, searched below the smallest `phi` (within 0.2 of it)
+/// for the smallest residual. `None` with fewer than 3 points (4 when `phi_c` is free).
+pub fn fit_critical_power_law(points: &[(f64, f64)], phi_c: Option<f64>) -> Option<CriticalFit> {
+    let pts: Vec<(f64, f64)> = points
+        .iter()
+        .copied()
+        .filter(|&(x, y)| x.is_finite() && y.is_finite() && y > 0.0)
+        .collect();
+    if pts.len() < if phi_c.is_some() { 3 } else { 4 } {
+        return None;
+    }
+    let lowest = pts.iter().map(|p| p.0).fold(f64::INFINITY, f64::min);
+    // regression at a given phi_c: (residual, ln A, exponent, exponent error)
+    let at = |c: f64| -> Option<(f64, f64, f64, f64)> {
+        let xy: Vec<(f64, f64)> = pts
+            .iter()
+            .filter(|p| p.0 > c)
+            .map(|&(x, y)| ((x - c).ln(), y.ln()))
+            .collect();
+        let n = xy.len() as f64;
+        if xy.len() < 3 {
+            return None;
+        }
+        let (mx, my) = (
+            xy.iter().map(|p| p.0).sum::<f64>() / n,
+            xy.iter().map(|p| p.1).sum::<f64>() / n,
+        );
+        let sxx: f64 = xy.iter().map(|p| (p.0 - mx).powi(2)).sum();
+        let sxy: f64 = xy.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+        if sxx <= 0.0 {
+            return None;
+        }
+        let b = sxy / sxx;
+        let a = my - b * mx;
+        let res: f64 = xy.iter().map(|p| (p.1 - a - b * p.0).powi(2)).sum();
+        let err = if xy.len() > 2 {
+            (res / (n - 2.0) / sxx).sqrt()
+        } else {
+            0.0
+        };
+        Some((res, a, b, err))
+    };
+    let c = match phi_c {
+        Some(c) => c,
+        None => {
+            let candidates = (1..=4000).map(|i| lowest - 0.2 * i as f64 / 4000.0);
+            candidates
+                .filter_map(|c| at(c).map(|r| (c, r.0)))
+                .min_by(|a, b| a.1.total_cmp(&b.1))?
+                .0
+        }
+    };
+    let (_, a, b, err) = at(c)?;
+    Some(CriticalFit {
+        phi_c: c,
+        prefactor: a.exp(),
+        exponent: b,
+        exponent_err: err,
+        points: pts.len(),
+    })
+}
+
 /// Storage and loss moduli of an oscillation `gamma_0 sin(omega t)` from the stress,
 /// over whole cycles: `G' = (omega / (pi gamma_0 n)) int sigma sin(omega t) dt` and
 /// `G'' = (omega / (pi gamma_0 n)) int sigma cos(omega t) dt` over `n` complete cycles
@@ -251,6 +335,28 @@ mod tests {
             "{gp} {gpp}"
         );
         assert!(Moduli::new(g0, w, 0.0).moduli().is_none());
+    }
+
+    #[test]
+    fn a_critical_power_law_gives_back_its_jamming_point_and_exponent() {
+        let pts: Vec<(f64, f64)> = [0.845, 0.85, 0.86, 0.88, 0.9, 0.95, 1.0]
+            .iter()
+            .map(|&p| (p, 0.3 * (p - 0.842f64).powf(0.5)))
+            .collect();
+        let f = fit_critical_power_law(&pts, None).unwrap();
+        assert!((f.phi_c - 0.842).abs() < 1e-4, "{f:?}");
+        assert!(
+            (f.exponent - 0.5).abs() < 1e-2 && (f.prefactor - 0.3).abs() < 0.01,
+            "{f:?}"
+        );
+        assert!((f.value(0.9) - 0.3 * 0.058f64.sqrt()).abs() < 1e-3);
+        // phi_c given: only the exponent is fitted
+        let g = fit_critical_power_law(&pts, Some(0.842)).unwrap();
+        assert!(
+            (g.exponent - 0.5).abs() < 1e-9 && g.exponent_err < 1e-6,
+            "{g:?}"
+        );
+        assert!(fit_critical_power_law(&pts[..3], None).is_none());
     }
 
     #[test]

@@ -11,6 +11,7 @@
 //! whenever the list happens to be rebuilt (runs are reproducible and resumable).
 
 use super::geometry::SimBox;
+use super::Kind;
 use std::ops::Range;
 
 #[derive(Debug, Clone)]
@@ -326,9 +327,82 @@ pub fn pairs_within(
     }
 }
 
+/// The contact number of the rigid part of a packing: interior bubbles with fewer than
+/// `d + 1 = 3` contacts are rattlers and removed, repeatedly (a removal can make others
+/// rattlers); returns `(Z, rattlers)` with `Z` the mean number of contacts of the
+/// remaining interior bubbles with the remaining bubbles (plate bubbles never rattle).
+/// `Z -> 4 = 2d` at the jamming point of frictionless disks (isostaticity); `Z = 0` when
+/// every interior bubble rattles.
+pub fn rigid_coordination(kinds: &[Kind], overlaps: &[(u32, u32)]) -> (f64, usize) {
+    let n = kinds.len();
+    let mut count = vec![0u32; n];
+    for &(i, j) in overlaps {
+        count[i as usize] += 1;
+        count[j as usize] += 1;
+    }
+    let mut neighbours: Vec<Vec<u32>> = vec![Vec::new(); n];
+    for &(i, j) in overlaps {
+        neighbours[i as usize].push(j);
+        neighbours[j as usize].push(i);
+    }
+    let mut gone = vec![false; n];
+    let mut queue: Vec<usize> = (0..n)
+        .filter(|&i| kinds[i] == Kind::Interior && count[i] < 3)
+        .collect();
+    while let Some(i) = queue.pop() {
+        if gone[i] {
+            continue;
+        }
+        gone[i] = true;
+        for &j in &neighbours[i] {
+            let j = j as usize;
+            count[j] -= 1;
+            if !gone[j] && kinds[j] == Kind::Interior && count[j] < 3 {
+                queue.push(j);
+            }
+        }
+    }
+    let rigid: Vec<usize> = (0..n)
+        .filter(|&i| kinds[i] == Kind::Interior && !gone[i])
+        .collect();
+    let rattlers = (0..n).filter(|&i| gone[i]).count();
+    if rigid.is_empty() {
+        return (0.0, rattlers);
+    }
+    let z = rigid.iter().map(|&i| count[i] as f64).sum::<f64>() / rigid.len() as f64;
+    (z, rattlers)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn rattlers_are_removed_until_none_is_left() {
+        use Kind::{Bottom as B, Interior as I};
+        // bubbles 0-3 each touch the other three (a rigid 4-clique, Z = 3); 4 touches 0
+        // and 5; 5 touches 4 only: 5 rattles, then 4
+        let kinds = [I, I, I, I, I, I];
+        let mut pairs = vec![
+            (0, 1),
+            (0, 2),
+            (0, 3),
+            (1, 2),
+            (1, 3),
+            (2, 3),
+            (0, 4),
+            (4, 5),
+        ];
+        assert_eq!(rigid_coordination(&kinds, &pairs), (3.0, 2));
+        // a plate bubble never rattles, but its contacts count for its neighbours
+        let kinds = [I, I, I, I, B, I];
+        pairs.push((4, 1));
+        pairs.push((4, 2));
+        let (z, rattlers) = rigid_coordination(&kinds, &pairs);
+        assert_eq!(rattlers, 1);
+        assert!((z - 15.0 / 4.0).abs() < 1e-12, "{z}");
+        assert_eq!(rigid_coordination(&[I, I], &[(0, 1)]), (0.0, 2));
+    }
     use rand::{Rng, SeedableRng};
 
     fn brute_force(

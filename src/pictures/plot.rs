@@ -696,3 +696,100 @@ impl Figure for ModuliPlot {
         Ok(())
     }
 }
+
+/// `foam rheology jamming`: shear modulus (with the critical fit), yield stress, pressure
+/// and contact number against the gas fraction, `phi_c` marked.
+pub struct JammingPlot {
+    pub title: String,
+    pub points: Vec<crate::io::rheology::JammingPoint>,
+    pub fit: Option<crate::measure::rheology::CriticalFit>,
+}
+
+impl Figure for JammingPlot {
+    fn size(&self) -> (u32, u32) {
+        (1200, 450)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {
+        let root = root.titled(&self.title, ("sans-serif", 18)).map_err(pe)?;
+        let panels = root.split_evenly((1, 3));
+        let (x_lo, x_hi) = range(self.points.iter().map(|p| p.phi));
+        type Get = fn(&crate::io::rheology::JammingPoint) -> (f64, f64);
+        let series: [(&str, Vec<(&str, RGBColor, Get)>); 3] = [
+            (
+                "G (F0/<R>)",
+                vec![("G = G' (small, slow oscillation)", BLACK, |p| {
+                    (p.shear_modulus, p.shear_modulus_sem)
+                })],
+            ),
+            (
+                "stress (F0/<R>)",
+                vec![
+                    ("yield stress (slow-rate mean)", BLUE, |p| {
+                        (p.yield_stress, p.yield_stress_sem)
+                    }),
+                    ("pressure", RED, |p| (p.pressure, 0.0)),
+                ],
+            ),
+            (
+                "Z (rigid part)",
+                vec![("contact number Z", BLACK, |p| (p.contact_number, 0.0))],
+            ),
+        ];
+        for (k, (area, (y_desc, lines))) in panels.iter().zip(series).enumerate() {
+            let (_, y_hi) = range(
+                lines
+                    .iter()
+                    .flat_map(|l| self.points.iter().map(move |p| (l.2)(p).0 + (l.2)(p).1))
+                    .chain([if k == 2 { 5.0 } else { 0.0 }]),
+            );
+            let mut c = chart(area, x_lo..x_hi, 0.0..y_hi)?;
+            c.configure_mesh()
+                .x_desc("gas fraction φ")
+                .y_desc(y_desc)
+                .draw()
+                .map_err(pe)?;
+            for (name, color, get) in lines {
+                let pts: Vec<(f64, f64, f64)> = self
+                    .points
+                    .iter()
+                    .map(|p| (p.phi, get(p).0, get(p).1))
+                    .collect();
+                c.draw_series(pts.iter().map(|&(x, y, e)| {
+                    ErrorBar::new_vertical(x, y - e, y, y + e, color.filled(), 6)
+                }))
+                .map_err(pe)?
+                .label(name)
+                .legend(move |(x, y)| Circle::new((x + 10, y), 4, color.filled()));
+            }
+            if let (0, Some(f)) = (k, self.fit) {
+                let xs = (0..=200).map(|i| x_lo + (x_hi - x_lo) * i as f64 / 200.0);
+                c.draw_series(LineSeries::new(xs.map(|x| (x, f.value(x))), RED))
+                    .map_err(pe)?
+                    .label(format!(
+                        "A (φ - φ_c)^β: φ_c = {:.3}, β = {:.2}",
+                        f.phi_c, f.exponent
+                    ))
+                    .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
+            }
+            if k == 2 {
+                c.draw_series(DashedLineSeries::new(
+                    [(x_lo, 4.0), (x_hi, 4.0)],
+                    6,
+                    4,
+                    BLUE.into(),
+                ))
+                .map_err(pe)?
+                .label("isostatic Z = 4")
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
+            }
+            c.configure_series_labels()
+                .position(SeriesLabelPosition::UpperLeft)
+                .border_style(BLACK)
+                .background_style(WHITE)
+                .draw()
+                .map_err(pe)?;
+        }
+        Ok(())
+    }
+}
