@@ -715,7 +715,9 @@ impl Figure for JammingPlot {
         let panels = root.split_evenly((1, 3));
         let (x_lo, x_hi) = range(self.points.iter().map(|p| p.phi));
         type Get = fn(&crate::io::rheology::JammingPoint) -> (f64, f64);
-        let series: [(&str, Vec<(&str, RGBColor, Get)>); 3] = [
+        // per panel: the y label and its series (name, colour, value with error)
+        type Panel<'a> = (&'a str, Vec<(&'a str, RGBColor, Get)>);
+        let series: [Panel; 3] = [
             (
                 "G (F0/<R>)",
                 vec![("G = G' (small, slow oscillation)", BLACK, |p| {
