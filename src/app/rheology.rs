@@ -466,10 +466,13 @@ pub fn jamming(args: &JammingArgs, log: &(dyn Fn(&str) + Sync)) -> Result<Jammin
             runs: g.len(),
         });
     }
-    // the jammed points: a modulus above round-off
+    // the jammed points: a pressure above 1e-3 of the densest one's (below phi_c the
+    // flow's transient contacts give G and p of round-off size, which would dominate a
+    // fit in logarithms)
+    let p_max = points.iter().map(|p| p.pressure).fold(0.0, f64::max);
     let jammed: Vec<(f64, f64)> = points
         .iter()
-        .filter(|p| p.shear_modulus > 1e-9)
+        .filter(|p| p.pressure > 1e-3 * p_max && p.shear_modulus > 0.0)
         .map(|p| (p.phi, p.shear_modulus))
         .collect();
     let g_fit = fit_critical_power_law(&jammed, None);
