@@ -205,3 +205,48 @@ fn interrupted_by_sigterm_and_resumed(a: &Path, c: &Path) {
     }
     assert!(!c.join("checkpoint.json").exists());
 }
+
+/// A wet foam with the paper's T1 proximity a = 1/phi keeps its T1 neighbours in a list
+/// of their own: a killed and resumed run lists them (and so finds its T1s) as an
+/// uninterrupted one does.
+#[test]
+fn a_wet_foam_with_its_own_t1_list_resumes_exactly() {
+    let d = tempfile::tempdir().unwrap();
+    let (a, b) = (d.path().join("a"), d.path().join("b"));
+    let wet = |out: &Path| {
+        run_args(
+            out,
+            &[
+                "system.n_bubbles=100",
+                "system.phi=0.85",
+                "analysis.proximity=auto",
+                "shear.rate=1e-2",
+                "shear.strain=1.0",
+                "shear.transient=0.2",
+                "output.checkpoint_interval=0.2",
+            ],
+        )
+    };
+    let o = foam(&wet(&a));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(a.join("summary.json")).unwrap()).unwrap();
+    assert!(s["t1_total"].as_u64().unwrap() > 10, "{s}");
+    let o = Command::new(env!("CARGO_BIN_EXE_foam"))
+        .args(wet(&b))
+        .env("FOAM_ABORT_AFTER_CHECKPOINT", "2,50")
+        .output()
+        .unwrap();
+    assert!(!o.status.success(), "the run was not aborted");
+    let o = foam(&["run", "-q", "--resume", b.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in [
+        "t1.csv",
+        "events.csv",
+        "drops.csv",
+        "final.csv",
+        "summary.json",
+    ] {
+        assert!(read(&a, f) == read(&b, f), "{f} differs after resume");
+    }
+}

@@ -147,7 +147,8 @@ impl LinearlyImplicit for Model {
                 "the ros2 integrator needs mean-field dissipation".into(),
             ));
         };
-        self.nlist.update(y, &self.radii, &self.bx);
+        let shift = self.shear_since(y, self.nlist.reference());
+        self.nlist.update_sheared(y, &self.radii, &self.bx, shift);
         let stale = self
             .implicit
             .as_ref()

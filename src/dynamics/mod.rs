@@ -192,6 +192,9 @@ pub struct Model {
     contact_hash: u64,
     /// `M + c H` of the linearly implicit integrator, built on first use.
     implicit: Option<Box<implicit::ImplicitMeanField>>,
+    /// A bubble glued to the top plate: its displacement over `L_y` is the strain imposed
+    /// since a neighbour list was built.
+    plate_probe: Option<usize>,
 }
 
 impl Model {
@@ -218,6 +221,19 @@ impl Model {
             contact_changes: 0,
             contact_hash: 0,
             implicit: None,
+            plate_probe: foam.kinds.iter().position(|&k| k == Kind::Top),
+        }
+    }
+
+    /// The simple shear imposed between `reference` (a list's build) and `pos`: the top
+    /// plate's displacement over `L_y` (every top bubble moves with the plate, so this is
+    /// exact); 0 without plate bubbles. Neighbour lists test staleness in this co-moving
+    /// frame ([`NeighbourList::update_sheared`]), so affine motion alone does not rebuild
+    /// them: under shear at rate 1e-3 the lab-frame test rebuilt every few steps.
+    pub fn shear_since(&self, pos: &[[f64; 2]], reference: &[[f64; 2]]) -> f64 {
+        match self.plate_probe {
+            Some(k) if reference.len() == pos.len() => (pos[k][0] - reference[k][0]) / self.bx.ly,
+            _ => 0.0,
         }
     }
 
@@ -315,6 +331,7 @@ impl Model {
                 self.nlist.build(pos, &self.radii, &self.bx);
             }
             let pass = loop {
+                let shift = self.shear_since(pos, self.nlist.reference());
                 let pass = forces::compute_into(
                     pos,
                     &self.radii,
@@ -328,7 +345,7 @@ impl Model {
                     Some(|i: usize, f: [f64; 2], n: f64| {
                         law.velocity(kinds[i], pos[i][1], f, n, shear)
                     }),
-                    true,
+                    Some(shift),
                 );
                 if !pass.stale {
                     break pass;
@@ -339,7 +356,8 @@ impl Model {
                 check_finite(vel)?;
             }
         } else {
-            self.nlist.update(pos, &self.radii, &self.bx);
+            let shift = self.shear_since(pos, self.nlist.reference());
+            self.nlist.update_sheared(pos, &self.radii, &self.bx, shift);
             forces::compute(
                 pos,
                 &self.radii,

@@ -28,6 +28,8 @@ pub struct NeighbourList {
     /// `k_ij = F0 / (R_i + R_j)`.
     k: Vec<f64>,
     reference: Vec<[f64; 2]>,
+    /// Largest radius at the last build (bounds how far apart a listed pair can be).
+    r_max: f64,
     builds: u64,
     /// Unique to each build of any list (caches of derived data key on it).
     build_id: u64,
@@ -47,6 +49,7 @@ impl NeighbourList {
             sum_r: Vec::new(),
             k: Vec::new(),
             reference: Vec::new(),
+            r_max: 0.0,
             builds: 0,
             build_id: 0,
             cells: CellGrid::default(),
@@ -132,7 +135,35 @@ impl NeighbourList {
     /// Rebuilds the list if a bubble moved more than `skin / 2` since the last build.
     /// Returns whether it rebuilt.
     pub fn update(&mut self, pos: &[[f64; 2]], radii: &[f64], bx: &SimBox) -> bool {
-        let half2 = 0.25 * self.skin * self.skin;
+        self.update_sheared(pos, radii, bx, 0.0)
+    }
+
+    /// The square of the largest displacement `d_i` from the affinely sheared reference,
+    /// `d_i = (x_i - x_i^ref - shift y_i^ref, y_i - y_i^ref)`, for which the list stays
+    /// complete after a simple shear by `shift` since its build: a pair can then approach
+    /// by at most `2 max|d_i| + |shift| (2 R_max reach + skin)` (its affine part is the shift
+    /// times its height difference, below the candidate cutoff for a listed or a near pair),
+    /// which must stay below the skin. Negative when no displacement is allowed.
+    pub fn allowed_displacement2(&self, shift: f64) -> f64 {
+        let slack = self.skin - shift.abs() * (2.0 * self.r_max * self.reach + self.skin);
+        if slack > 0.0 {
+            0.25 * slack * slack
+        } else {
+            -1.0
+        }
+    }
+
+    /// [`NeighbourList::update`] in the frame that moves with a simple shear of strain
+    /// `shift` (x += shift y) since the last build: a sheared foam whose bubbles follow
+    /// the flow keeps its list until the shear itself uses up the skin.
+    pub fn update_sheared(
+        &mut self,
+        pos: &[[f64; 2]],
+        radii: &[f64],
+        bx: &SimBox,
+        shift: f64,
+    ) -> bool {
+        let half2 = self.allowed_displacement2(shift);
         // in runs of bubbles without an early exit, so that the test vectorises
         let stale = self.reference.len() != pos.len()
             || pos
@@ -141,7 +172,7 @@ impl NeighbourList {
                 .any(|(ps, rs)| {
                     let mut far = false;
                     for (p, r) in ps.iter().zip(rs) {
-                        let dx = p[0] - r[0];
+                        let dx = p[0] - r[0] - shift * r[1];
                         let dy = p[1] - r[1];
                         far |= dx * dx + dy * dy > half2;
                     }
@@ -157,6 +188,7 @@ impl NeighbourList {
     pub fn build(&mut self, pos: &[[f64; 2]], radii: &[f64], bx: &SimBox) {
         let n = pos.len();
         let r_max = radii.iter().cloned().fold(0.0, f64::max);
+        self.r_max = r_max;
         let reach = 2.0 * r_max * self.reach + self.skin;
         self.cells.fill(pos, bx, reach);
         let g = &self.cells;
@@ -464,6 +496,61 @@ mod tests {
                 })
                 .collect();
             assert_eq!(within, expect);
+        }
+    }
+
+    /// The co-moving staleness test: a list stays complete while a foam is sheared
+    /// affinely plus a small non-affine jiggle, until the shear uses up the skin; the
+    /// lab-frame test rebuilds at once.
+    #[test]
+    fn a_sheared_list_stays_complete_in_the_co_moving_frame() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let bx = SimBox { lx: 30.0, ly: 30.0 };
+        let n = 300;
+        let radii: Vec<f64> = (0..n).map(|_| rng.gen_range(0.2..1.8)).collect();
+        let pos: Vec<[f64; 2]> = (0..n)
+            .map(|_| [rng.gen_range(0.0..30.0), rng.gen_range(0.0..30.0)])
+            .collect();
+        let mut nl = NeighbourList::new(0.3, 1.0);
+        nl.build(&pos, &radii, &bx);
+        let cut_max = 2.0 * 1.8 + 0.3;
+        for &(gamma, jiggle) in &[
+            (0.01, 0.05),
+            (0.03, 0.05),
+            (-0.02, 0.08),
+            (0.05, 0.04),
+            (0.08, 0.0),
+        ] {
+            let moved: Vec<[f64; 2]> = pos
+                .iter()
+                .map(|p| {
+                    let (a, b): (f64, f64) = (rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0));
+                    [
+                        p[0] + gamma * p[1] + jiggle * a / 2f64.sqrt(),
+                        p[1] + jiggle * b / 2f64.sqrt(),
+                    ]
+                })
+                .collect();
+            // 2 |d| + |gamma| cut_max < skin: still complete, no rebuild
+            let valid = 2.0 * jiggle + gamma.abs() * cut_max < 0.3;
+            let mut copy = nl.clone();
+            assert_eq!(
+                copy.update_sheared(&moved, &radii, &bx, gamma),
+                !valid,
+                "{gamma}"
+            );
+            if valid {
+                let listed = all_pairs(&nl);
+                for pair in brute_force(&moved, &radii, &bx, 0.0) {
+                    assert!(
+                        listed.binary_search(&pair).is_ok(),
+                        "{pair:?} missing at {gamma}"
+                    );
+                }
+            }
+            // in the lab frame the affine motion (up to gamma L_y) makes it stale
+            let mut lab = nl.clone();
+            assert!(lab.update(&moved, &radii, &bx));
         }
     }
 

@@ -215,7 +215,7 @@ pub fn compute(
         out,
         &mut [],
         None::<fn(usize, [f64; 2], f64) -> [f64; 2]>,
-        false,
+        None,
     );
 }
 
@@ -298,9 +298,9 @@ pub struct Pass {
 /// [`compute`], setting `vel[i] = v(i, F_i, N_i)` for every bubble (a drag law local to
 /// each bubble, in the same pass over memory), on the threads of the current rayon pool
 /// when the foam is large enough; the same results for any number of threads. `v = None`
-/// sets no velocities (`vel` may be empty). With `check_list`, makes the staleness test of
-/// [`NeighbourList::update`] in the same pass (the list must have reference positions for
-/// every bubble).
+/// sets no velocities (`vel` may be empty). With `check_list = Some(shift)`, makes the
+/// staleness test of [`NeighbourList::update_sheared`] in the same pass (the list must have
+/// reference positions for every bubble).
 #[allow(clippy::too_many_arguments)]
 pub fn compute_into<V: Fn(usize, [f64; 2], f64) -> [f64; 2] + Sync>(
     pos: &[[f64; 2]],
@@ -313,14 +313,14 @@ pub fn compute_into<V: Fn(usize, [f64; 2], f64) -> [f64; 2] + Sync>(
     out: &mut Interactions,
     vel: &mut [[f64; 2]],
     v: Option<V>,
-    check_list: bool,
+    check_list: Option<f64>,
 ) -> Pass {
     let n = pos.len();
     let threads = rayon::current_num_threads();
     let chunks = (n / PARALLEL_MIN).clamp(1, threads);
-    let moved = check_list.then(|| {
+    let moved = check_list.map(|shift| {
         assert_eq!(list.reference().len(), n, "no reference positions to test");
-        (list.reference(), 0.25 * list.skin() * list.skin())
+        (list.reference(), list.allowed_displacement2(shift), shift)
     });
     compute_chunked(
         Isa::best(),
@@ -354,7 +354,7 @@ pub fn compute_chunked<V: Fn(usize, [f64; 2], f64) -> [f64; 2] + Sync>(
     out: &mut Interactions,
     vel: &mut [[f64; 2]],
     v: Option<V>,
-    moved: Option<(&[[f64; 2]], f64)>,
+    moved: Option<(&[[f64; 2]], f64, f64)>,
 ) -> Pass {
     use rayon::prelude::*;
     assert!(isa.available(), "this CPU cannot run {isa:?}");
@@ -775,7 +775,7 @@ pub(crate) mod tests {
                             &mut out,
                             &mut vel,
                             Some(law),
-                            true,
+                            Some(0.0),
                         );
                         let forced = run(Isa::best(), rayon::current_num_threads());
                         assert!(forced == reference, "{threads} threads, n {n}");
@@ -824,7 +824,7 @@ pub(crate) mod tests {
         for (shift, chunks) in [(0.149, 1), (0.151, 1), (0.149, 3), (0.151, 3), (0.0, 2)] {
             let mut moved = pos.clone();
             moved[2345][1] += shift;
-            let half2 = 0.25 * nl.skin() * nl.skin();
+            let half2 = nl.allowed_displacement2(0.0);
             let pass = compute_chunked(
                 Isa::best(),
                 chunks,
@@ -838,7 +838,7 @@ pub(crate) mod tests {
                 &mut out,
                 &mut vel,
                 Some(law),
-                Some((nl.reference(), half2)),
+                Some((nl.reference(), half2, 0.0)),
             );
             let mut copy = nl.clone();
             assert_eq!(pass.stale, copy.update(&moved, &radii, &bx), "{shift}");

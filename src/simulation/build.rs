@@ -9,8 +9,9 @@ use crate::protocol::oscillatory::Oscillatory;
 use crate::protocol::rate::Rate;
 use crate::protocol::{Protocol, ProtocolKind};
 
-/// The right-hand side for `foam`: its dissipation form, drag ramp, and a neighbour list
-/// that reaches the T1 proximity `a` (T1 neighbours must lie inside the candidate list).
+/// The right-hand side for `foam`: its dissipation form, drag ramp, and a neighbour list of
+/// the pairs that may touch (T1 neighbours beyond contact have their own list, kept by
+/// the simulation).
 pub fn model(foam: &Foam, cfg: &Config) -> Model {
     let dissipation: Box<dyn Dissipation + Send> = match cfg.dynamics.dissipation {
         DissipationForm::MeanField => Box::new(MeanField {
@@ -33,7 +34,7 @@ pub fn model(foam: &Foam, cfg: &Config) -> Model {
         rate,
         cfg.dynamics.drag_ramp,
         cfg.integrator.skin,
-        cfg.proximity(),
+        1.0,
         dissipation,
     )
 }

@@ -29,7 +29,7 @@ use crate::io::config::Config;
 use crate::measure::events::{Frame, Pair};
 use crate::measure::rearrangements::Snapshot;
 use crate::measure::{Measurements, Mechanics};
-use crate::model::contacts::pairs_within;
+use crate::model::contacts::{pairs_within, NeighbourList};
 use crate::model::forces::bubble_energies;
 use crate::model::Foam;
 use crate::protocol::{Protocol, Relaxation, State};
@@ -143,6 +143,10 @@ pub struct Simulation {
     saved_outputs: Option<BTreeMap<String, (u64, serde_json::Value)>>,
     started: bool,
     neighbours: Vec<Pair>,
+    /// Candidates for T1 neighbours when `proximity > 1`, kept apart from the force list
+    /// (which then needs to reach contacts only) and updated at observed states. Not in
+    /// checkpoints: the pairs it yields are sorted, whatever its build history.
+    t1_list: Option<NeighbourList>,
     bubble_energy: Vec<f64>,
 }
 
@@ -192,6 +196,8 @@ impl Simulation {
             saved_outputs: None,
             started: false,
             neighbours: Vec::new(),
+            t1_list: (cfg.proximity() > 1.0)
+                .then(|| NeighbourList::new(cfg.integrator.skin, cfg.proximity())),
             bubble_energy: Vec::new(),
         })
     }
@@ -319,17 +325,20 @@ impl Simulation {
     /// Measures the current state and runs the outputs that are due.
     fn observe(&mut self, h: f64, relaxation: Option<Relaxation>) -> Result<()> {
         let m = &self.model;
-        let neighbours = if self.proximity == 1.0 {
-            m.inter.overlaps.as_slice()
-        } else {
-            pairs_within(
-                &self.state.pos,
-                &m.bx,
-                &m.nlist,
-                self.proximity,
-                &mut self.neighbours,
-            );
-            self.neighbours.as_slice()
+        let neighbours = match &mut self.t1_list {
+            None => m.inter.overlaps.as_slice(),
+            Some(list) => {
+                let shift = m.shear_since(&self.state.pos, list.reference());
+                list.update_sheared(&self.state.pos, &m.radii, &m.bx, shift);
+                pairs_within(
+                    &self.state.pos,
+                    &m.bx,
+                    list,
+                    self.proximity,
+                    &mut self.neighbours,
+                );
+                self.neighbours.as_slice()
+            }
         };
         let frame = Frame {
             strain: self.state.strain,

@@ -93,9 +93,10 @@ pub(super) struct Ctx<'a> {
     pub ly: f64,
     pub ramp: Ramp,
     pub want: Want,
-    /// Positions to measure displacements from, and the square of the largest displacement
-    /// allowed (the neighbour list's staleness test, made in the same pass).
-    pub moved: Option<(&'a [[f64; 2]], f64)>,
+    /// Positions to measure displacements from, the square of the largest displacement
+    /// allowed, and the affine shear since then (the neighbour list's staleness test in
+    /// the co-moving frame, [`NeighbourList::update_sheared`], made in the same pass).
+    pub moved: Option<(&'a [[f64; 2]], f64, f64)>,
 }
 
 impl<'a> Ctx<'a> {
@@ -532,9 +533,9 @@ unsafe fn chunk<const E: bool, S: Sink>(
     // 0 while every velocity is finite (NaN otherwise)
     let mut check = 0.0;
     let mut far = false;
-    let (reference, max_d2) = match cx.moved {
-        Some((r, m)) => (r.as_ptr(), m),
-        None => (std::ptr::null(), 0.0),
+    let (reference, max_d2, shift) = match cx.moved {
+        Some((r, m, s)) => (r.as_ptr(), m, s),
+        None => (std::ptr::null(), 0.0, 0.0),
     };
     let mut r0 = rows.start;
     while r0 < rows.end {
@@ -594,7 +595,7 @@ unsafe fn chunk<const E: bool, S: Sink>(
             let (fx, mut fy, mut n) = (u[0] - l[0], u[1] - l[1], u[2] + l[2]);
             if !reference.is_null() {
                 let (p, r) = (cx.pos.get_unchecked(i), *reference.add(i));
-                let (dx, dy) = (p[0] - r[0], p[1] - r[1]);
+                let (dx, dy) = (p[0] - r[0] - shift * r[1], p[1] - r[1]);
                 far |= dx * dx + dy * dy > max_d2;
             }
             if *cx.kinds.get_unchecked(i) == Kind::Interior {
