@@ -160,11 +160,12 @@ impl AnalysisReport {
         }
         let _ = writeln!(
             t,
-            "counted: {} drops, {} T1; <Delta E/E_b> = {}, <N/N_bub> = {}",
+            "counted: {} drops, {} T1; <Delta E/E_b> = {}, <N/N_bub> = {} ({} above the turnover of windows as long)",
             self.drops_counted,
             self.t1_counted,
             num(self.mean_delta_e_over_eb),
-            num(self.mean_n_over_nbub)
+            num(self.mean_n_over_nbub),
+            num(self.mean_n_excess_over_nbub)
         );
         if let Some(ev) = &self.rate_events {
             let _ = writeln!(
@@ -311,8 +312,14 @@ pub fn analyze(
     let (mut delta_e, mut n_frac, mut drop_durations, mut t1_durations) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut drop_durations_tau = Vec::new();
+    // N minus the turnover expected over each drop's duration, while every drop has it
+    let mut n_excess: Option<Vec<f64>> = Some(Vec::new());
     for run in &runs {
         for d in &run.drops {
+            n_excess = n_excess.zip(d.n_expected).map(|(mut v, e)| {
+                v.push((d.n_changed as f64 - e) / n_bub);
+                v
+            });
             let frac = d.n_changed as f64 / n_bub;
             scatter.push(ScatterRow {
                 delta_e_over_eb: d.delta_e_over_eb,
@@ -388,6 +395,7 @@ pub fn analyze(
         t1_counted: t1_durations.len(),
         mean_delta_e_over_eb: stats::mean(&delta_e),
         mean_n_over_nbub: stats::mean(&n_frac),
+        mean_n_excess_over_nbub: n_excess.as_deref().and_then(stats::mean),
         max_n_over_nbub: n_frac.iter().cloned().reduce(f64::max),
         fit_range: opts.fit_range,
         slope_fit,
@@ -485,7 +493,7 @@ mod tests {
     use crate::measure::events::{Drop, MIN_COUNTED_N, T1};
 
     fn drops_csv(drops: &[Drop], e_b: f64) -> Vec<u8> {
-        let rows: Vec<DropRow> = drops.iter().map(|d| DropRow::new(d, e_b)).collect();
+        let rows: Vec<DropRow> = drops.iter().map(|d| DropRow::new(d, e_b, None)).collect();
         to_csv(&rows).unwrap()
     }
 
@@ -667,7 +675,7 @@ mod tests {
         let bad: Vec<&str> = text.lines().collect();
         fs::write(
             &drops,
-            format!("{}\n{}\n0.1,0.2,0.1,100,x,y,3,true\n", bad[0], bad[1]),
+            format!("{}\n{}\n0.1,0.2,0.1,100,x,y,3,true,\n", bad[0], bad[1]),
         )
         .unwrap();
         let err = analyze(&dirs, &out, &opts).unwrap_err().to_string();

@@ -407,17 +407,17 @@ fn report(mode: Mode, done: &[Done], seconds: f64) -> String {
     let get = |fig: u32| done.iter().find(|d| d.figure == fig);
     for d in done {
         let _ = writeln!(r, "## Figure {}\n", d.figure);
-        let _ = writeln!(r, "| group | N_bub | phi | rate | dissipation | strain / run | drops | S(ΔE) | S(T1) | E_b | E_b w/o plates | ⟨ΔE/E_b⟩ | ⟨N/N_bub⟩ | max N/N_bub | slope (LS) | in drops | S(events) | S(events) per interior bubble | ⟨event size⟩ |");
+        let _ = writeln!(r, "| group | N_bub | phi | rate | dissipation | strain / run | drops | S(ΔE) | S(T1) | E_b | E_b w/o plates | ⟨ΔE/E_b⟩ | ⟨N/N_bub⟩ | ⟨N - N_turnover⟩/N_bub | max N/N_bub | slope (LS) | in drops | S(events) | S(events) per interior bubble | ⟨event size⟩ |");
         let _ = writeln!(
             r,
-            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
         );
         for (name, g) in &d.groups {
             let a = &g.report;
             let strain = a.runs.first().map_or(0.0, |x| x.strain_measured);
             let _ = writeln!(
                 r,
-                "| {name}/{} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                "| {name}/{} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
                 g.name,
                 a.n_bubbles,
                 a.phi,
@@ -431,6 +431,7 @@ fn report(mode: Mode, done: &[Done], seconds: f64) -> String {
                 a.e_b_without_plates.as_ref().map_or("-".into(), pm),
                 f(a.mean_delta_e_over_eb),
                 f(a.mean_n_over_nbub),
+                f(a.mean_n_excess_over_nbub),
                 f(a.max_n_over_nbub),
                 a.slope_fit.as_ref().map_or("-".into(), |s| format!(
                     "{:.2} ± {:.2}",

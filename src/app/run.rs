@@ -486,7 +486,12 @@ fn finish(
     }
     let event_rows: Vec<EventRow> = events.iter().map(|e| EventRow::new(e, e_b)).collect();
     write_atomic(&dir.join("events.csv"), &to_csv(&event_rows)?)?;
-    let drop_rows: Vec<DropRow> = drops.iter().map(|d| DropRow::new(d, e_b)).collect();
+    let turnover = sim.measurements.turnover.as_ref();
+    let drop_rows: Vec<DropRow> = drops
+        .iter()
+        .map(|d| DropRow::new(d, e_b, turnover.and_then(|t| t.expected(d.duration()))))
+        .collect();
+    summary.turnover = turnover.map(|t| t.table()).unwrap_or_default();
     write_atomic(&dir.join("drops.csv"), &to_csv(&drop_rows)?)?;
     let t1_rows: Vec<T1Row> = t1s.iter().map(T1Row::from).collect();
     write_atomic(&dir.join("t1.csv"), &to_csv(&t1_rows)?)?;

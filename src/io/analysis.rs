@@ -135,6 +135,11 @@ pub struct AnalysisReport {
     /// Means over the pooled counted drops.
     pub mean_delta_e_over_eb: Option<f64>,
     pub mean_n_over_nbub: Option<f64>,
+    /// Mean of `(N - N_turnover) / N_bub` over the counted drops: N above what ordinary
+    /// neighbour turnover gives over the drop's duration (`n_expected` of drops.csv);
+    /// `None` when a run predates it.
+    #[serde(default)]
+    pub mean_n_excess_over_nbub: Option<f64>,
     /// The largest counted drop's `N / N_bub`.
     pub max_n_over_nbub: Option<f64>,
     /// `[x_lo, x_hi]` of both fits, stated even when there was too little data to fit.

@@ -78,6 +78,10 @@ pub struct Summary {
     pub events_counted: usize,
     #[serde(default)]
     pub rate_events: f64,
+    /// Ordinary neighbour turnover: `[lag, mean N]`, the bubbles whose set of overlapping
+    /// neighbours changes over a strain `lag`, at lags 1e-3 2^j (the background of a drop's N).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub turnover: Vec<(f64, f64)>,
     /// Fraction of the measured strain spent inside drops of the total energy (SPEC 10).
     #[serde(default)]
     pub fraction_in_drops: f64,

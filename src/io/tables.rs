@@ -236,6 +236,10 @@ pub struct DropRow {
     pub delta_e_over_eb: f64,
     pub n_changed: usize,
     pub counted: bool,
+    /// The `N` that ordinary neighbour turnover gives over the drop's duration
+    /// ([`crate::measure::events::Turnover`]); empty for older runs.
+    #[serde(default)]
+    pub n_expected: Option<f64>,
 }
 
 impl Table for DropRow {
@@ -257,12 +261,14 @@ impl Table for DropRow {
         "delta_e_over_eb",
         "n_changed",
         "counted",
+        "n_expected",
     ];
 }
 
 impl DropRow {
-    /// The row of drop `d` in a run with mean energy per bubble `e_b`.
-    pub fn new(d: &Drop, e_b: f64) -> DropRow {
+    /// The row of drop `d` in a run with mean energy per bubble `e_b`, with the `N` that
+    /// turnover alone would give over its duration.
+    pub fn new(d: &Drop, e_b: f64, n_expected: Option<f64>) -> DropRow {
         DropRow {
             start_strain: d.start_strain,
             end_strain: d.end_strain,
@@ -272,6 +278,7 @@ impl DropRow {
             delta_e_over_eb: d.delta_e_over_eb(e_b),
             n_changed: d.n_changed,
             counted: d.counted,
+            n_expected,
         }
     }
 }
@@ -410,8 +417,13 @@ mod tests {
             delta_e_over_eb: 2.5,
             n_changed: 7,
             counted: true,
+            n_expected: Some(3.25),
         };
         header_matches(drop.clone());
+        // an older drops.csv without the column still reads
+        let old = "start_strain,end_strain,duration,delta_e,delta_e_over_eb,n_changed,counted\n0,1,1,0.5,2,4,true\n";
+        let rows: Vec<DropRow> = parse_table(old.as_bytes()).unwrap();
+        assert_eq!(rows[0].n_expected, None);
         let back: Vec<DropRow> =
             parse_table(&to_csv(std::slice::from_ref(&drop)).unwrap()).unwrap();
         assert_eq!(back, vec![drop]);

@@ -63,6 +63,126 @@ fn sorted_diff(old: &[Pair], new: &[Pair], mut f: impl FnMut(Pair, Only)) {
     new[b..].iter().for_each(|&p| f(p, Only::New));
 }
 
+/// The number of bubbles whose set of overlapping neighbours differs between the sorted
+/// pair lists `old` and `new` (the bubbles of the pairs in only one of them); `marks` is
+/// scratch, one per bubble, all false before and after.
+fn changed_bubbles(old: &[Pair], new: &[Pair], marks: &mut [bool]) -> usize {
+    let mut n = 0;
+    sorted_diff(old, new, |(i, j), _| {
+        for b in [i, j] {
+            if !std::mem::replace(&mut marks[b as usize], true) {
+                n += 1;
+            }
+        }
+    });
+    marks.fill(false);
+    n
+}
+
+/// Ordinary neighbour turnover, the background of a drop's `N` (issue 12): the mean number
+/// of bubbles whose set of overlapping neighbours changes between two states a strain `lag`
+/// apart, for lags `delta 2^j`, `j = 0..LEVELS`, sampled over the measured part on the
+/// grid of `delta` (the first state at or after each grid point). Level `j` compares the
+/// states at grid multiples of `2^j`, so it keeps one list per level, not a history.
+/// A drop of duration `d` then has an expected `N` of [`Turnover::expected`]`(d)` from
+/// turnover alone, whatever happened in it.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct Turnover {
+    delta: f64,
+    from: f64,
+    /// Index of the next grid point.
+    next: u64,
+    marks: Vec<bool>,
+    levels: Vec<TurnoverLevel>,
+}
+
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
+struct TurnoverLevel {
+    last: Option<(f64, Vec<Pair>)>,
+    sum_n: f64,
+    sum_lag: f64,
+    count: u64,
+}
+
+/// Lags `delta, 2 delta, ..., 2^(LEVELS-1) delta`.
+pub const TURNOVER_LEVELS: usize = 12;
+
+impl Turnover {
+    /// Turnover of `n_bubbles` bubbles from strain `from`, on a grid of `delta`.
+    pub fn new(n_bubbles: usize, from: f64, delta: f64) -> Turnover {
+        Turnover {
+            delta,
+            from,
+            next: 0,
+            marks: vec![false; n_bubbles],
+            levels: vec![TurnoverLevel::default(); TURNOVER_LEVELS],
+        }
+    }
+
+    pub fn observe(&mut self, strain: f64, overlaps: &[Pair]) {
+        // a state within round-off of a grid point is on it
+        let eps = 1e-9;
+        if (strain - self.from) / self.delta < self.next as f64 - eps {
+            return;
+        }
+        let m = self.next;
+        self.next = ((strain - self.from) / self.delta + eps).floor() as u64 + 1;
+        for (j, level) in self.levels.iter_mut().enumerate() {
+            if !m.is_multiple_of(1u64 << j) {
+                break;
+            }
+            if let Some((s0, old)) = &level.last {
+                level.sum_n += changed_bubbles(old, overlaps, &mut self.marks) as f64;
+                level.sum_lag += strain - s0;
+                level.count += 1;
+            }
+            level.last = Some((strain, overlaps.to_vec()));
+        }
+    }
+
+    /// `(mean lag, mean N)` of every level with samples, by increasing lag.
+    pub fn table(&self) -> Vec<(f64, f64)> {
+        self.levels
+            .iter()
+            .filter(|l| l.count > 0)
+            .map(|l| (l.sum_lag / l.count as f64, l.sum_n / l.count as f64))
+            .collect()
+    }
+
+    /// The `N` expected from turnover over a strain `d`: interpolated linearly in `d`
+    /// between the lags of [`Turnover::table`], proportional to `d` below the smallest, the
+    /// largest lag's above it; `None` without samples.
+    pub fn expected(&self, d: f64) -> Option<f64> {
+        let t = self.table();
+        let &(l0, n0) = t.first()?;
+        if d <= l0 {
+            return Some(n0 * d / l0);
+        }
+        Some(match t.windows(2).find(|w| d <= w[1].0) {
+            Some(w) => w[0].1 + (w[1].1 - w[0].1) * (d - w[0].0) / (w[1].0 - w[0].0),
+            None => t[t.len() - 1].1,
+        })
+    }
+
+    pub fn validate(&self, n: usize) -> Result<(), String> {
+        if self.marks.len() != n
+            || self.marks.iter().any(|&c| c)
+            || self.levels.len() != TURNOVER_LEVELS
+        {
+            return Err(format!(
+                "turnover: marks for {} bubbles, not {n}",
+                self.marks.len()
+            ));
+        }
+        for l in &self.levels {
+            if let Some((_, p)) = &l.last {
+                valid_pairs(p, n).map_err(|m| format!("turnover: {m}"))?;
+            }
+        }
+        Ok(())
+    }
+}
+
 fn is_sorted_pairs(pairs: &[Pair]) -> bool {
     pairs.windows(2).all(|w| w[0] < w[1]) && pairs.iter().all(|&(i, j)| i < j)
 }
@@ -214,16 +334,7 @@ impl DropDetector {
     }
 
     fn record(&mut self) {
-        let changed = &mut self.changed;
-        let mut n = 0;
-        sorted_diff(&self.start.overlaps, &self.end.overlaps, |(i, j), _| {
-            for b in [i, j] {
-                if !std::mem::replace(&mut changed[b as usize], true) {
-                    n += 1;
-                }
-            }
-        });
-        changed.fill(false);
+        let n = changed_bubbles(&self.start.overlaps, &self.end.overlaps, &mut self.changed);
         self.drops.push(Drop {
             start_strain: self.start.strain,
             end_strain: self.end.strain,
@@ -543,6 +654,39 @@ mod tests {
             });
         }
         d.finish()
+    }
+
+    /// One new pair of fresh bubbles touches at each grid step: over a lag of `k` steps
+    /// exactly `2k` bubbles change their neighbours.
+    #[test]
+    fn turnover_of_a_constructed_trajectory() {
+        let (delta, steps) = (0.01, 300u32);
+        let mut t = Turnover::new(2 * steps as usize, 0.05, delta);
+        let mut pairs: Vec<Pair> = Vec::new();
+        for k in 0..steps {
+            pairs.push((2 * k, 2 * k + 1));
+            // on the grid, and again off it with the same contacts (ignored)
+            t.observe(k as f64 * delta, &pairs);
+            t.observe((k as f64 + 0.5) * delta, &pairs);
+        }
+        let table = t.table();
+        assert_eq!(
+            table.len(),
+            9,
+            "lags up to 256 steps in 295 measured: {table:?}"
+        );
+        for (j, &(lag, n)) in table.iter().enumerate() {
+            let k = (1u32 << j) as f64;
+            assert!(
+                (lag - k * delta).abs() < 1e-9 && n == 2.0 * k,
+                "{j}: {lag} {n}"
+            );
+        }
+        assert_eq!(t.expected(0.005), Some(1.0));
+        assert!((t.expected(0.015).unwrap() - 3.0).abs() < 1e-9);
+        assert_eq!(t.expected(100.0), Some(512.0));
+        assert!(t.validate(2 * steps as usize).is_ok());
+        assert!(Turnover::new(4, 0.0, 0.1).expected(1.0).is_none());
     }
 
     #[test]

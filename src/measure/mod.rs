@@ -12,7 +12,7 @@ pub mod rheology;
 pub mod stats;
 
 use energy::{BlockMean, TrapezoidMean};
-use events::{DropDetector, Frame, T1Detector};
+use events::{DropDetector, Frame, T1Detector, Turnover};
 use rearrangements::{RearrangementDetector, Snapshot};
 use serde::{Deserialize, Serialize};
 
@@ -34,7 +34,13 @@ pub struct Measurements {
     /// Storage and loss moduli, under oscillatory shear.
     #[serde(default)]
     pub moduli: Option<rheology::Moduli>,
+    /// Neighbour turnover, the background of a drop's N (`None` in older checkpoints).
+    #[serde(default)]
+    pub turnover: Option<Turnover>,
 }
+
+/// Grid of the turnover sampler (strain): below the drops' durations at every rate.
+pub const TURNOVER_GRID: f64 = 1e-3;
 
 /// What the averages of one accepted state take besides the detectors' frame.
 pub struct Mechanics {
@@ -59,6 +65,7 @@ impl Measurements {
             t1: T1Detector::new(t1_max_duration, measure_from),
             rearrangements: RearrangementDetector::new(link.0, link.1, measure_from),
             moduli: None,
+            turnover: Some(Turnover::new(n_bubbles, measure_from, TURNOVER_GRID)),
         }
     }
 
@@ -71,6 +78,9 @@ impl Measurements {
             m.observe(frame.time, mech.stress_xy);
         }
         self.drops.observe(frame);
+        if let Some(t) = &mut self.turnover {
+            t.observe(frame.strain, frame.overlaps);
+        }
         self.t1.observe(frame);
         self.rearrangements.observe(self.t1.events(), snapshot);
     }
@@ -78,6 +88,9 @@ impl Measurements {
     /// Checks measurements read back from a checkpoint against `n_bubbles`.
     pub fn validate(&self, n_bubbles: usize) -> Result<(), String> {
         self.drops.validate(n_bubbles)?;
+        if let Some(t) = &self.turnover {
+            t.validate(n_bubbles)?;
+        }
         self.t1.validate(n_bubbles)?;
         self.rearrangements.validate(n_bubbles)
     }
