@@ -533,19 +533,19 @@ fn main_with_pool(cli: Cli) -> Result<()> {
         Command::Rheology(crate::app::rheology::RheologyCommand::FlowCurve(a)) => {
             let curve = crate::app::rheology::flow_curve(&a, &|line| eprintln!("{line}"))?;
             print!("{}", curve.table());
-            println!("{}", a.out.join("flow_curve.json").display());
+            println!("{}", a.runs.out.join("flow_curve.json").display());
             Ok(())
         }
         Command::Rheology(crate::app::rheology::RheologyCommand::Oscillation(a)) => {
             let result = crate::app::rheology::oscillation(&a, &|line| eprintln!("{line}"))?;
             print!("{}", result.table());
-            println!("{}", a.out.join("oscillation.json").display());
+            println!("{}", a.runs.out.join("oscillation.json").display());
             Ok(())
         }
         Command::Rheology(crate::app::rheology::RheologyCommand::Jamming(a)) => {
             let result = crate::app::rheology::jamming(&a, &|line| eprintln!("{line}"))?;
             print!("{}", result.table());
-            println!("{}", a.out.join("jamming.json").display());
+            println!("{}", a.runs.out.join("jamming.json").display());
             Ok(())
         }
     }

@@ -4,7 +4,7 @@
 //! Every sweep is written as a sweep file (`<out>/<figure>/<name>.toml`) and run with
 //! [`crate::app::sweep`], so any part can be re-run, resumed or sent to a cluster on its own.
 
-use crate::app::sweep::{collect, run_all, Group, Sweep};
+use crate::app::sweep::{collect, run_to_end, Group, Sweep};
 use crate::io::analysis::AnalysisReport;
 use crate::pictures::plot::{save, Distributions, Fig1, Rates, Series};
 use crate::pictures::render::{render_drop, render_t1, Pick};
@@ -250,21 +250,7 @@ pub fn reproduce(
                 .join(format!("{}.toml", spec.name));
             std::fs::write(&file, spec.toml(&dir))?;
             let sweep = Sweep::load(&file)?;
-            let report = |p: &crate::app::sweep::Point, r: &Result<&'static str>| match r {
-                Ok(what) => log(&format!("{}: {what}", p.dir.display())),
-                Err(e) => log(&format!("{}: FAILED: {e:#}", p.dir.display())),
-            };
-            let failures = run_all(&sweep, jobs, false, &report)?;
-            if crate::app::interrupt::requested() {
-                return Err(crate::app::interrupt::Interrupted {
-                    dir: out.to_path_buf(),
-                    strain: None,
-                }
-                .into());
-            }
-            if failures > 0 {
-                anyhow::bail!("{failures} runs of {} failed", file.display());
-            }
+            run_to_end(&sweep, jobs, out, log)?;
             for g in collect(&sweep)?.groups {
                 groups.push((spec.name.clone(), g));
             }

@@ -5,7 +5,7 @@
 //! collects the mean shear stress of each rate across seeds and fits the Herschel–Bulkley
 //! law `sigma = sigma_y + K gamma_dot^n` ([`fit_herschel_bulkley`]).
 
-use crate::app::sweep::{collect, run_all, Sweep};
+use crate::app::sweep::{collect, run_to_end, Sweep};
 use crate::io::config::{apply_override, Config};
 use crate::io::files::write_atomic;
 use crate::io::rheology::{
@@ -35,6 +35,21 @@ pub enum RheologyCommand {
     Jamming(JammingArgs),
 }
 
+/// What every `foam rheology` command takes besides its own parameters.
+#[derive(Args, Clone, Debug)]
+pub struct RunsArgs {
+    /// Any other run key, e.g. `--set dynamics.dissipation=local` (not those the command
+    /// sets itself).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+    /// Runs at once (default: all cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Output folder: the sweep files, their runs, the table, the fit and the figure.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
 #[derive(Args, Clone, Debug)]
 pub struct JammingArgs {
     /// Gas area fractions.
@@ -59,15 +74,8 @@ pub struct JammingArgs {
     /// Strain of that run, after a transient of 0.5.
     #[arg(long, default_value_t = 2.0)]
     pub slow_strain: f64,
-    /// Any other run key, e.g. `--set dynamics.dissipation=local`.
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    pub sets: Vec<String>,
-    /// Runs at once (default: all cores).
-    #[arg(long)]
-    pub jobs: Option<usize>,
-    /// Output folder: the sweep files, their runs, the table and the figure.
-    #[arg(long)]
-    pub out: PathBuf,
+    #[command(flatten)]
+    pub runs: RunsArgs,
 }
 
 #[derive(Args, Clone, Debug)]
@@ -93,15 +101,8 @@ pub struct OscillationArgs {
     /// Seeds per amplitude.
     #[arg(long, default_value_t = 2)]
     pub seeds: u32,
-    /// Any other run key, e.g. `--set dynamics.dissipation=local`.
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    pub sets: Vec<String>,
-    /// Runs at once (default: all cores).
-    #[arg(long)]
-    pub jobs: Option<usize>,
-    /// Output folder: the sweep files, their runs, the table and the figure.
-    #[arg(long)]
-    pub out: PathBuf,
+    #[command(flatten)]
+    pub runs: RunsArgs,
 }
 
 #[derive(Args, Clone, Debug)]
@@ -121,18 +122,11 @@ pub struct FlowCurveArgs {
     /// Seeds per rate.
     #[arg(long, default_value_t = 3)]
     pub seeds: u32,
-    /// Any other run key, e.g. `--set dynamics.dissipation=local` (not shear.rate).
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    pub sets: Vec<String>,
-    /// Runs at once (default: all cores).
-    #[arg(long)]
-    pub jobs: Option<usize>,
-    /// Output folder: the sweep file, its runs, the table, the fit and the figure.
-    #[arg(long)]
-    pub out: PathBuf,
+    #[command(flatten)]
+    pub runs: RunsArgs,
 }
 
-/// Runs (or resumes) the flow-curve sweep into `args.out`, then writes the table, the fit
+/// Runs (or resumes) the flow-curve sweep into `args.runs.out`, then writes the table, the fit
 /// and the figure. Returns the result, also printed by the CLI.
 pub fn flow_curve(args: &FlowCurveArgs, log: &(dyn Fn(&str) + Sync)) -> Result<FlowCurve> {
     let mut rates = args.rates.clone();
@@ -148,7 +142,7 @@ pub fn flow_curve(args: &FlowCurveArgs, log: &(dyn Fn(&str) + Sync)) -> Result<F
         );
     }
     refuse_own_keys(
-        &args.sets,
+        &args.runs.sets,
         "flow-curve",
         &["shear.rate", "shear.protocol", "system.phi"],
     )?;
@@ -158,18 +152,18 @@ pub fn flow_curve(args: &FlowCurveArgs, log: &(dyn Fn(&str) + Sync)) -> Result<F
             format!("system.phi={:?}", args.phi),
             format!("shear.strain={:?}", args.strain),
         ],
-        &args.sets,
+        &args.runs.sets,
     )?;
-    let file = args.out.join("flow_curve.toml");
+    let file = args.runs.out.join("flow_curve.toml");
     let vary = [(
         "shear.rate",
         toml::Value::Array(rates.iter().map(|&r| toml::Value::Float(r)).collect()),
     )];
     let sweep = run_sweeps(
-        &args.out,
+        &args.runs.out,
         &[(file, base, &vary[..])],
         args.seeds,
-        args.jobs,
+        args.runs.jobs,
         log,
     )?
     .pop()
@@ -215,9 +209,12 @@ pub fn flow_curve(args: &FlowCurveArgs, log: &(dyn Fn(&str) + Sync)) -> Result<F
         fit,
         points,
     };
-    write_atomic(&args.out.join("flow_curve.csv"), &to_csv(&curve.points)?)?;
     write_atomic(
-        &args.out.join("flow_curve.json"),
+        &args.runs.out.join("flow_curve.csv"),
+        &to_csv(&curve.points)?,
+    )?;
+    write_atomic(
+        &args.runs.out.join("flow_curve.json"),
         (serde_json::to_string_pretty(&curve)? + "\n").as_bytes(),
     )?;
     save(
@@ -233,12 +230,12 @@ pub fn flow_curve(args: &FlowCurveArgs, log: &(dyn Fn(&str) + Sync)) -> Result<F
                 .collect(),
             fit: curve.fit,
         },
-        &args.out.join("flow_curve"),
+        &args.runs.out.join("flow_curve"),
     )?;
     Ok(curve)
 }
 
-/// Runs (or resumes) one oscillatory run per amplitude and seed into `args.out`, then
+/// Runs (or resumes) one oscillatory run per amplitude and seed into `args.runs.out`, then
 /// writes the moduli against amplitude, the crossing `G' = G''` and the figure.
 pub fn oscillation(args: &OscillationArgs, log: &(dyn Fn(&str) + Sync)) -> Result<Oscillation> {
     let mut amps = args.amplitudes.clone();
@@ -251,7 +248,7 @@ pub fn oscillation(args: &OscillationArgs, log: &(dyn Fn(&str) + Sync)) -> Resul
         bail!("--cycles 0: must be >= 1");
     }
     refuse_own_keys(
-        &args.sets,
+        &args.runs.sets,
         "oscillation",
         &[
             "shear.protocol",
@@ -279,17 +276,17 @@ pub fn oscillation(args: &OscillationArgs, log: &(dyn Fn(&str) + Sync)) -> Resul
                     4.0 * a * args.transient_cycles as f64
                 ),
             ],
-            &args.sets,
+            &args.runs.sets,
         )?;
         cfg = Some(c);
         sweeps.push((
-            args.out.join(format!("amplitude={a:e}.toml")),
+            args.runs.out.join(format!("amplitude={a:e}.toml")),
             base,
             &[][..],
         ));
     }
     let cfg = cfg.context("--amplitudes: none given")?;
-    let done = run_sweeps(&args.out, &sweeps, args.seeds, args.jobs, log)?;
+    let done = run_sweeps(&args.runs.out, &sweeps, args.seeds, args.runs.jobs, log)?;
     let mut points = Vec::new();
     for (sweep, &a) in done.iter().zip(&amps) {
         let mut g1 = Vec::new();
@@ -326,9 +323,12 @@ pub fn oscillation(args: &OscillationArgs, log: &(dyn Fn(&str) + Sync)) -> Resul
         crossing_amplitude: crossing(&points),
         points,
     };
-    write_atomic(&args.out.join("oscillation.csv"), &to_csv(&result.points)?)?;
     write_atomic(
-        &args.out.join("oscillation.json"),
+        &args.runs.out.join("oscillation.csv"),
+        &to_csv(&result.points)?,
+    )?;
+    write_atomic(
+        &args.runs.out.join("oscillation.json"),
         (serde_json::to_string_pretty(&result)? + "\n").as_bytes(),
     )?;
     save(
@@ -352,7 +352,7 @@ pub fn oscillation(args: &OscillationArgs, log: &(dyn Fn(&str) + Sync)) -> Resul
                 .collect(),
             crossing: result.crossing_amplitude,
         },
-        &args.out.join("oscillation"),
+        &args.runs.out.join("oscillation"),
     )?;
     Ok(result)
 }
@@ -381,7 +381,7 @@ pub fn jamming(args: &JammingArgs, log: &(dyn Fn(&str) + Sync)) -> Result<Jammin
         bail!("--phis: none given");
     }
     refuse_own_keys(
-        &args.sets,
+        &args.runs.sets,
         "jamming",
         &[
             "shear.protocol",
@@ -409,7 +409,7 @@ pub fn jamming(args: &JammingArgs, log: &(dyn Fn(&str) + Sync)) -> Result<Jammin
                 format!("shear.transient={:?}", 4.0 * a),
                 format!("shear.strain={:?}", 8.0 * a),
             ]),
-            &args.sets,
+            &args.runs.sets,
         )?;
         let (slow, _) = base_config(
             common.iter().cloned().chain([
@@ -417,22 +417,22 @@ pub fn jamming(args: &JammingArgs, log: &(dyn Fn(&str) + Sync)) -> Result<Jammin
                 format!("shear.strain={:?}", args.slow_strain),
                 "shear.transient=0.5".to_string(),
             ]),
-            &args.sets,
+            &args.runs.sets,
         )?;
         cfg = Some(c);
         specs.push((
-            args.out.join(format!("phi={phi}_modulus.toml")),
+            args.runs.out.join(format!("phi={phi}_modulus.toml")),
             modulus,
             &[][..],
         ));
         specs.push((
-            args.out.join(format!("phi={phi}_yield.toml")),
+            args.runs.out.join(format!("phi={phi}_yield.toml")),
             slow,
             &[][..],
         ));
     }
     let cfg = cfg.context("--phis: none given")?;
-    let done = run_sweeps(&args.out, &specs, args.seeds, args.jobs, log)?;
+    let done = run_sweeps(&args.runs.out, &specs, args.seeds, args.runs.jobs, log)?;
     let mut points = Vec::new();
     for (pair, &phi) in done.chunks(2).zip(&phis) {
         let (mut g, mut p, mut z, mut rattlers, mut sy) = (vec![], vec![], vec![], vec![], vec![]);
@@ -499,9 +499,9 @@ pub fn jamming(args: &JammingArgs, log: &(dyn Fn(&str) + Sync)) -> Result<Jammin
         g_fit,
         points,
     };
-    write_atomic(&args.out.join("jamming.csv"), &to_csv(&result.points)?)?;
+    write_atomic(&args.runs.out.join("jamming.csv"), &to_csv(&result.points)?)?;
     write_atomic(
-        &args.out.join("jamming.json"),
+        &args.runs.out.join("jamming.json"),
         (serde_json::to_string_pretty(&result)? + "\n").as_bytes(),
     )?;
     save(
@@ -513,7 +513,7 @@ pub fn jamming(args: &JammingArgs, log: &(dyn Fn(&str) + Sync)) -> Result<Jammin
             points: result.points.clone(),
             fit: result.g_fit,
         },
-        &args.out.join("jamming"),
+        &args.runs.out.join("jamming"),
     )?;
     Ok(result)
 }
@@ -570,10 +570,6 @@ fn run_sweeps(
     let jobs = jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
         .max(1);
-    let report = |p: &crate::app::sweep::Point, r: &Result<&'static str>| match r {
-        Ok(what) => log(&format!("{}: {what}", p.dir.display())),
-        Err(e) => log(&format!("{}: FAILED: {e:#}", p.dir.display())),
-    };
     let mut done = Vec::new();
     for (file, base, vary) in sweeps {
         let mut doc = toml::Table::new();
@@ -588,17 +584,7 @@ fn run_sweeps(
         doc.insert("vary".into(), toml::Value::Table(vary));
         write_atomic(file, toml::to_string(&doc)?.as_bytes())?;
         let sweep = Sweep::load(file)?;
-        let failures = run_all(&sweep, jobs, false, &report)?;
-        if crate::app::interrupt::requested() {
-            return Err(crate::app::interrupt::Interrupted {
-                dir: out.to_path_buf(),
-                strain: None,
-            }
-            .into());
-        }
-        if failures > 0 {
-            bail!("{failures} runs of {} failed", file.display());
-        }
+        run_to_end(&sweep, jobs, out, log)?;
         done.push(sweep);
     }
     Ok(done)

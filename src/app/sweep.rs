@@ -349,6 +349,33 @@ pub fn run_all(
     Ok(failures)
 }
 
+/// [`run_all`] for the commands built on sweeps (`reproduce`, `rheology`): each finished
+/// point is logged; after a signal the command ends with
+/// [`crate::app::interrupt::Interrupted`] for `out`; failed points end it with an error.
+pub fn run_to_end(
+    sweep: &Sweep,
+    jobs: usize,
+    out: &Path,
+    log: &(dyn Fn(&str) + Sync),
+) -> Result<()> {
+    let report = |p: &Point, r: &Result<&'static str>| match r {
+        Ok(what) => log(&format!("{}: {what}", p.dir.display())),
+        Err(e) => log(&format!("{}: FAILED: {e:#}", p.dir.display())),
+    };
+    let failures = run_all(sweep, jobs, false, &report)?;
+    if crate::app::interrupt::requested() {
+        return Err(crate::app::interrupt::Interrupted {
+            dir: out.to_path_buf(),
+            strain: None,
+        }
+        .into());
+    }
+    if failures > 0 {
+        bail!("{failures} runs of {} failed", sweep.file.display());
+    }
+    Ok(())
+}
+
 /// What one point of a sweep needs from a cluster, estimated from its size and strain.
 ///
 /// Memory: 100 MiB fixed (binary, buffers) plus twice [`memory::estimate`] (an upper

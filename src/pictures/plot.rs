@@ -559,6 +559,43 @@ fn rate_series<'a, DB: DrawingBackend + 'a, X: Ranged<ValueType = f64>>(
     Ok(())
 }
 
+/// A dashed horizontal line at `y` across `x_lo..x_hi`, in the legend as `label`.
+fn dashed_level<
+    'a,
+    DB: DrawingBackend + 'a,
+    X: Ranged<ValueType = f64>,
+    Y: Ranged<ValueType = f64>,
+>(
+    c: &mut ChartContext<'a, DB, Cartesian2d<X, Y>>,
+    (x_lo, x_hi): (f64, f64),
+    y: f64,
+    label: String,
+) -> Result<()> {
+    c.draw_series(DashedLineSeries::new(
+        [(x_lo, y), (x_hi, y)],
+        6,
+        4,
+        BLUE.into(),
+    ))
+    .map_err(pe)?
+    .label(label)
+    .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
+    Ok(())
+}
+
+/// The legend box of the rheology figures, at `pos`.
+fn legend<'a, DB: DrawingBackend + 'a, X: Ranged<ValueType = f64>, Y: Ranged<ValueType = f64>>(
+    c: &mut ChartContext<'a, DB, Cartesian2d<X, Y>>,
+    pos: SeriesLabelPosition,
+) -> Result<()> {
+    c.configure_series_labels()
+        .position(pos)
+        .border_style(BLACK)
+        .background_style(WHITE)
+        .draw()
+        .map_err(pe)
+}
+
 /// `foam rheology flow-curve`: shear stress against shear rate, log-log, with error bars,
 /// the Herschel–Bulkley fit and its yield stress.
 pub struct FlowCurvePlot {
@@ -609,24 +646,15 @@ impl Figure for FlowCurvePlot {
                 ))
                 .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
             if f.yield_stress > y_lo {
-                c.draw_series(DashedLineSeries::new(
-                    [(x_lo, f.yield_stress), (x_hi, f.yield_stress)],
-                    6,
-                    4,
-                    BLUE.into(),
-                ))
-                .map_err(pe)?
-                .label("yield stress σ_y")
-                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
+                dashed_level(
+                    &mut c,
+                    (x_lo, x_hi),
+                    f.yield_stress,
+                    "yield stress σ_y".into(),
+                )?;
             }
         }
-        c.configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .border_style(BLACK)
-            .background_style(WHITE)
-            .draw()
-            .map_err(pe)?;
-        Ok(())
+        legend(&mut c, SeriesLabelPosition::UpperLeft)
     }
 }
 
@@ -687,13 +715,7 @@ impl Figure for ModuliPlot {
             .label(format!("G' = G'' at γ_0 = {a:.3}"))
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
         }
-        c.configure_series_labels()
-            .position(SeriesLabelPosition::LowerLeft)
-            .border_style(BLACK)
-            .background_style(WHITE)
-            .draw()
-            .map_err(pe)?;
-        Ok(())
+        legend(&mut c, SeriesLabelPosition::LowerLeft)
     }
 }
 
@@ -775,22 +797,9 @@ impl Figure for JammingPlot {
                     .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
             }
             if k == 2 {
-                c.draw_series(DashedLineSeries::new(
-                    [(x_lo, 4.0), (x_hi, 4.0)],
-                    6,
-                    4,
-                    BLUE.into(),
-                ))
-                .map_err(pe)?
-                .label("isostatic Z = 4")
-                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
+                dashed_level(&mut c, (x_lo, x_hi), 4.0, "isostatic Z = 4".into())?;
             }
-            c.configure_series_labels()
-                .position(SeriesLabelPosition::UpperLeft)
-                .border_style(BLACK)
-                .background_style(WHITE)
-                .draw()
-                .map_err(pe)?;
+            legend(&mut c, SeriesLabelPosition::UpperLeft)?;
         }
         Ok(())
     }
