@@ -440,6 +440,7 @@ fn finish(
         lx: start.bx.lx,
         ly: start.bx.ly,
         protocol: cfg.shear.protocol,
+        boundary: cfg.system.boundary,
         method: cfg.integrator.method,
         proximity: cfg.proximity(),
         equilibration_iterations: info.equilibration_iterations,

@@ -51,6 +51,23 @@ pub struct System {
     pub radius_sigma: f64,
     pub aspect: f64,
     pub seed: u64,
+    pub boundary: Boundary,
+}
+
+/// `system.boundary` (SPEC 10): the foam between plates, periodic in x. Lees–Edwards
+/// boundaries (`"lees-edwards"`) are specified but not built yet, so they are refused by
+/// name rather than run as something else.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Boundary {
+    #[default]
+    Plates,
+}
+
+impl std::fmt::Display for Boundary {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("plates")
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -184,6 +201,7 @@ impl Default for System {
             radius_sigma: 0.4,
             aspect: 1.0,
             seed: 1,
+            boundary: Boundary::Plates,
         }
     }
 }
@@ -289,6 +307,11 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     ),
     ("system", "aspect", "L_x / L_y, > 0"),
     ("system", "seed", "random seed: radii and initial positions"),
+    (
+        "system",
+        "boundary",
+        "plates (between two plates, periodic in x); lees-edwards is specified (SPEC 10) but not built yet",
+    ),
     (
         "packing",
         "force_tol",

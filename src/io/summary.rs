@@ -46,6 +46,9 @@ pub struct Summary {
     pub seed: u64,
     pub lx: f64,
     pub ly: f64,
+    /// `system.boundary` (`plates` for every run so far).
+    #[serde(default)]
+    pub boundary: crate::io::config::Boundary,
     /// `shear.protocol` (runs written before there was a choice were all `rate`).
     #[serde(default = "default_protocol")]
     pub protocol: ProtocolKind,
