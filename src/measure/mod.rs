@@ -1,6 +1,6 @@
 //! Measurement: what is measured on the sequence of accepted states, as plain data.
 //!
-//! The event detectors of SPEC 7 ([`events`]), averages ([`energy`]), the statistics of
+//! The event detectors of SPEC 7 and the neighbour turnover behind them ([`events`]), averages ([`energy`]), the statistics of
 //! `foam analyze` ([`stats`]) and fits of flow laws ([`rheology`]). Detectors see a [`events::Frame`] (strain, energy, pair
 //! lists), never the simulation itself, so they are tested on constructed trajectories.
 //! Uses no other layer of the crate.

@@ -1,9 +1,10 @@
 //! Protocols: how the foam is driven (SPEC 5, 10). A [`Protocol`] advances the dynamic
 //! [`State`] from one accepted state to the next, using the model and an integrator.
 //!
-//! Every protocol has a monotone progress variable, the imposed strain, on which the run
-//! schedules its outputs: the protocol never passes the `limit` it is given and lands
-//! exactly on it when it would. Uses the dynamics and model layers.
+//! Every protocol has a monotone progress variable, on which the run schedules its outputs:
+//! the imposed strain (the accumulated strain `int |d gamma|` for an oscillation). The
+//! protocol never passes the `limit` it is given and lands exactly on it when it would.
+//! Uses the dynamics and model layers.
 
 pub mod aqs;
 pub mod oscillatory;
