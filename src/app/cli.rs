@@ -68,12 +68,12 @@ pub enum Command {
         /// Short strains: a few minutes on 2 cores (the default).
         #[arg(long, conflicts_with = "paper")]
         quick: bool,
-        /// The paper's sizes and strains at the paper's rate 1e-3 (about half an hour on 2
+        /// The paper's sizes and strains at the paper's rate 1e-3 (about 15 minutes on 2
         /// cores).
         #[arg(long, conflicts_with = "quasistatic")]
         paper: bool,
         /// The paper's sizes and strains at the quasistatic rate 1e-5, Fig. 8 from 1e-3 to
-        /// 1e-6 (about an hour on 2 cores).
+        /// 1e-6 (about 40 minutes on 2 cores).
         #[arg(long, conflicts_with = "quick")]
         quasistatic: bool,
         /// Only these figures, e.g. `--figures 1,7`.
