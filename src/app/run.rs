@@ -428,12 +428,7 @@ fn finish(
         n_bottom: start.count(Kind::Bottom),
         n_top: start.count(Kind::Top),
         phi: info.phi,
-        rate: match cfg.shear.protocol {
-            ProtocolKind::Rate => cfg.shear.rate,
-            ProtocolKind::Aqs => 0.0,
-            // the peak rate
-            ProtocolKind::Oscillatory => cfg.shear.amplitude() * cfg.shear.frequency(),
-        },
+        rate: cfg.shear.imposed_rate(),
         dissipation: cfg.dynamics.dissipation,
         drag_ramp: cfg.dynamics.drag_ramp,
         seed: cfg.system.seed,

@@ -516,6 +516,16 @@ impl Shear {
         self.aqs_max_relax.unwrap_or(1e7)
     }
 
+    /// The shear rate the protocol imposes (units 1/tau_d): `rate`, the peak rate
+    /// `gamma_0 omega` of an oscillation, 0 for quasistatic steps.
+    pub fn imposed_rate(&self) -> f64 {
+        match self.protocol {
+            ProtocolKind::Rate => self.rate,
+            ProtocolKind::Aqs => 0.0,
+            ProtocolKind::Oscillatory => self.amplitude() * self.frequency(),
+        }
+    }
+
     /// `shear.amplitude` (its default when not resolved).
     pub fn amplitude(&self) -> f64 {
         self.amplitude.unwrap_or(0.01)

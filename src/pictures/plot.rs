@@ -583,6 +583,29 @@ fn dashed_level<
     Ok(())
 }
 
+/// Points with error bars (the lower end clipped to `y_lo`, for a logarithmic axis), in
+/// the legend as `label`.
+fn error_bars<
+    'a,
+    DB: DrawingBackend + 'a,
+    X: Ranged<ValueType = f64>,
+    Y: Ranged<ValueType = f64>,
+>(
+    c: &mut ChartContext<'a, DB, Cartesian2d<X, Y>>,
+    pts: &[(f64, f64, f64)],
+    y_lo: f64,
+    color: RGBColor,
+    label: &str,
+) -> Result<()> {
+    c.draw_series(pts.iter().map(|&(x, y, e)| {
+        ErrorBar::new_vertical(x, (y - e).max(y_lo), y, y + e, color.filled(), 8)
+    }))
+    .map_err(pe)?
+    .label(label)
+    .legend(move |(x, y)| Circle::new((x + 10, y), 4, color.filled()));
+    Ok(())
+}
+
 /// The legend box of the rheology figures, at `pos`.
 fn legend<'a, DB: DrawingBackend + 'a, X: Ranged<ValueType = f64>, Y: Ranged<ValueType = f64>>(
     c: &mut ChartContext<'a, DB, Cartesian2d<X, Y>>,
@@ -627,13 +650,13 @@ impl Figure for FlowCurvePlot {
             .y_label_formatter(&|v| format!("{v:.0e}"))
             .draw()
             .map_err(pe)?;
-        // error bars clipped to the positive axis
-        c.draw_series(self.points.iter().map(|&(x, y, e)| {
-            ErrorBar::new_vertical(x, (y - e).max(y_lo), y, y + e, BLACK.filled(), 8)
-        }))
-        .map_err(pe)?
-        .label("measured (mean ± s.e. over seeds)")
-        .legend(|(x, y)| Circle::new((x + 10, y), 4, BLACK.filled()));
+        error_bars(
+            &mut c,
+            &self.points,
+            y_lo,
+            BLACK,
+            "measured (mean ± s.e. over seeds)",
+        )?;
         if let Some(f) = self.fit {
             let xs: Vec<f64> = (0..=100)
                 .map(|i| x_lo * (x_hi / x_lo).powf(i as f64 / 100.0))
@@ -695,12 +718,7 @@ impl Figure for ModuliPlot {
                 .map(|p| (p.0, p.1[k].0, p.1[k].1))
                 .filter(|p| p.1 > 0.0)
                 .collect();
-            c.draw_series(pts.iter().map(|&(x, y, e)| {
-                ErrorBar::new_vertical(x, (y - e).max(y_lo), y, y + e, color.filled(), 8)
-            }))
-            .map_err(pe)?
-            .label(name)
-            .legend(move |(x, y)| Circle::new((x + 10, y), 4, color.filled()));
+            error_bars(&mut c, &pts, y_lo, color, name)?;
             c.draw_series(LineSeries::new(pts.iter().map(|p| (p.0, p.1)), color))
                 .map_err(pe)?;
         }

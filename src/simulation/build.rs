@@ -52,13 +52,9 @@ pub fn integrator_settings(cfg: &Config) -> Settings {
 /// The error allowed per integration step: `tol + tol_strain * (strain of the step)`
 /// (under oscillation, at the peak rate `gamma_0 omega`).
 pub fn tolerance(cfg: &Config) -> Tolerance {
-    let rate = match cfg.shear.protocol {
-        ProtocolKind::Oscillatory => cfg.shear.amplitude() * cfg.shear.frequency(),
-        _ => cfg.shear.rate,
-    };
     Tolerance {
         abs: cfg.integrator.tol,
-        per_time: cfg.integrator.tol_strain * rate,
+        per_time: cfg.integrator.tol_strain * cfg.shear.imposed_rate(),
     }
 }
 

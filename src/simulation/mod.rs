@@ -224,8 +224,9 @@ impl Simulation {
         // a protocol on a clock fixes the strain by the time (to round-off); no protocol
         // passes the run's total strain
         let total = cfg.shear.transient + cfg.shear.strain;
-        let protocol = build::protocol(cfg);
-        let on_clock = protocol
+        let mut sim = Simulation::new(foam, cfg)?;
+        let on_clock = sim
+            .protocol
             .progress_at(st.t)
             .is_none_or(|p| (p - st.strain).abs() <= 1e-9 * (1.0 + st.strain));
         if !on_clock || st.strain > total * (1.0 + 1e-12) {
@@ -245,7 +246,6 @@ impl Simulation {
             ));
         }
         saved.measurements.validate(n).map_err(|e| anyhow!(e))?;
-        let mut sim = Simulation::new(foam, cfg)?;
         sim.protocol.prepare(&saved.state, &mut sim.model);
         sim.model.restore(saved.model).map_err(|e| anyhow!(e))?;
         sim.integrator
