@@ -35,6 +35,8 @@ pub struct NeighbourList {
     build_id: u64,
     cells: CellGrid,
     scratch: Vec<u32>,
+    /// Rows built on other threads, before they are joined.
+    parts: Vec<Rows>,
 }
 
 impl NeighbourList {
@@ -54,6 +56,7 @@ impl NeighbourList {
             build_id: 0,
             cells: CellGrid::default(),
             scratch: Vec::new(),
+            parts: Vec::new(),
         }
     }
 
@@ -184,36 +187,124 @@ impl NeighbourList {
         stale
     }
 
-    /// Builds the list from scratch.
+    /// Builds the list from scratch. Large foams are split into ranges of rows built on the
+    /// threads of the current rayon pool; rows do not depend on each other, so the list is
+    /// the same for any number of threads.
     pub fn build(&mut self, pos: &[[f64; 2]], radii: &[f64], bx: &SimBox) {
+        use rayon::prelude::*;
         let n = pos.len();
         let r_max = radii.iter().cloned().fold(0.0, f64::max);
         self.r_max = r_max;
         let reach = 2.0 * r_max * self.reach + self.skin;
         self.cells.fill(pos, bx, reach);
-        let g = &self.cells;
-        // distinct neighbouring columns (fewer than three when the box is narrow)
-        let cols: Vec<isize> = if g.ncx < 3 {
-            (0..g.ncx as isize).collect()
-        } else {
-            vec![-1, 0, 1]
+        let rows = RowBuilder {
+            g: &self.cells,
+            pos,
+            radii,
+            bx,
+            reach: self.reach,
+            skin: self.skin,
         };
+        let chunks =
+            (n / crate::model::forces::PARALLEL_MIN).clamp(1, rayon::current_num_threads());
         self.row_start.clear();
+        self.row_start.push(0);
+        if chunks == 1 {
+            let mut all = Rows {
+                pi: std::mem::take(&mut self.pi),
+                pj: std::mem::take(&mut self.pj),
+                sum_r: std::mem::take(&mut self.sum_r),
+                k: std::mem::take(&mut self.k),
+                ends: std::mem::take(&mut self.row_start),
+                scratch: std::mem::take(&mut self.scratch),
+            };
+            all.clear();
+            all.ends.push(0);
+            rows.fill(0..n, &mut all);
+            (self.pi, self.pj, self.sum_r, self.k) = (all.pi, all.pj, all.sum_r, all.k);
+            (self.row_start, self.scratch) = (all.ends, all.scratch);
+        } else {
+            self.parts.resize_with(chunks, Rows::default);
+            self.parts[..chunks]
+                .par_iter_mut()
+                .enumerate()
+                .for_each(|(c, part)| {
+                    part.clear();
+                    rows.fill(c * n / chunks..(c + 1) * n / chunks, part);
+                });
+            self.pi.clear();
+            self.pj.clear();
+            self.sum_r.clear();
+            self.k.clear();
+            for part in &self.parts[..chunks] {
+                let base = self.pi.len() as u32;
+                self.row_start.extend(part.ends.iter().map(|e| base + e));
+                self.pi.extend_from_slice(&part.pi);
+                self.pj.extend_from_slice(&part.pj);
+                self.sum_r.extend_from_slice(&part.sum_r);
+                self.k.extend_from_slice(&part.k);
+            }
+        }
+        self.reference.clear();
+        self.reference.extend_from_slice(pos);
+        self.builds += 1;
+        static BUILDS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+        self.build_id = BUILDS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    }
+}
+
+/// Rows of a neighbour list under construction: the pairs of consecutive rows and where
+/// each row ends (relative to the first pair of the range).
+#[derive(Debug, Clone, Default)]
+struct Rows {
+    pi: Vec<u32>,
+    pj: Vec<u32>,
+    sum_r: Vec<f64>,
+    k: Vec<f64>,
+    ends: Vec<u32>,
+    scratch: Vec<u32>,
+}
+
+impl Rows {
+    fn clear(&mut self) {
         self.pi.clear();
         self.pj.clear();
         self.sum_r.clear();
         self.k.clear();
-        self.row_start.push(0);
-        for i in 0..n {
+        self.ends.clear();
+    }
+}
+
+/// What building a row needs: the cells and the cutoff `reach (R_i + R_j) + skin`.
+struct RowBuilder<'a> {
+    g: &'a CellGrid,
+    pos: &'a [[f64; 2]],
+    radii: &'a [f64],
+    bx: &'a SimBox,
+    reach: f64,
+    skin: f64,
+}
+
+impl RowBuilder<'_> {
+    /// Appends rows `range` to `out`: row `i` holds its partners `j > i` in increasing order.
+    fn fill(&self, range: Range<usize>, out: &mut Rows) {
+        let (g, pos, radii) = (self.g, self.pos, self.radii);
+        // distinct neighbouring columns (fewer than three when the box is narrow)
+        let cols: &[isize] = match g.ncx {
+            1 => &[0],
+            2 => &[0, 1],
+            _ => &[-1, 0, 1],
+        };
+        for i in range {
             let ci = g.cell_of[i] as usize;
             let (cxi, cyi) = ((ci % g.ncx) as isize, (ci / g.ncx) as isize);
-            self.scratch.clear();
+            out.scratch.clear();
             for dy in -1isize..=1 {
                 let cy = cyi + dy;
                 if cy < 0 || cy >= g.ncy as isize {
                     continue;
                 }
-                for &dc in &cols {
+                for &dc in cols {
                     let cx = if g.ncx < 3 {
                         dc
                     } else {
@@ -223,29 +314,24 @@ impl NeighbourList {
                         if (j as usize) <= i {
                             continue;
                         }
-                        let d = bx.separation(pos[i], pos[j as usize]);
+                        let d = self.bx.separation(pos[i], pos[j as usize]);
                         let cut = self.reach * (radii[i] + radii[j as usize]) + self.skin;
                         if d[0] * d[0] + d[1] * d[1] < cut * cut {
-                            self.scratch.push(j);
+                            out.scratch.push(j);
                         }
                     }
                 }
             }
-            self.scratch.sort_unstable();
-            for &j in &self.scratch {
+            out.scratch.sort_unstable();
+            for &j in &out.scratch {
                 let s = radii[i] + radii[j as usize];
-                self.pi.push(i as u32);
-                self.pj.push(j);
-                self.sum_r.push(s);
-                self.k.push(1.0 / s);
+                out.pi.push(i as u32);
+                out.pj.push(j);
+                out.sum_r.push(s);
+                out.k.push(1.0 / s);
             }
-            self.row_start.push(self.pi.len() as u32);
+            out.ends.push(out.pi.len() as u32);
         }
-        self.reference.clear();
-        self.reference.extend_from_slice(pos);
-        self.builds += 1;
-        static BUILDS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
-        self.build_id = BUILDS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     }
 }
 
@@ -458,6 +544,36 @@ mod tests {
 
     fn all_pairs(nl: &NeighbourList) -> Vec<(u32, u32)> {
         (0..nl.len()).map(|p| nl.pair(p)).collect()
+    }
+
+    #[test]
+    fn a_list_built_on_threads_is_the_list_built_on_one() {
+        use crate::model::forces::PARALLEL_MIN;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
+        let n = 2 * PARALLEL_MIN + 123;
+        let bx = SimBox::from_phi(&vec![1.0; n], 0.9, 1.0);
+        let radii: Vec<f64> = (0..n).map(|_| rng.gen_range(0.2..1.8)).collect();
+        let pos: Vec<[f64; 2]> = (0..n)
+            .map(|_| [rng.gen_range(0.0..bx.lx), rng.gen_range(0.0..bx.ly)])
+            .collect();
+        let build = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let mut nl = NeighbourList::new(0.3, 1.0);
+            pool.install(|| nl.build(&pos, &radii, &bx));
+            nl
+        };
+        let one = build(1);
+        assert!(one.len() > n, "{} pairs", one.len());
+        for threads in [2, 3, 4] {
+            let many = build(threads);
+            assert_eq!(many.row_starts(), one.row_starts(), "{threads} threads");
+            assert_eq!(all_pairs(&many), all_pairs(&one), "{threads} threads");
+            assert_eq!(many.sum_r(), one.sum_r());
+            assert_eq!(many.stiffness(), one.stiffness());
+        }
     }
 
     #[test]

@@ -484,8 +484,8 @@ fn gather(out: &mut Interactions, want: Want, chunks: usize) -> bool {
         out.virial_xy = virial;
         out.wall_energy = wall_energy;
         out.max_overlap_ratio = states.iter().fold(0.0, |m, ch| m.max(ch.max_ratio));
-        out.max_interior_force = states.iter().fold(0.0f64, |m, ch| m.max(ch.max_f2)).sqrt();
     }
+    out.max_interior_force = states.iter().fold(0.0f64, |m, ch| m.max(ch.max_f2)).sqrt();
     states.iter().all(|ch| ch.finite)
 }
 

@@ -109,7 +109,8 @@ pub struct Equilibration {
 /// energy changes by less than its round-off (a force of 1e-7 moves E by ~1e-16 of itself),
 /// so that test rejected good moves at random, halved the step without end and stalled just
 /// above the tolerance (576 bubbles, seed 1: 3.9e-7 after 2e6 iterations); FIRE's own power
-/// test needs no energy differences. `on_iter(iteration, energy, max_force)` sees each step.
+/// test needs no energy differences. `on_iter(iteration, energy, max_force)` sees each step
+/// (the energy as of the last multiple of 50 iterations).
 pub fn equilibrate(
     foam: &mut Foam,
     force_tol: f64,
@@ -130,15 +131,21 @@ pub fn equilibrate(
     // bubbles are renumbered in spatial order now and then, so neighbours sit close in
     // memory (a random packing starts in random order); the packing's order is arbitrary
     const REORDER_EVERY: u64 = 500;
+    let mut skins = AdaptiveSkin::new(skin);
     let mut nl = NeighbourList::new(skin, 1.0);
     let mut inter = Interactions::default();
-    let evaluate = |foam: &Foam, nl: &mut NeighbourList, inter: &mut Interactions| {
-        nl.update(&foam.pos, &foam.radii, &foam.bx);
+    // the energy only reports progress and checks for a blow-up: every so often is enough
+    const ENERGY_EVERY: u64 = 50;
+    let evaluate = |foam: &Foam, nl: &mut NeighbourList, inter: &mut Interactions, energy| {
+        if nl.reference().len() != foam.len() {
+            nl.build(&foam.pos, &foam.radii, &foam.bx);
+        }
         let want = Want {
-            energy: true,
+            energy,
             ..Want::default()
         };
-        forces::compute(
+        // the list's staleness test made in the force pass; when it fails, rebuild and redo
+        while forces::compute_into(
             &foam.pos,
             &foam.radii,
             &foam.kinds,
@@ -147,12 +154,19 @@ pub fn equilibrate(
             0.0,
             want,
             inter,
-        );
+            &mut [],
+            None::<fn(usize, [f64; 2], f64) -> [f64; 2]>,
+            Some(0.0),
+        )
+        .stale
+        {
+            nl.build(&foam.pos, &foam.radii, &foam.bx);
+        }
         inter.energy + inter.wall_energy
     };
     let mut vel = vec![[0.0f64; 2]; foam.len()];
     reorder(foam, &mut vel);
-    let mut energy = evaluate(foam, &mut nl, &mut inter);
+    let mut energy = evaluate(foam, &mut nl, &mut inter, true);
     let (mut dt, mut alpha, mut n_pos) = (DT_START, ALPHA0, 0u32);
     let mut max_force = inter.max_interior_force;
     let mut it = 0;
@@ -207,12 +221,26 @@ pub fn equilibrate(
             // the list names bubbles by their old numbers
             nl.build(&foam.pos, &foam.radii, &foam.bx);
         }
-        energy = evaluate(foam, &mut nl, &mut inter);
+        let builds = nl.builds();
+        let with_energy = it % ENERGY_EVERY == 0;
+        let e = evaluate(foam, &mut nl, &mut inter, with_energy);
+        if with_energy {
+            energy = e;
+        }
+        if nl.builds() != builds {
+            if let Some(wider) = skins.rebuilt(it) {
+                // the next evaluation builds the new list
+                nl = NeighbourList::new(wider, 1.0);
+            }
+        }
         max_force = inter.max_interior_force;
         if !energy.is_finite() {
             break;
         }
         on_iter(it, energy, max_force);
+    }
+    if it % ENERGY_EVERY != 0 {
+        energy = evaluate(foam, &mut nl, &mut inter, true);
     }
     for p in foam.pos.iter_mut() {
         p[0] = foam.bx.wrap_x(p[0]);
@@ -223,6 +251,61 @@ pub fn equilibrate(
         max_force,
         energy,
         converged: max_force < force_tol,
+    }
+}
+
+/// The Verlet skin of the packing, adapted to how far bubbles move per iteration. From
+/// random centres they move far and a list of skin 0.3 was rebuilt almost every iteration
+/// (54% of the time of a 10^5 packing went into rebuilds): a wider skin costs more pairs per
+/// force pass and saves rebuilds, a thinner one the reverse. The packing does not depend on
+/// the skin, bit for bit: a listed pair out of reach adds exactly zero to every sum, and the
+/// pairs of a row are in index order whatever the list holds.
+#[derive(Debug, Clone, Copy)]
+struct AdaptiveSkin {
+    base: f64,
+    skin: f64,
+    last_build: u64,
+    /// The next build is the one a new skin asks for: it measures nothing.
+    changed: bool,
+}
+
+impl AdaptiveSkin {
+    /// Rebuilds fewer iterations apart than this widen the skin ...
+    const CLOSE: u64 = 20;
+    /// ... and further apart than this make it thinner (down to the configured skin).
+    const FAR: u64 = 80;
+    const FACTOR: f64 = 1.25;
+    /// Widest skin, in units `<R>`: beyond it the pair pass costs more than rebuilds save.
+    const MAX: f64 = 1.0;
+
+    fn new(base: f64) -> Self {
+        AdaptiveSkin {
+            base,
+            skin: base,
+            last_build: 0,
+            changed: false,
+        }
+    }
+
+    /// The list was rebuilt at iteration `it`: the new skin, if it changes.
+    fn rebuilt(&mut self, it: u64) -> Option<f64> {
+        let gap = it - self.last_build;
+        self.last_build = it;
+        if std::mem::take(&mut self.changed) {
+            return None;
+        }
+        let next = if gap < Self::CLOSE {
+            (self.skin * Self::FACTOR).min(Self::MAX.max(self.base))
+        } else if gap > Self::FAR {
+            (self.skin / Self::FACTOR).max(self.base)
+        } else {
+            self.skin
+        };
+        (next != self.skin).then(|| {
+            self.skin = next;
+            self.changed = true;
+            next
+        })
     }
 }
 
@@ -335,6 +418,22 @@ mod tests {
         assert!(eq.converged && eq.iterations < 10_000, "{eq:?}");
         let (_, eq) = generate(&test_spec(10_000), &mut |_, _, _| {}).unwrap();
         assert!(eq.converged && eq.iterations < 10_000, "{eq:?}");
+    }
+
+    /// The skin (configured, then adapted) changes how often the list is rebuilt, never the
+    /// packing.
+    #[test]
+    fn the_packing_does_not_depend_on_the_skin() {
+        let pack = |skin| {
+            let mut foam = random_foam(&test_spec(400)).unwrap();
+            let eq = equilibrate(&mut foam, 1e-7, 1_000_000, skin, &mut |_, _, _| {});
+            (foam, eq)
+        };
+        let (thin, eq) = pack(0.1);
+        assert!(eq.converged, "{eq:?}");
+        for skin in [0.3, 1.0] {
+            assert!(pack(skin) == (thin.clone(), eq), "skin {skin}");
+        }
     }
 
     #[test]

@@ -621,9 +621,8 @@ unsafe fn chunk<const E: bool, S: Sink>(
                         ch.wall_e.push(0.5 * depth * depth / r);
                     }
                 }
-                if E {
-                    ch.max_f2 = ch.max_f2.max(fx * fx + fy * fy);
-                }
+                // in every pass: the packing tests convergence without the energy
+                ch.max_f2 = ch.max_f2.max(fx * fx + fy * fy);
             }
             *outs.force.add(i) = [fx, fy];
             *outs.drag.add(i) = n;
