@@ -329,3 +329,66 @@ fn jamming_measures_a_modulus_that_matches_the_quasistatic_stress_slope() {
         "G {g} vs d sigma / d gamma {slope}"
     );
 }
+
+/// `foam rheology creep`: a stress far below the yield stress stops, one far above flows;
+/// the table, the bracket of the yield stress and the figure are written.
+#[test]
+fn a_creep_sweep_stops_below_and_flows_above_the_yield_stress() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("creep");
+    let o = common::foam(&[
+        "rheology",
+        "creep",
+        "--out",
+        out.to_str().unwrap(),
+        "--n-bubbles",
+        "36",
+        "--stresses",
+        "1e-3,3e-2",
+        "--duration",
+        "5e3",
+        "--strain",
+        "1",
+        "--seeds",
+        "1",
+        "--jobs",
+        "2",
+    ]);
+    common::ok(&o);
+    let csv = std::fs::read_to_string(out.join("creep.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        "stress,rate_measured,rate_sem,strain_final,time_end,flowing,runs"
+    );
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), 2);
+    // stopped: the whole duration, a small strain; flowing: the whole strain, early
+    assert_eq!((rows[0][4], rows[0][5]), (5e3, 0.0), "{rows:?}");
+    assert!(rows[0][3] > 0.0 && rows[0][3] < 0.2, "{rows:?}");
+    assert!(
+        rows[1][4] < 5e3 && rows[1][5] == 1.0 && rows[1][3] == 1.0,
+        "{rows:?}"
+    );
+    assert!(rows[1][1] > 100.0 * rows[0][1], "{rows:?}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("creep.json")).unwrap()).unwrap();
+    assert_eq!(json["stopped_below"].as_f64(), Some(1e-3));
+    assert_eq!(json["flowing_above"].as_f64(), Some(3e-2));
+    for f in ["creep.png", "creep.svg"] {
+        assert!(std::fs::metadata(out.join(f)).unwrap().len() > 1000, "{f}");
+    }
+    // its own keys are its options
+    let o = common::foam(&[
+        "rheology",
+        "creep",
+        "--out",
+        out.to_str().unwrap(),
+        "--set",
+        "shear.stress=0.1",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("creep sets shear.stress itself"));
+}

@@ -542,6 +542,12 @@ fn main_with_pool(cli: Cli) -> Result<()> {
             println!("{}", a.runs.out.join("oscillation.json").display());
             Ok(())
         }
+        Command::Rheology(crate::app::rheology::RheologyCommand::Creep(a)) => {
+            let result = crate::app::rheology::creep(&a, &|line| eprintln!("{line}"))?;
+            print!("{}", result.table());
+            println!("{}", a.runs.out.join("creep.json").display());
+            Ok(())
+        }
         Command::Rheology(crate::app::rheology::RheologyCommand::Jamming(a)) => {
             let result = crate::app::rheology::jamming(&a, &|line| eprintln!("{line}"))?;
             print!("{}", result.table());

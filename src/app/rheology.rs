@@ -9,14 +9,14 @@ use crate::app::sweep::{collect, run_to_end, Sweep};
 use crate::io::config::{apply_override, Config};
 use crate::io::files::write_atomic;
 use crate::io::rheology::{
-    FlowCurve, FlowPoint, Jamming, JammingPoint, Oscillation, OscillationPoint,
+    Creep, CreepPoint, FlowCurve, FlowPoint, Jamming, JammingPoint, Oscillation, OscillationPoint,
 };
 use crate::io::summary;
 use crate::io::tables::to_csv;
 use crate::measure::rheology::{fit_critical_power_law, fit_herschel_bulkley};
 use crate::measure::stats::Spread;
 use crate::model::contacts::{pairs_within, rigid_coordination, NeighbourList};
-use crate::pictures::plot::{save, FlowCurvePlot, JammingPlot, ModuliPlot};
+use crate::pictures::plot::{save, CreepPlot, FlowCurvePlot, JammingPlot, ModuliPlot};
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 use std::path::{Path, PathBuf};
@@ -33,6 +33,10 @@ pub enum RheologyCommand {
     /// the jamming point phi_c with the exponent of G ~ (phi - phi_c)^beta:
     /// `<out>/jamming.{csv,json,png,svg}`.
     Jamming(JammingArgs),
+    /// Stress-controlled shear at a list of applied stresses: strain against time (creep
+    /// that stops below the yield stress, flow above it), the mean rate of each, and the
+    /// stresses that bracket the yield stress: `<out>/creep.{csv,json,png,svg}`.
+    Creep(CreepArgs),
 }
 
 /// What every `foam rheology` command takes besides its own parameters.
@@ -99,6 +103,31 @@ pub struct OscillationArgs {
     #[arg(long, default_value_t = 1)]
     pub transient_cycles: u32,
     /// Seeds per amplitude.
+    #[arg(long, default_value_t = 2)]
+    pub seeds: u32,
+    #[command(flatten)]
+    pub runs: RunsArgs,
+}
+
+#[derive(Args, Clone, Debug)]
+pub struct CreepArgs {
+    /// Applied shear stresses (units F0 / <R>), each > 0.
+    #[arg(long, value_delimiter = ',', default_values_t = vec![2e-3, 4e-3, 6e-3, 8e-3, 1.2e-2, 2e-2])]
+    pub stresses: Vec<f64>,
+    /// Gas area fraction.
+    #[arg(long, default_value_t = 1.0)]
+    pub phi: f64,
+    /// Bubbles per foam.
+    #[arg(long, default_value_t = 144)]
+    pub n_bubbles: usize,
+    /// Longest run (units tau_d): a foam that has stopped creeping ends here.
+    #[arg(long, default_value_t = 1e5)]
+    pub duration: f64,
+    /// Strain at which a flowing run ends (accumulated; the rate is measured after the
+    /// first quarter of it).
+    #[arg(long, default_value_t = 2.0)]
+    pub strain: f64,
+    /// Seeds per stress.
     #[arg(long, default_value_t = 2)]
     pub seeds: u32,
     #[command(flatten)]
@@ -355,6 +384,143 @@ pub fn oscillation(args: &OscillationArgs, log: &(dyn Fn(&str) + Sync)) -> Resul
         &args.runs.out.join("oscillation"),
     )?;
     Ok(result)
+}
+
+/// Runs (or resumes) the creep sweep into `args.runs.out`: one stress-controlled run per
+/// stress and seed, then the table, the bracket of the yield stress and the figure.
+pub fn creep(args: &CreepArgs, log: &(dyn Fn(&str) + Sync)) -> Result<Creep> {
+    let mut stresses = args.stresses.clone();
+    if let Some(s) = stresses.iter().find(|s| !(s.is_finite() && **s > 0.0)) {
+        bail!("--stresses: {s} is not an applied stress (each must be finite and > 0)");
+    }
+    stresses.sort_by(f64::total_cmp);
+    stresses.dedup();
+    for (name, v) in [("--duration", args.duration), ("--strain", args.strain)] {
+        if !(v.is_finite() && v > 0.0) {
+            bail!("{name} {v}: must be finite and > 0");
+        }
+    }
+    refuse_own_keys(
+        &args.runs.sets,
+        "creep",
+        &[
+            "shear.protocol",
+            "shear.stress",
+            "shear.duration",
+            "shear.strain",
+            "shear.transient",
+            "system.phi",
+            "system.n_bubbles",
+        ],
+    )?;
+    let mut sweeps = Vec::new();
+    let mut cfg = None;
+    for &stress in &stresses {
+        let (base, c) = base_config(
+            [
+                format!("system.n_bubbles={}", args.n_bubbles),
+                format!("system.phi={:?}", args.phi),
+                "shear.protocol=\"stress\"".to_string(),
+                format!("shear.stress={stress:?}"),
+                format!("shear.duration={:?}", args.duration),
+                format!("shear.strain={:?}", 0.75 * args.strain),
+                format!("shear.transient={:?}", 0.25 * args.strain),
+            ],
+            &args.runs.sets,
+        )?;
+        cfg = Some(c);
+        sweeps.push((
+            args.runs.out.join(format!("stress={stress:e}.toml")),
+            base,
+            &[][..],
+        ));
+    }
+    let cfg = cfg.context("--stresses: none given")?;
+    let done = run_sweeps(&args.runs.out, &sweeps, args.seeds, args.runs.jobs, log)?;
+    let mut points = Vec::new();
+    let mut curves = Vec::new();
+    for (sweep, &stress) in done.iter().zip(&stresses) {
+        let (mut rates, mut strains, mut times, mut flowing) = (vec![], vec![], vec![], 0);
+        for p in &sweep.points {
+            let s = summary::read(&p.dir)?;
+            let (Some(rate), Some(time), Some(strain)) =
+                (s.rate_measured, s.time_end, s.strain_end)
+            else {
+                bail!("{}: not a stress-controlled run", p.dir.display());
+            };
+            rates.push(rate);
+            times.push(time);
+            flowing += usize::from(time < args.duration);
+            strains.push(strain);
+        }
+        let first = sweep.points.first().context("a sweep without runs")?;
+        // the output grid is in strain: the end of a run that stopped is off it
+        let mut curve = strain_history(&first.dir)?;
+        curve.push((times[0], strains[0]));
+        curves.push((stress, curve));
+        let (r, g, t) = (Spread::of(&rates), Spread::of(&strains), Spread::of(&times));
+        points.push(CreepPoint {
+            stress,
+            rate_measured: r.mean.unwrap_or(f64::NAN),
+            rate_sem: r.std_error.unwrap_or(0.0),
+            strain_final: g.mean.unwrap_or(f64::NAN),
+            time_end: t.mean.unwrap_or(f64::NAN),
+            flowing,
+            runs: rates.len(),
+        });
+    }
+    let result = Creep {
+        phi: args.phi,
+        n_bubbles: args.n_bubbles,
+        plate_drag: cfg.shear.plate_drag(),
+        duration: args.duration,
+        strain: args.strain,
+        seeds: args.seeds,
+        stopped_below: points
+            .iter()
+            .rev()
+            .find(|p| p.flowing == 0)
+            .map(|p| p.stress),
+        flowing_above: points
+            .iter()
+            .find(|p| p.flowing == p.runs)
+            .map(|p| p.stress),
+        points,
+    };
+    write_atomic(&args.runs.out.join("creep.csv"), &to_csv(&result.points)?)?;
+    write_atomic(
+        &args.runs.out.join("creep.json"),
+        (serde_json::to_string_pretty(&result)? + "\n").as_bytes(),
+    )?;
+    save(
+        &CreepPlot {
+            title: format!(
+                "creep: φ = {}, {} bubbles, plate drag {}",
+                result.phi, result.n_bubbles, result.plate_drag
+            ),
+            curves,
+        },
+        &args.runs.out.join("creep"),
+    )?;
+    Ok(result)
+}
+
+/// `(t, strain)` from a run's `timeseries.csv`.
+fn strain_history(dir: &Path) -> Result<Vec<(f64, f64)>> {
+    let path = dir.join("timeseries.csv");
+    let mut reader =
+        csv::Reader::from_path(&path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut out = Vec::new();
+    for row in reader.records() {
+        let row = row.with_context(|| format!("{}", path.display()))?;
+        let num = |k: usize| -> Result<f64> {
+            row.get(k)
+                .and_then(|x| x.parse().ok())
+                .with_context(|| format!("{}: column {k} of a row is not a number", path.display()))
+        };
+        out.push((num(0)?, num(1)?));
+    }
+    Ok(out)
 }
 
 /// The first amplitude where `G''` overtakes `G'`, interpolated linearly in

@@ -319,11 +319,11 @@ fn shear(
     sim.start()?;
     let mut next_checkpoint = next_after(sim.state.strain);
     let mut abort = AbortHook::from_env();
-    while sim.state.strain < total {
+    while !sim.done(total) {
         sim.step(total)?;
         abort.step();
         progress.shear(sim.state.strain, total);
-        if sim.state.strain >= total {
+        if sim.done(total) {
             break;
         }
         let stop = interrupt::requested();
@@ -470,6 +470,16 @@ fn finish(
             summary.storage_modulus = Some(g1);
             summary.loss_modulus = Some(g2);
             summary.cycles_measured = Some(n);
+        }
+    }
+    if cfg.shear.protocol == ProtocolKind::Stress {
+        summary.stress_applied = Some(cfg.shear.stress());
+        summary.plate_drag = Some(cfg.shear.plate_drag());
+        summary.time_end = Some(sim.state.t);
+        summary.strain_end = Some(sim.state.strain);
+        let [t0, g0] = m.measured_since.unwrap_or([0.0, 0.0]);
+        if sim.state.t > t0 {
+            summary.rate_measured = Some((sim.state.strain - g0) / (sim.state.t - t0));
         }
     }
     let events = sim.measurements.rearrangements.events();

@@ -409,12 +409,13 @@ impl Resources {
         let per = match cfg.shear.protocol {
             crate::protocol::ProtocolKind::Aqs => aqs * 1e-4 / cfg.shear.aqs_step(),
             // an oscillation's steps per accumulated strain are those of its peak rate or fewer
-            crate::protocol::ProtocolKind::Rate | crate::protocol::ProtocolKind::Oscillatory => {
-                match cfg.dynamics.dissipation {
-                    DissipationForm::MeanField => mean_field,
-                    DissipationForm::Local => local,
-                }
-            }
+            // a stress-controlled run's steps per strain are about those at its rate
+            crate::protocol::ProtocolKind::Rate
+            | crate::protocol::ProtocolKind::Oscillatory
+            | crate::protocol::ProtocolKind::Stress => match cfg.dynamics.dissipation {
+                DissipationForm::MeanField => mean_field,
+                DissipationForm::Local => local,
+            },
         };
         let seconds = (3.0 * (60.0 + per * n * strain)).max(600.0).ceil() as u64;
         let bytes =

@@ -96,6 +96,31 @@ impl Shear {
     }
 }
 
+/// A top plate driven by a force instead of a rate (stress-controlled shear, SPEC 10): an
+/// overdamped rigid body whose velocity balances the applied force, the foam's forces on
+/// its bubbles and its own drag, `drag V = force + sum_{i in top} F_i,x`. The imposed flow
+/// is the plate's: `gamma_dot = V / L_y`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlateDrive {
+    /// Applied force `sigma L_x` (units F0).
+    pub force: f64,
+    /// Drag coefficient of the plate `zeta L_x` (units b).
+    pub drag: f64,
+}
+
+impl PlateDrive {
+    /// The plate's velocity under forces `force` on the bubbles of kinds `kinds`.
+    pub fn velocity(&self, kinds: &[Kind], force: &[[f64; 2]]) -> f64 {
+        let foam: f64 = kinds
+            .iter()
+            .zip(force)
+            .filter(|(k, _)| **k == Kind::Top)
+            .map(|(_, f)| f[0])
+            .sum();
+        (self.force + foam) / self.drag
+    }
+}
+
 /// Each bubble's non-affine power `P_i = F_i . (v_i - gamma_dot y_i x_hat)` (units
 /// F0 <R> / tau_d): the work rate of its elastic and wall forces `F_i` along its motion
 /// relative to the imposed flow. Under mean-field drag `F_i = b (N_i + eps)(v_i - v_aff)`,
@@ -195,6 +220,8 @@ pub struct Model {
     /// A bubble glued to the top plate: its displacement over `L_y` is the strain imposed
     /// since a neighbour list was built.
     plate_probe: Option<usize>,
+    /// A force-driven top plate: each evaluation sets `shear.rate` from the forces.
+    pub plate_drive: Option<PlateDrive>,
 }
 
 impl Model {
@@ -222,6 +249,7 @@ impl Model {
             contact_hash: 0,
             implicit: None,
             plate_probe: foam.kinds.iter().position(|&k| k == Kind::Top),
+            plate_drive: None,
         }
     }
 
@@ -317,6 +345,10 @@ impl Model {
                 return Err(DynamicsError::NonFinite(format!("position of bubble {i}")));
             }
         }
+        if self.plate_drive.is_some() {
+            // velocities relative to a plate at rest first; the plate's own rate after
+            self.shear.rate = 0.0;
+        }
         let want = Want {
             pair_weights: self.dissipation.needs_pair_weights(),
             energy: observed,
@@ -379,9 +411,7 @@ impl Model {
                 self.contact_changes += 1;
             }
         }
-        if pointwise.is_some() {
-            Ok(())
-        } else {
+        if pointwise.is_none() {
             self.dissipation.velocities(
                 pos,
                 &self.kinds,
@@ -390,8 +420,24 @@ impl Model {
                 self.shear,
                 vel,
                 observed,
-            )
+            )?;
         }
+        if let Some(drive) = self.plate_drive {
+            // the mean-field law is linear in the reference flow (config refuses local drag)
+            let v = drive.velocity(&self.kinds, &self.inter.force);
+            self.shear.rate = v / self.shear.ly;
+            for ((u, p), k) in vel.iter_mut().zip(pos).zip(&self.kinds) {
+                match k {
+                    Kind::Interior => u[0] += self.shear.affine(p[1]),
+                    Kind::Top => u[0] = v,
+                    Kind::Bottom => {}
+                }
+            }
+            if !v.is_finite() {
+                return Err(DynamicsError::NonFinite("velocity of the top plate".into()));
+            }
+        }
+        Ok(())
     }
 }
 
@@ -485,6 +531,49 @@ mod tests {
         let mut v = vec![[9.0; 2]; 3];
         m.eval(&foam.pos, &mut v).unwrap();
         assert_eq!(v, vec![[0.07, 0.0], [0.0, 0.0], [0.2, 0.0]]);
+    }
+
+    /// A force-driven plate: its velocity balances the applied force, the force of the one
+    /// interior bubble pressing on its bubble, and its drag; the interior bubble moves
+    /// against its contact plus the plate's affine flow.
+    #[test]
+    fn a_driven_plate_moves_as_its_force_balance_says() {
+        let foam = Foam {
+            bx: SimBox { lx: 30.0, ly: 20.0 },
+            // the interior bubble below and to the left of the top bubble, overlapping it
+            pos: vec![[10.0, 0.5], [15.0, 19.5], [14.0, 18.0]],
+            radii: vec![1.0, 1.0, 1.0],
+            kinds: vec![Kind::Bottom, Kind::Top, Kind::Interior],
+        };
+        let mut m = Model::new(&foam, 0.0, 0.0, 0.3, 1.0, Box::new(MeanField::default()));
+        let drive = PlateDrive {
+            force: 0.004 * 30.0,
+            drag: 0.05 * 30.0,
+        };
+        m.plate_drive = Some(drive);
+        let mut v = vec![[0.0; 2]; 3];
+        m.eval_observed(&foam.pos, &mut v).unwrap();
+        // F on the top bubble: k (2 - d) along (top - interior), k = 1/2
+        let (dx, dy) = (1.0f64, 1.5f64);
+        let d = (dx * dx + dy * dy).sqrt();
+        let f = 0.5 * (2.0 - d) / d;
+        let plate = (drive.force + f * dx) / drive.drag;
+        assert!((v[1][0] - plate).abs() < 1e-15, "{} vs {plate}", v[1][0]);
+        assert_eq!(v[1][1], 0.0);
+        assert_eq!(v[0], [0.0, 0.0]);
+        let rate = plate / 20.0;
+        assert!((m.shear.rate - rate).abs() < 1e-17);
+        // one contact: v = -F + rate y (mean-field, one neighbour)
+        let expect = [-f * dx + rate * 18.0, -f * dy];
+        assert!(
+            (v[2][0] - expect[0]).abs() < 1e-15 && (v[2][1] - expect[1]).abs() < 1e-15,
+            "{:?} vs {expect:?}",
+            v[2]
+        );
+        // a stage evaluation gives the same velocities
+        let mut w = vec![[9.0; 2]; 3];
+        m.eval(&foam.pos, &mut w).unwrap();
+        assert_eq!(v, w);
     }
 
     #[test]

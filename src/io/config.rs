@@ -95,6 +95,12 @@ pub struct Shear {
     pub amplitude: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub frequency: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stress: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub plate_drag: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub duration: Option<f64>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -227,6 +233,9 @@ impl Default for Shear {
             aqs_max_relax: None,
             amplitude: None,
             frequency: None,
+            stress: None,
+            plate_drag: None,
+            duration: None,
         }
     }
 }
@@ -325,7 +334,7 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     (
         "shear",
         "protocol",
-        "rate (constant shear rate between the plates) | aqs (athermal quasistatic: affine strain steps of aqs_step, each relaxed at fixed strain) | oscillatory (strain amplitude sin(frequency t))",
+        "rate (constant shear rate between the plates) | aqs (athermal quasistatic: affine strain steps of aqs_step, each relaxed at fixed strain) | oscillatory (strain amplitude sin(frequency t)) | stress (a constant shear stress on the top plate, mean-field drag; rate_measured in summary.json)",
     ),
     (
         "shear",
@@ -471,6 +480,24 @@ pub const PROTOCOL_KEYS: &[(&str, ProtocolKind, f64, &str)] = &[
         1e-2,
         "angular frequency omega (units rad/tau_d), > 0",
     ),
+    (
+        "stress",
+        ProtocolKind::Stress,
+        5e-3,
+        "applied shear stress sigma on the top plate (force per unit plate length, units F0/<R>), > 0; shear.strain and shear.transient count accumulated strain",
+    ),
+    (
+        "plate_drag",
+        ProtocolKind::Stress,
+        0.05,
+        "drag of the top plate per unit length zeta (units b/<R>), > 0: the plate moves at V = (sigma + F_foam/L_x)/zeta; in steady flow it takes zeta V of the applied stress",
+    ),
+    (
+        "duration",
+        ProtocolKind::Stress,
+        1e5,
+        "the run also ends at this time (units tau_d), > 0: below the yield stress the strain stops growing",
+    ),
 ];
 
 impl Shear {
@@ -481,6 +508,9 @@ impl Shear {
             "aqs_max_relax" => &mut self.aqs_max_relax,
             "amplitude" => &mut self.amplitude,
             "frequency" => &mut self.frequency,
+            "stress" => &mut self.stress,
+            "plate_drag" => &mut self.plate_drag,
+            "duration" => &mut self.duration,
             _ => unreachable!("PROTOCOL_KEYS names only fields of Shear"),
         }
     }
@@ -523,7 +553,22 @@ impl Shear {
             ProtocolKind::Rate => self.rate,
             ProtocolKind::Aqs => 0.0,
             ProtocolKind::Oscillatory => self.amplitude() * self.frequency(),
+            // not imposed: the plate's rate follows from the stress
+            ProtocolKind::Stress => 0.0,
         }
+    }
+
+    /// `shear.stress` (its default when not resolved).
+    pub fn stress(&self) -> f64 {
+        self.stress.unwrap_or(5e-3)
+    }
+
+    pub fn plate_drag(&self) -> f64 {
+        self.plate_drag.unwrap_or(0.05)
+    }
+
+    pub fn duration(&self) -> f64 {
+        self.duration.unwrap_or(1e5)
     }
 
     /// `shear.amplitude` (its default when not resolved).
@@ -727,6 +772,9 @@ impl Config {
             ("shear.aqs_max_relax", sh.aqs_max_relax),
             ("shear.amplitude", sh.amplitude),
             ("shear.frequency", sh.frequency),
+            ("shear.stress", sh.stress),
+            ("shear.plate_drag", sh.plate_drag),
+            ("shear.duration", sh.duration),
         ] {
             if let Some(v) = v {
                 finite_positive(key, v)?;
@@ -775,6 +823,20 @@ impl Config {
             i.tol,
             "integrator.tol and integrator.tol_strain cannot both be 0",
         )?;
+        if sh.protocol == ProtocolKind::Stress {
+            check(
+                d.dissipation == DissipationForm::MeanField,
+                "dynamics.dissipation",
+                format!("\"{}\"", d.dissipation),
+                "shear.protocol = \"stress\" is built for \"mean-field\" only (under local drag the plate's velocity would need a second solve per evaluation)",
+            )?;
+            check(
+                i.method != Method::Ros2,
+                "integrator.method",
+                "\"ros2\"",
+                "shear.protocol = \"stress\" needs rkc or bs3 (ros2's Jacobian has no moving plate)",
+            )?;
+        }
         check(
             !(i.method == Method::Ros2 && d.dissipation == DissipationForm::Local),
             "integrator.method",

@@ -1,5 +1,5 @@
 //! The files of `foam rheology` (SPEC 10): `flow_curve.{csv,json}`,
-//! `oscillation.{csv,json}` and `jamming.{csv,json}`.
+//! `oscillation.{csv,json}`, `jamming.{csv,json}` and `creep.{csv,json}`.
 
 use super::tables::Table;
 use crate::measure::rheology::{CriticalFit, HerschelBulkley};
@@ -230,6 +230,84 @@ impl Jamming {
         if let (Some(a), Some(e)) = (self.z_exponent, self.z_exponent_err) {
             let _ = writeln!(t, "Z - 4 ~ (phi - phi_c)^alpha: alpha = {a:.3} ± {e:.3}");
         }
+        t
+    }
+}
+
+/// One applied stress of a creep sweep (`creep.csv`): averages over seeds, with standard
+/// errors (0 for one seed).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CreepPoint {
+    /// Applied shear stress (units F0 / <R>).
+    pub stress: f64,
+    /// Mean rate over the measured part, or the whole run if it stopped before (1/tau_d).
+    pub rate_measured: f64,
+    pub rate_sem: f64,
+    /// Strain reached (accumulated) and the time it took (units tau_d).
+    pub strain_final: f64,
+    pub time_end: f64,
+    /// Runs that reached their strain before the duration (flowing), of `runs`.
+    pub flowing: usize,
+    pub runs: usize,
+}
+
+impl Table for CreepPoint {
+    const COLUMNS: &'static [&'static str] = &[
+        "stress",
+        "rate_measured",
+        "rate_sem",
+        "strain_final",
+        "time_end",
+        "flowing",
+        "runs",
+    ];
+}
+
+/// `creep.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Creep {
+    pub phi: f64,
+    pub n_bubbles: usize,
+    pub plate_drag: f64,
+    pub duration: f64,
+    pub strain: f64,
+    pub seeds: u32,
+    /// The largest applied stress under which no run flowed, and the smallest under which
+    /// every run did (`null` when none): the yield stress lies between them.
+    pub stopped_below: Option<f64>,
+    pub flowing_above: Option<f64>,
+    pub points: Vec<CreepPoint>,
+}
+
+impl Creep {
+    /// The table and the bracket of the yield stress, for the terminal.
+    pub fn table(&self) -> String {
+        let mut t = format!(
+            "creep, phi = {}, {} bubbles, plate drag {}, duration {:e}, {} seeds\n{:>10} {:>12} {:>10} {:>10} {:>10} {:>8}\n",
+            self.phi, self.n_bubbles, self.plate_drag, self.duration, self.seeds,
+            "stress", "rate", "sem", "strain", "time", "flowing"
+        );
+        for p in &self.points {
+            let _ = writeln!(
+                t,
+                "{:>10.3e} {:>12.3e} {:>10.2e} {:>10.4} {:>10.4e} {:>5}/{}",
+                p.stress,
+                p.rate_measured,
+                p.rate_sem,
+                p.strain_final,
+                p.time_end,
+                p.flowing,
+                p.runs
+            );
+        }
+        let _ = writeln!(
+            t,
+            "stopped at stresses up to {}, flowing from {}",
+            self.stopped_below
+                .map_or("none".into(), |s| format!("{s:e}")),
+            self.flowing_above
+                .map_or("none".into(), |s| format!("{s:e}"))
+        );
         t
     }
 }

@@ -111,6 +111,21 @@ pub struct Summary {
     pub loss_modulus: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cycles_measured: Option<u64>,
+    /// Under stress control: the applied stress (units F0/<R>), the plate's drag per unit
+    /// length, and the mean rate over the measured part (over the whole run if it ended
+    /// before the transient), `rate_measured` (units 1/tau_d).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stress_applied: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plate_drag: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rate_measured: Option<f64>,
+    /// Under stress control: the time and the (accumulated) strain at the end; the run
+    /// ends at `shear.duration` when the foam stops before its strain.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub time_end: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub strain_end: Option<f64>,
     pub steps_accepted: u64,
     pub steps_rejected: u64,
     pub rhs_evaluations: u64,

@@ -37,6 +37,10 @@ pub struct Measurements {
     /// Neighbour turnover, the background of a drop's N (`None` in older checkpoints).
     #[serde(default)]
     pub turnover: Option<Turnover>,
+    /// Time and strain of the first measured state (`None` before it, and in older
+    /// checkpoints): with the last state, the mean rate of a stress-controlled run.
+    #[serde(default)]
+    pub measured_since: Option<[f64; 2]>,
 }
 
 /// Grid of the turnover sampler (strain): below the drops' durations at every rate.
@@ -66,6 +70,7 @@ impl Measurements {
             rearrangements: RearrangementDetector::new(link.0, link.1, measure_from),
             moduli: None,
             turnover: Some(Turnover::new(n_bubbles, measure_from, TURNOVER_GRID)),
+            measured_since: None,
         }
     }
 

@@ -681,6 +681,45 @@ impl Figure for FlowCurvePlot {
     }
 }
 
+/// `foam rheology creep`: strain against time under each applied stress, log-log: curves
+/// that level off (creep that stops, below the yield stress) and curves that bend up to
+/// slope 1 (flow).
+pub struct CreepPlot {
+    pub title: String,
+    /// `(applied stress, [(t, strain)])`, one seed's run each.
+    pub curves: Vec<(f64, Vec<(f64, f64)>)>,
+}
+
+impl Figure for CreepPlot {
+    fn size(&self) -> (u32, u32) {
+        (800, 600)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {
+        let root = root.titled(&self.title, ("sans-serif", 18)).map_err(pe)?;
+        let all = || self.curves.iter().flat_map(|c| c.1.iter());
+        let (x_lo, x_hi) = log_range(all().map(|p| p.0));
+        let (y_lo, y_hi) = log_range(all().map(|p| p.1));
+        let mut c = chart(&root, (x_lo..x_hi).log_scale(), (y_lo..y_hi).log_scale())?;
+        c.configure_mesh()
+            .x_desc("time t (τ_d)")
+            .y_desc("strain γ")
+            .x_label_formatter(&log_label)
+            .y_label_formatter(&log_label)
+            .draw()
+            .map_err(pe)?;
+        for (k, (stress, curve)) in self.curves.iter().enumerate() {
+            let col = color(k);
+            let points = curve.iter().filter(|p| p.0 > 0.0 && p.1 > 0.0).copied();
+            c.draw_series(LineSeries::new(points, col.stroke_width(2)))
+                .map_err(pe)?
+                .label(format!("σ = {stress:.2e}"))
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col));
+        }
+        legend(&mut c, SeriesLabelPosition::UpperLeft)
+    }
+}
+
 /// `foam rheology oscillation`: `G'` and `G''` against strain amplitude, log-log, with the
 /// crossing amplitude marked.
 pub struct ModuliPlot {

@@ -283,7 +283,7 @@ fn replay(run_dir: &Path, at: Vec<f64>, track: (f64, f64)) -> Result<(Foam, Capt
     cap.observe(&sim);
     // never past the run's own end, where its steps stopped
     let end = cfg.shear.transient + cfg.shear.strain;
-    while sim.state.strain < until.min(end) {
+    while !sim.done(until.min(end)) {
         sim.step(end)?;
         cap.observe(&sim);
     }

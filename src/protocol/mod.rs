@@ -9,6 +9,7 @@
 pub mod aqs;
 pub mod oscillatory;
 pub mod rate;
+pub mod stress;
 
 use crate::dynamics::integrate::{IntegrationError, Integrator, V2};
 use crate::dynamics::Model;
@@ -26,6 +27,8 @@ pub enum ProtocolKind {
     Aqs,
     /// Strain `gamma_0 sin(omega t)` between the plates (SPEC 10).
     Oscillatory,
+    /// A constant shear stress on the top plate (SPEC 10).
+    Stress,
 }
 
 impl fmt::Display for ProtocolKind {
@@ -34,6 +37,7 @@ impl fmt::Display for ProtocolKind {
             ProtocolKind::Rate => "rate",
             ProtocolKind::Aqs => "aqs",
             ProtocolKind::Oscillatory => "oscillatory",
+            ProtocolKind::Stress => "stress",
         })
     }
 }
@@ -136,6 +140,12 @@ pub trait Protocol: Send {
     /// (checks a checkpoint); `None` when it does not follow from the time (AQS).
     fn progress_at(&self, _t: f64) -> Option<f64> {
         None
+    }
+
+    /// Whether the run ends at `state` before its strain: a stress-controlled run also ends
+    /// at its duration (a foam below the yield stress stops creeping).
+    fn ended(&self, _state: &State) -> bool {
+        false
     }
 
     /// What a checkpoint needs to continue (most protocols have no state of their own).

@@ -7,6 +7,7 @@ use crate::model::Foam;
 use crate::protocol::aqs::Aqs;
 use crate::protocol::oscillatory::Oscillatory;
 use crate::protocol::rate::Rate;
+use crate::protocol::stress::Stress;
 use crate::protocol::{Protocol, ProtocolKind};
 
 /// The right-hand side for `foam`: its dissipation form, drag ramp, and a neighbour list of
@@ -27,7 +28,7 @@ pub fn model(foam: &Foam, cfg: &Config) -> Model {
     // rate piece by piece (Protocol::prepare)
     let rate = match cfg.shear.protocol {
         ProtocolKind::Rate => cfg.shear.rate,
-        ProtocolKind::Aqs | ProtocolKind::Oscillatory => 0.0,
+        ProtocolKind::Aqs | ProtocolKind::Oscillatory | ProtocolKind::Stress => 0.0,
     };
     Model::new(
         foam,
@@ -58,7 +59,8 @@ pub fn tolerance(cfg: &Config) -> Tolerance {
     }
 }
 
-pub fn protocol(cfg: &Config) -> Box<dyn Protocol> {
+/// The protocol of `cfg` for a foam whose box is `foam_lx` wide.
+pub fn protocol(cfg: &Config, foam_lx: f64) -> Box<dyn Protocol> {
     let sh = &cfg.shear;
     match sh.protocol {
         ProtocolKind::Rate => Box::new(Rate {
@@ -79,6 +81,15 @@ pub fn protocol(cfg: &Config) -> Box<dyn Protocol> {
             amplitude: sh.amplitude(),
             omega: sh.frequency(),
             tol: tolerance(cfg),
+        }),
+        ProtocolKind::Stress => Box::new(Stress {
+            drive: crate::dynamics::PlateDrive {
+                force: sh.stress() * foam_lx,
+                drag: sh.plate_drag() * foam_lx,
+            },
+            duration: sh.duration(),
+            tol: tolerance(cfg),
+            before: Vec::new(),
         }),
     }
 }

@@ -154,7 +154,7 @@ impl Simulation {
     /// A simulation of `foam` as `cfg` describes it, at strain 0 (no output yet).
     pub fn new(foam: &Foam, cfg: &Config) -> Result<Simulation> {
         let mut model = build::model(foam, cfg);
-        let protocol = build::protocol(cfg);
+        let protocol = build::protocol(cfg, foam.bx.lx);
         let state = State {
             t: 0.0,
             strain: 0.0,
@@ -367,6 +367,9 @@ impl Simulation {
         };
         self.measurements
             .observe(self.state.strain, &frame, &snapshot, mech);
+        if self.measurements.measured_since.is_none() && self.state.strain >= self.transient {
+            self.measurements.measured_since = Some([self.state.t, self.state.strain]);
+        }
         let strain = self.state.strain;
         let view = StepView {
             t: self.state.t,
@@ -427,10 +430,17 @@ impl Simulation {
         self.observe(adv.h, adv.relaxation)
     }
 
-    /// Advances until the strain reaches `until` (a state lands on it).
+    /// Whether the run is over at strain `until`: it reached it, or its protocol ended
+    /// before (a stress-controlled run at its duration).
+    pub fn done(&self, until: f64) -> bool {
+        self.state.strain >= until || self.protocol.ended(&self.state)
+    }
+
+    /// Advances until the strain reaches `until` (a state lands on it), or the protocol
+    /// ends.
     pub fn run_until(&mut self, until: f64) -> Result<()> {
         self.start()?;
-        while self.state.strain < until {
+        while !self.done(until) {
             self.step(until)?;
         }
         Ok(())

@@ -1,0 +1,110 @@
+//! Stress-controlled shear (SPEC 10): the top plate is a rigid body pulled in +x by the
+//! applied shear stress `sigma` (force per unit plate length) and held back by the foam and
+//! by a drag of its own; overdamped, without inertia, so its velocity follows from the
+//! balance of forces at every instant ([`PlateDrive`]):
+//!
+//! `zeta L_x V = sigma L_x + sum_{i in top} F_i,x`,
+//!
+//! with `F_i` the forces of the foam on the top plate's bubbles (units F0) and `zeta` the
+//! plate's drag per unit length (units b / <R>). The mean-field reference flow is the
+//! plate's own: `gamma_dot = V / L_y` at every instant. Without the plate drag the balance
+//! would be a constraint on positions (an index-2 differential-algebraic system) whose
+//! plate velocity diverges when the foam yields; `zeta` regularises it and sets how fast the
+//! plate answers (time ~ zeta L_y / G). In steady flow the foam's stress is
+//! `sigma - zeta V`: the plate drag takes a share `zeta gamma_dot L_y` of the applied stress.
+//!
+//! The progress variable is the accumulated strain `int |d gamma|`, as under oscillation
+//! (the plate may recoil), and a run also ends at `shear.duration`: below the yield stress
+//! the strain creeps and stops, so a run to a strain would never end.
+
+use super::{Advance, Protocol, ProtocolError, ProtocolKind, State};
+use crate::dynamics::integrate::{Integrator, Tolerance, V2};
+use crate::dynamics::{Model, PlateDrive};
+
+/// Shear under a constant applied stress.
+pub struct Stress {
+    /// The drive the model evaluates the plate's velocity with.
+    pub drive: PlateDrive,
+    /// The run ends at this time (units tau_d) if it has not reached its strain.
+    pub duration: f64,
+    pub tol: Tolerance,
+    /// Positions before a step that may be taken again (scratch, sized on first use).
+    pub before: Vec<V2>,
+}
+
+/// A state this close to the limit (relative to `1 + limit`) lands on it.
+const LANDING: f64 = 1e-9;
+/// Steps taken again, shorter, when one passed the limit; the last try is kept.
+const RETRIES: u32 = 4;
+
+impl Stress {
+    /// Strain of the top plate's displacement between two sets of positions.
+    fn plate_strain(model: &Model, to: &[V2], from: &[V2]) -> f64 {
+        model.shear_since(to, from)
+    }
+}
+
+impl Protocol for Stress {
+    fn kind(&self) -> ProtocolKind {
+        ProtocolKind::Stress
+    }
+
+    fn prepare(&self, _state: &State, model: &mut Model) {
+        model.plate_drive = Some(self.drive);
+    }
+
+    fn ended(&self, state: &State) -> bool {
+        state.t >= self.duration
+    }
+
+    /// One accepted step, landing on `limit` (accumulated strain) when it would pass it:
+    /// the plate's speed is not known in advance, so a step that passes the limit is taken
+    /// again from its start, shortened by the secant `h (limit - p0) / (p1 - p0)`.
+    fn advance(
+        &mut self,
+        state: &mut State,
+        model: &mut Model,
+        integrator: &mut dyn Integrator,
+        limit: f64,
+    ) -> Result<Advance, ProtocolError> {
+        let (t0, p0) = (state.t, state.strain);
+        let fail = |source| ProtocolError::Integration { strain: p0, source };
+        self.before.clone_from(&state.pos);
+        // aim at the limit with the plate's present speed, and never past the duration
+        let to_end = self.duration - t0;
+        let rate = model.shear.rate.abs();
+        let mut cap = if rate > 0.0 {
+            to_end.min((limit - p0) / rate)
+        } else {
+            to_end
+        };
+        let mut tries = 0;
+        loop {
+            let h = integrator
+                .step(model, &mut state.t, &mut state.pos, cap, self.tol)
+                .map_err(fail)?;
+            let p1 = p0 + Self::plate_strain(model, &state.pos, &self.before).abs();
+            let past = p1 - limit > LANDING * (1.0 + limit);
+            if past && tries < RETRIES && p1 > p0 {
+                tries += 1;
+                state.pos.clone_from(&self.before);
+                state.t = t0;
+                integrator.refresh(model, &state.pos).map_err(fail)?;
+                cap = h * (limit - p0) / (p1 - p0);
+                continue;
+            }
+            let landed = past || (limit - p1).abs() <= LANDING * (1.0 + limit);
+            state.strain = if landed { limit } else { p1 };
+            if h == to_end {
+                // exactly on the end, whatever the rounding of t + h
+                state.t = self.duration;
+            }
+            state.steps += 1;
+            return Ok(Advance {
+                h: state.t - t0,
+                landed,
+                relaxation: None,
+            });
+        }
+    }
+}
