@@ -89,8 +89,9 @@ pub enum Command {
     /// Measure throughput: right-hand-side evaluations and a short sheared run.
     Bench(crate::app::bench::BenchArgs),
     /// The foam as a material: `foam rheology flow-curve` (stress against rate, with a
-    /// Herschel–Bulkley fit), `oscillation` (G', G'' against amplitude) and `jamming` (G,
-    /// yield stress, pressure, contact number against phi; phi_c).
+    /// Herschel–Bulkley fit), `oscillation` (G', G'' against amplitude), `jamming` (G,
+    /// yield stress, pressure, contact number against phi; phi_c) and `creep` (strain
+    /// against time under applied stresses).
     #[command(subcommand, after_help = EXIT_CODES)]
     Rheology(crate::app::rheology::RheologyCommand),
 }
