@@ -55,10 +55,14 @@ pub struct BenchArgs {
     /// Seconds to spend per right-hand-side measurement.
     #[arg(long, default_value_t = 2.0)]
     pub seconds: f64,
-    /// Threads of the right-hand-side benchmark (large foams split their force pass
-    /// between them).
+    /// Threads of the right-hand-side and packing benchmarks (large foams split their
+    /// force pass and neighbour-list builds between them).
     #[arg(long, value_delimiter = ',', default_values_t = vec![1usize])]
     pub threads: Vec<usize>,
+    /// Bubble counts of the packing benchmark (FIRE to `packing.force_tol` = 1e-7, at each
+    /// of `--phis`); none by default.
+    #[arg(long, value_delimiter = ',')]
+    pub pack_sizes: Vec<usize>,
 }
 
 /// Sets the dissipation form (and local solver) named `name` in `cfg`.
@@ -152,8 +156,43 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             }
         }
     }
+    if !args.pack_sizes.is_empty() {
+        packings(args)?;
+    }
     if args.strain > 0.0 {
         runs(args)?;
+    }
+    Ok(())
+}
+
+/// The packing benchmark: a fresh packing of each size, phi and thread count, timed.
+fn packings(args: &BenchArgs) -> Result<()> {
+    println!();
+    println!("| N | phi | threads | packing s | FIRE iterations | ns / bubble / iteration |");
+    println!("|---|---|---|---|---|---|");
+    for &n in &args.pack_sizes {
+        for &phi in &args.phis {
+            let mut cfg = Config::default();
+            cfg.system.n_bubbles = n;
+            cfg.system.phi = phi;
+            cfg.validate()?;
+            for &t in &args.threads {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(t)
+                    .build()
+                    .map_err(|e| anyhow!(e))?;
+                let clock = Instant::now();
+                let (_, eq) = pool
+                    .install(|| packing::generate(&cfg.packing_spec(), &mut |_, _, _| {}))
+                    .map_err(|e| anyhow!(e))?;
+                let wall = clock.elapsed().as_secs_f64();
+                println!(
+                    "| {n} | {phi} | {t} | {wall:.2} | {} | {:.1} |",
+                    eq.iterations,
+                    wall * 1e9 / (eq.iterations as f64 * n as f64)
+                );
+            }
+        }
     }
     Ok(())
 }

@@ -35,8 +35,6 @@ pub struct NeighbourList {
     build_id: u64,
     cells: CellGrid,
     scratch: Vec<u32>,
-    /// Rows built on other threads, before they are joined.
-    parts: Vec<Rows>,
 }
 
 impl NeighbourList {
@@ -56,7 +54,6 @@ impl NeighbourList {
             build_id: 0,
             cells: CellGrid::default(),
             scratch: Vec::new(),
-            parts: Vec::new(),
         }
     }
 
@@ -224,19 +221,17 @@ impl NeighbourList {
             (self.pi, self.pj, self.sum_r, self.k) = (all.pi, all.pj, all.sum_r, all.k);
             (self.row_start, self.scratch) = (all.ends, all.scratch);
         } else {
-            self.parts.resize_with(chunks, Rows::default);
-            self.parts[..chunks]
-                .par_iter_mut()
-                .enumerate()
-                .for_each(|(c, part)| {
-                    part.clear();
-                    rows.fill(c * n / chunks..(c + 1) * n / chunks, part);
-                });
+            // allocated per build (builds are rare): a second copy of the list kept between
+            // builds would double its memory
+            let mut parts: Vec<Rows> = (0..chunks).map(|_| Rows::default()).collect();
+            parts.par_iter_mut().enumerate().for_each(|(c, part)| {
+                rows.fill(c * n / chunks..(c + 1) * n / chunks, part);
+            });
             self.pi.clear();
             self.pj.clear();
             self.sum_r.clear();
             self.k.clear();
-            for part in &self.parts[..chunks] {
+            for part in &parts {
                 let base = self.pi.len() as u32;
                 self.row_start.extend(part.ends.iter().map(|e| base + e));
                 self.pi.extend_from_slice(&part.pi);
