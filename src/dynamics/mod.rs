@@ -265,6 +265,11 @@ impl Model {
         }
     }
 
+    /// The top plate's velocity in `vel` (`None` without plate bubbles).
+    pub fn top_plate_velocity(&self, vel: &[[f64; 2]]) -> Option<f64> {
+        self.plate_probe.and_then(|k| vel.get(k)).map(|v| v[0])
+    }
+
     /// The dissipation's factorisations and solves so far ([`Dissipation::factor_counts`]).
     pub fn factor_counts(&self) -> FactorCounts {
         self.dissipation.factor_counts()

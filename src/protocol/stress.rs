@@ -70,9 +70,13 @@ impl Protocol for Stress {
         let (t0, p0) = (state.t, state.strain);
         let fail = |source| ProtocolError::Integration { strain: p0, source };
         self.before.clone_from(&state.pos);
-        // aim at the limit with the plate's present speed, and never past the duration
+        // aim at the limit with the plate's present speed (the integrator's velocity at
+        // the state, which a restored run recomputes to the same bits), and never past
+        // the duration
         let to_end = self.duration - t0;
-        let rate = model.shear.rate.abs();
+        let rate = model
+            .top_plate_velocity(integrator.velocity())
+            .map_or(0.0, |v| v.abs() / model.bx.ly);
         let mut cap = if rate > 0.0 {
             to_end.min((limit - p0) / rate)
         } else {
