@@ -158,3 +158,35 @@ fn a_stress_controlled_run_resumes_exactly() {
         );
     }
 }
+
+/// Under local drag too: a small stress stops, a large one flows (the plate's contacts
+/// add their drag to its balance).
+#[test]
+fn local_drag_creeps_and_flows_under_stress_control() {
+    let d = tempfile::tempdir().unwrap();
+    let run = |name: &str, stress: f64| {
+        let out = d.path().join(name);
+        let sets = [
+            "system.n_bubbles=36".to_string(),
+            "dynamics.dissipation=local".into(),
+            "shear.protocol=stress".into(),
+            format!("shear.stress={stress}"),
+            "shear.duration=1e4".into(),
+            "shear.transient=0.2".into(),
+            "shear.strain=0.5".into(),
+        ];
+        let sets: Vec<&str> = sets.iter().map(String::as_str).collect();
+        common::ok(&common::foam(&common::run_args(&out, &sets)));
+        let s: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
+                .unwrap();
+        (
+            s["time_end"].as_f64().unwrap(),
+            s["strain_end"].as_f64().unwrap(),
+        )
+    };
+    let (t, strain) = run("creep", 1e-3);
+    assert!(t == 1e4 && strain > 1e-3 && strain < 0.1, "{t} {strain}");
+    let (t, strain) = run("flow", 0.03);
+    assert!(t < 1e4 && strain == 0.7, "{t} {strain}");
+}

@@ -316,8 +316,17 @@ fn shear(
             f64::INFINITY
         }
     };
+    // a stress-controlled foam may stop straining: it also checkpoints every hundredth
+    // of its duration
+    let time_every = if cfg.shear.protocol == ProtocolKind::Stress && every > 0.0 {
+        cfg.shear.duration() / 100.0
+    } else {
+        f64::INFINITY
+    };
+    let next_time = |t: f64| ((t / time_every + 1e-9).floor() + 1.0) * time_every;
     sim.start()?;
     let mut next_checkpoint = next_after(sim.state.strain);
+    let mut next_checkpoint_time = next_time(sim.state.t);
     let mut abort = AbortHook::from_env();
     while !sim.done(total) {
         sim.step(total)?;
@@ -327,8 +336,9 @@ fn shear(
             break;
         }
         let stop = interrupt::requested();
-        if stop || sim.state.strain >= next_checkpoint {
+        if stop || sim.state.strain >= next_checkpoint || sim.state.t >= next_checkpoint_time {
             next_checkpoint = next_after(sim.state.strain);
+            next_checkpoint_time = next_time(sim.state.t);
             let c = Checkpoint {
                 config: cfg.to_toml(),
                 info: RunInfo {
@@ -477,7 +487,11 @@ fn finish(
         summary.plate_drag = Some(cfg.shear.plate_drag());
         summary.time_end = Some(sim.state.t);
         summary.strain_end = Some(sim.state.strain);
-        let [t0, g0] = m.measured_since.unwrap_or([0.0, 0.0]);
+        // over the measured part, or the whole run when that is empty
+        let [t0, g0] = m
+            .measured_since
+            .filter(|s| s[0] < sim.state.t)
+            .unwrap_or([0.0, 0.0]);
         if sim.state.t > t0 {
             summary.rate_measured = Some((sim.state.strain - g0) / (sim.state.t - t0));
         }

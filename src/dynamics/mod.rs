@@ -98,8 +98,9 @@ impl Shear {
 
 /// A top plate driven by a force instead of a rate (stress-controlled shear, SPEC 10): an
 /// overdamped rigid body whose velocity balances the applied force, the foam's forces on
-/// its bubbles and its own drag, `drag V = force + sum_{i in top} F_i,x`. The imposed flow
-/// is the plate's: `gamma_dot = V / L_y`.
+/// its bubbles and its own drag, `drag V = force + sum_{i in top} F_i,x` (plus, under local
+/// drag, the drag of its contacts: [`Model::driven_local`]). The imposed flow is the
+/// plate's: `gamma_dot = V / L_y`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PlateDrive {
     /// Applied force `sigma L_x` (units F0).
@@ -109,15 +110,14 @@ pub struct PlateDrive {
 }
 
 impl PlateDrive {
-    /// The plate's velocity under forces `force` on the bubbles of kinds `kinds`.
-    pub fn velocity(&self, kinds: &[Kind], force: &[[f64; 2]]) -> f64 {
-        let foam: f64 = kinds
+    /// The foam's force on the plate in x: the sum over its bubbles of `force` (units F0).
+    pub fn foam_force(kinds: &[Kind], force: &[[f64; 2]]) -> f64 {
+        kinds
             .iter()
             .zip(force)
             .filter(|(k, _)| **k == Kind::Top)
             .map(|(_, f)| f[0])
-            .sum();
-        (self.force + foam) / self.drag
+            .sum()
     }
 }
 
@@ -222,6 +222,8 @@ pub struct Model {
     plate_probe: Option<usize>,
     /// A force-driven top plate: each evaluation sets `shear.rate` from the forces.
     pub plate_drive: Option<PlateDrive>,
+    /// Velocities with the driven plate at rest (scratch of the local form's solve).
+    at_rest: Vec<[f64; 2]>,
 }
 
 impl Model {
@@ -250,6 +252,7 @@ impl Model {
             implicit: None,
             plate_probe: foam.kinds.iter().position(|&k| k == Kind::Top),
             plate_drive: None,
+            at_rest: Vec::new(),
         }
     }
 
@@ -416,8 +419,8 @@ impl Model {
                 self.contact_changes += 1;
             }
         }
-        if pointwise.is_none() {
-            self.dissipation.velocities(
+        match (pointwise, self.plate_drive) {
+            (None, None) => self.dissipation.velocities(
                 pos,
                 &self.kinds,
                 &self.nlist,
@@ -425,23 +428,91 @@ impl Model {
                 self.shear,
                 vel,
                 observed,
-            )?;
+            )?,
+            (None, Some(drive)) => self.driven_local(pos, vel, observed, drive)?,
+            (Some(_), Some(drive)) => self.driven_mean_field(pos, vel, drive)?,
+            (Some(_), None) => {}
         }
-        if let Some(drive) = self.plate_drive {
-            // the mean-field law is linear in the reference flow (config refuses local drag)
-            let v = drive.velocity(&self.kinds, &self.inter.force);
-            self.shear.rate = v / self.shear.ly;
-            for ((u, p), k) in vel.iter_mut().zip(pos).zip(&self.kinds) {
-                match k {
-                    Kind::Interior => u[0] += self.shear.affine(p[1]),
-                    Kind::Top => u[0] = v,
-                    Kind::Bottom => {}
+        Ok(())
+    }
+
+    /// The mean-field velocities with a force-driven plate, from those of the force pass
+    /// (made with the plate at rest): the law is linear in the reference flow, so the
+    /// plate's rate adds `gamma_dot y` to every interior bubble.
+    fn driven_mean_field(
+        &mut self,
+        pos: &[[f64; 2]],
+        vel: &mut [[f64; 2]],
+        drive: PlateDrive,
+    ) -> Result<(), DynamicsError> {
+        let v = (drive.force + PlateDrive::foam_force(&self.kinds, &self.inter.force)) / drive.drag;
+        if !v.is_finite() {
+            return Err(DynamicsError::NonFinite("velocity of the top plate".into()));
+        }
+        self.shear.rate = v / self.shear.ly;
+        for ((u, p), k) in vel.iter_mut().zip(pos).zip(&self.kinds) {
+            match k {
+                Kind::Interior => u[0] += self.shear.affine(p[1]),
+                Kind::Top => u[0] = v,
+                Kind::Bottom => {}
+            }
+        }
+        Ok(())
+    }
+
+    /// The local velocities with a force-driven plate. They are linear in the plate's
+    /// velocity `V`: `v = v0 + V u`, `v0` with the plate at rest, `u` the response to a
+    /// plate at unit speed (the same matrix: the second solve reuses the factor). The
+    /// plate's balance, with the drag `w (V - v_c,x)` of each of its contacts c (its
+    /// bubbles with interior bubbles, interior bubbles with its wall; `b = 1`),
+    /// `zeta L_x V + sum_c w_c (V - v_c,x) = sigma L_x + sum_top F_x`, then fixes `V`.
+    fn driven_local(
+        &mut self,
+        pos: &[[f64; 2]],
+        vel: &mut [[f64; 2]],
+        observed: bool,
+        drive: PlateDrive,
+    ) -> Result<(), DynamicsError> {
+        let ly = self.shear.ly;
+        let at = |rate| Shear { rate, ly };
+        let (kinds, nlist, inter) = (&self.kinds, &self.nlist, &self.inter);
+        let d = &mut self.dissipation;
+        d.velocities(pos, kinds, nlist, inter, at(0.0), vel, observed)?;
+        self.at_rest.clear();
+        self.at_rest.extend_from_slice(vel);
+        d.velocities(pos, kinds, nlist, inter, at(1.0 / ly), vel, observed)?;
+        let v0 = &self.at_rest;
+        let mut coefficient = drive.drag;
+        let mut applied = drive.force;
+        let mut contact = |c: usize, w: f64| {
+            let u = vel[c][0] - v0[c][0];
+            coefficient += w * (1.0 - u);
+            applied += w * v0[c][0];
+        };
+        for (p, &w) in inter.pair_weights.iter().enumerate() {
+            if w > 0.0 {
+                let (i, j) = nlist.pair(p);
+                let (i, j) = (i as usize, j as usize);
+                match (kinds[i], kinds[j]) {
+                    (Kind::Top, Kind::Interior) => contact(j, w),
+                    (Kind::Interior, Kind::Top) => contact(i, w),
+                    _ => {}
                 }
             }
-            if !v.is_finite() {
-                return Err(DynamicsError::NonFinite("velocity of the top plate".into()));
-            }
         }
+        for wc in inter.walls.iter().filter(|wc| wc.top) {
+            contact(wc.i as usize, wc.weight);
+        }
+        let v = (applied + PlateDrive::foam_force(kinds, &inter.force)) / coefficient;
+        if !v.is_finite() {
+            return Err(DynamicsError::NonFinite("velocity of the top plate".into()));
+        }
+        for (u, r) in vel.iter_mut().zip(v0) {
+            // u holds v0 + 1 * (response): scale the response by V
+            u[0] = r[0] + v * (u[0] - r[0]);
+            u[1] = r[1] + v * (u[1] - r[1]);
+        }
+        self.shear.rate = v / ly;
         Ok(())
     }
 }
@@ -579,6 +650,52 @@ mod tests {
         let mut w = vec![[9.0; 2]; 3];
         m.eval(&foam.pos, &mut w).unwrap();
         assert_eq!(v, w);
+    }
+
+    /// Local drag with a force-driven plate: an interior bubble held between a bottom and
+    /// a top plate bubble (forces along y only) moves at V/2, and the plate at
+    /// `sigma L_x / (zeta L_x + 1/2)` (its drag `zeta L_x V` plus the contact's
+    /// `V - V/2`). Off that line the velocities are those of a rate-driven evaluation at
+    /// the plate's rate (the solve is linear in it) and the plate's balance holds.
+    #[test]
+    fn a_driven_plate_under_local_drag_balances_its_contacts() {
+        let local = || Box::new(LocalDrag::new(LocalSolver::Cholesky, 1e-10));
+        let stack = |x: f64| Foam {
+            bx: SimBox { lx: 30.0, ly: 5.6 },
+            pos: vec![[15.0, 1.0], [x, 2.8], [15.0, 4.6]],
+            radii: vec![1.0; 3],
+            kinds: vec![Kind::Bottom, Kind::Interior, Kind::Top],
+        };
+        let drive = PlateDrive {
+            force: 0.004 * 30.0,
+            drag: 0.05 * 30.0,
+        };
+        let foam = stack(15.0);
+        let mut m = Model::new(&foam, 0.0, 0.0, 0.3, 1.0, local());
+        m.plate_drive = Some(drive);
+        let mut v = vec![[0.0; 2]; 3];
+        m.eval_observed(&foam.pos, &mut v).unwrap();
+        let plate = drive.force / (drive.drag + 0.5);
+        assert!((v[2][0] - plate).abs() < 1e-14, "{} vs {plate}", v[2][0]);
+        assert!((v[1][0] - plate / 2.0).abs() < 1e-14, "{:?}", v[1]);
+        assert!(v[1][1].abs() < 1e-14 && v[0] == [0.0, 0.0]);
+        assert!((m.shear.rate - plate / 5.6).abs() < 1e-15);
+
+        let foam = stack(14.3);
+        let mut m = Model::new(&foam, 0.0, 0.0, 0.3, 1.0, local());
+        m.plate_drive = Some(drive);
+        m.eval_observed(&foam.pos, &mut v).unwrap();
+        let mut rated = Model::new(&foam, m.shear.rate, 0.0, 0.3, 1.0, local());
+        let mut w = vec![[0.0; 2]; 3];
+        rated.eval_observed(&foam.pos, &mut w).unwrap();
+        for (a, b) in v.iter().zip(&w) {
+            assert!((a[0] - b[0]).abs() < 1e-14 && (a[1] - b[1]).abs() < 1e-14);
+        }
+        // zeta L_x V + w (V - v_interior) = sigma L_x + F_top,x
+        let f_top = m.inter.force[2][0];
+        assert!(f_top.abs() > 1e-3, "the contact has an x-force: {f_top}");
+        let residual = drive.drag * v[2][0] + (v[2][0] - v[1][0]) - drive.force - f_top;
+        assert!(residual.abs() < 1e-14, "{residual}");
     }
 
     #[test]

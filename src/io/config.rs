@@ -334,7 +334,7 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     (
         "shear",
         "protocol",
-        "rate (constant shear rate between the plates) | aqs (athermal quasistatic: affine strain steps of aqs_step, each relaxed at fixed strain) | oscillatory (strain amplitude sin(frequency t)) | stress (a constant shear stress on the top plate, mean-field drag; rate_measured in summary.json)",
+        "rate (constant shear rate between the plates) | aqs (athermal quasistatic: affine strain steps of aqs_step, each relaxed at fixed strain) | oscillatory (strain amplitude sin(frequency t)) | stress (a constant shear stress on the top plate; rate_measured in summary.json)",
     ),
     (
         "shear",
@@ -825,10 +825,10 @@ impl Config {
         )?;
         if sh.protocol == ProtocolKind::Stress {
             check(
-                d.dissipation == DissipationForm::MeanField,
-                "dynamics.dissipation",
-                format!("\"{}\"", d.dissipation),
-                "shear.protocol = \"stress\" is built for \"mean-field\" only (under local drag the plate's velocity would need a second solve per evaluation)",
+                i.tol > 0.0,
+                "integrator.tol",
+                i.tol,
+                "must be > 0 under shear.protocol = \"stress\" (integrator.tol_strain needs an imposed rate and is not used)",
             )?;
             check(
                 i.method != Method::Ros2,

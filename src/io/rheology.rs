@@ -273,7 +273,8 @@ pub struct Creep {
     pub strain: f64,
     pub seeds: u32,
     /// The largest applied stress under which no run flowed, and the smallest under which
-    /// every run did (`null` when none): the yield stress lies between them.
+    /// every run did (`null` when none): the static yield stress of these foams lies
+    /// between them when the first is below the second (seeds may disagree).
     pub stopped_below: Option<f64>,
     pub flowing_above: Option<f64>,
     pub points: Vec<CreepPoint>,

@@ -204,8 +204,6 @@ impl NeighbourList {
         };
         let chunks =
             (n / crate::model::forces::PARALLEL_MIN).clamp(1, rayon::current_num_threads());
-        self.row_start.clear();
-        self.row_start.push(0);
         if chunks == 1 {
             let mut all = Rows {
                 pi: std::mem::take(&mut self.pi),
@@ -231,6 +229,8 @@ impl NeighbourList {
             self.pj.clear();
             self.sum_r.clear();
             self.k.clear();
+            self.row_start.clear();
+            self.row_start.push(0);
             for part in &parts {
                 let base = self.pi.len() as u32;
                 self.row_start.extend(part.ends.iter().map(|e| base + e));

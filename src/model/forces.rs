@@ -32,7 +32,8 @@ pub struct WallContact {
 pub struct Want {
     /// The drag weight of every candidate pair (0 when not overlapping), for local drag.
     pub pair_weights: bool,
-    /// Energies, virial and the diagnostics (largest overlap and interior force).
+    /// Energies, virial and the largest overlap (the largest interior force comes with
+    /// every pass).
     pub energy: bool,
     /// The overlap list.
     pub overlaps: bool,

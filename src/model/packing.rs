@@ -250,7 +250,8 @@ pub fn equilibrate(
         iterations: it,
         max_force,
         energy,
-        converged: max_force < force_tol,
+        // the largest force skips NaN: a blown-up packing shows in its energy
+        converged: max_force < force_tol && energy.is_finite(),
     }
 }
 

@@ -10,8 +10,11 @@
 //! plate's own: `gamma_dot = V / L_y` at every instant. Without the plate drag the balance
 //! would be a constraint on positions (an index-2 differential-algebraic system) whose
 //! plate velocity diverges when the foam yields; `zeta` regularises it and sets how fast the
-//! plate answers (time ~ zeta L_y / G). In steady flow the foam's stress is
-//! `sigma - zeta V`: the plate drag takes a share `zeta gamma_dot L_y` of the applied stress.
+//! plate answers (time ~ zeta L_y / G). In steady flow the foam's traction on the plate is
+//! `sigma - zeta V` on average: the plate drag takes `zeta gamma_dot L_y` of the applied
+//! stress (the foam's virial stress is lower still at high rates, by the stress that the
+//! mean-field drag carries against the plate's flow). Under local drag the plate's contacts
+//! add their drag to the balance ([`Model`]'s `driven_local`).
 //!
 //! The progress variable is the accumulated strain `int |d gamma|`, as under oscillation
 //! (the plate may recoil), and a run also ends at `shear.duration`: below the yield stress
@@ -36,13 +39,6 @@ pub struct Stress {
 const LANDING: f64 = 1e-9;
 /// Steps taken again, shorter, when one passed the limit; the last try is kept.
 const RETRIES: u32 = 4;
-
-impl Stress {
-    /// Strain of the top plate's displacement between two sets of positions.
-    fn plate_strain(model: &Model, to: &[V2], from: &[V2]) -> f64 {
-        model.shear_since(to, from)
-    }
-}
 
 impl Protocol for Stress {
     fn kind(&self) -> ProtocolKind {
@@ -87,7 +83,7 @@ impl Protocol for Stress {
             let h = integrator
                 .step(model, &mut state.t, &mut state.pos, cap, self.tol)
                 .map_err(fail)?;
-            let p1 = p0 + Self::plate_strain(model, &state.pos, &self.before).abs();
+            let p1 = p0 + model.shear_since(&state.pos, &self.before).abs();
             let past = p1 - limit > LANDING * (1.0 + limit);
             if past && tries < RETRIES && p1 > p0 {
                 tries += 1;
@@ -97,7 +93,9 @@ impl Protocol for Stress {
                 cap = h * (limit - p0) / (p1 - p0);
                 continue;
             }
-            let landed = past || (limit - p1).abs() <= LANDING * (1.0 + limit);
+            // after the retries a step may still pass the limit (never seen: the secant
+            // converges in one or two); its strain is then its own
+            let landed = !past && (limit - p1).abs() <= LANDING * (1.0 + limit);
             state.strain = if landed { limit } else { p1 };
             if h == to_end {
                 // exactly on the end, whatever the rounding of t + h

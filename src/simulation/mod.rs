@@ -153,6 +153,13 @@ pub struct Simulation {
 impl Simulation {
     /// A simulation of `foam` as `cfg` describes it, at strain 0 (no output yet).
     pub fn new(foam: &Foam, cfg: &Config) -> Result<Simulation> {
+        if cfg.shear.protocol == crate::protocol::ProtocolKind::Stress
+            && !foam.kinds.contains(&crate::model::Kind::Top)
+        {
+            return Err(anyhow!(
+                "shear.protocol = \"stress\" drives the top plate, and this configuration has no top-plate bubbles"
+            ));
+        }
         let mut model = build::model(foam, cfg);
         let protocol = build::protocol(cfg, foam.bx.lx);
         let state = State {
@@ -240,6 +247,11 @@ impl Simulation {
                         "amplitude {}, frequency {}",
                         cfg.shear.amplitude(),
                         cfg.shear.frequency()
+                    ),
+                    crate::protocol::ProtocolKind::Stress => format!(
+                        "stress {}, duration {}",
+                        cfg.shear.stress(),
+                        cfg.shear.duration()
                     ),
                     _ => format!("shear.rate = {}", cfg.shear.rate),
                 }
