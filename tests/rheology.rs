@@ -359,12 +359,25 @@ fn a_creep_sweep_stops_below_and_flows_above_the_yield_stress() {
     let mut lines = csv.lines();
     assert_eq!(
         lines.next().unwrap(),
-        "stress,rate_measured,rate_sem,strain_final,time_end,flowing,runs"
+        "stress,rate_measured,rate_sem,stress_xy_time_mean,strain_final,time_end,flowing,runs"
     );
     let rows: Vec<Vec<f64>> = lines
         .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
         .collect();
     assert_eq!(rows.len(), 2);
+    // the stopped run never reached its measured part; the flowing one's foam carries
+    // part of the applied stress
+    assert!(
+        rows[0][3].is_nan() && rows[1][3] > 0.0 && rows[1][3] < 3e-2,
+        "{rows:?}"
+    );
+    let rows: Vec<Vec<f64>> = rows
+        .into_iter()
+        .map(|mut r| {
+            r.remove(3);
+            r
+        })
+        .collect();
     // stopped: the whole duration, a small strain; flowing: the whole strain, early
     assert_eq!((rows[0][4], rows[0][5]), (5e3, 0.0), "{rows:?}");
     assert!(rows[0][3] > 0.0 && rows[0][3] < 0.2, "{rows:?}");

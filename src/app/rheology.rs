@@ -441,6 +441,7 @@ pub fn creep(args: &CreepArgs, log: &(dyn Fn(&str) + Sync)) -> Result<Creep> {
     let mut curves = Vec::new();
     for (sweep, &stress) in done.iter().zip(&stresses) {
         let (mut rates, mut strains, mut times, mut flowing) = (vec![], vec![], vec![], 0);
+        let mut stresses_in_time = Vec::new();
         for p in &sweep.points {
             let s = summary::read(&p.dir)?;
             let (Some(rate), Some(time), Some(strain)) =
@@ -449,6 +450,7 @@ pub fn creep(args: &CreepArgs, log: &(dyn Fn(&str) + Sync)) -> Result<Creep> {
                 bail!("{}: not a stress-controlled run", p.dir.display());
             };
             rates.push(rate);
+            stresses_in_time.extend(s.stress_xy_time_mean);
             times.push(time);
             flowing += usize::from(time < args.duration);
             strains.push(strain);
@@ -463,6 +465,7 @@ pub fn creep(args: &CreepArgs, log: &(dyn Fn(&str) + Sync)) -> Result<Creep> {
             stress,
             rate_measured: r.mean.unwrap_or(f64::NAN),
             rate_sem: r.std_error.unwrap_or(0.0),
+            stress_xy_time_mean: Spread::of(&stresses_in_time).mean.unwrap_or(f64::NAN),
             strain_final: g.mean.unwrap_or(f64::NAN),
             time_end: t.mean.unwrap_or(f64::NAN),
             flowing,

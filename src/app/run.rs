@@ -487,6 +487,7 @@ fn finish(
         summary.plate_drag = Some(cfg.shear.plate_drag());
         summary.time_end = Some(sim.state.t);
         summary.strain_end = Some(sim.state.strain);
+        summary.stress_xy_time_mean = m.stress_xy_in_time.as_ref().and_then(|s| s.mean());
         // over the measured part, or the whole run when that is empty
         let [t0, g0] = m
             .measured_since

@@ -243,6 +243,9 @@ pub struct CreepPoint {
     /// Mean rate over the measured part, or the whole run if it stopped before (1/tau_d).
     pub rate_measured: f64,
     pub rate_sem: f64,
+    /// The foam's mean shear stress over time in the measured part (virial, units
+    /// F0 / <R>), over the runs that reached it (NaN if none did).
+    pub stress_xy_time_mean: f64,
     /// Strain reached (accumulated) and the time it took (units tau_d).
     pub strain_final: f64,
     pub time_end: f64,
@@ -256,6 +259,7 @@ impl Table for CreepPoint {
         "stress",
         "rate_measured",
         "rate_sem",
+        "stress_xy_time_mean",
         "strain_final",
         "time_end",
         "flowing",

@@ -120,6 +120,11 @@ pub struct Summary {
     pub plate_drag: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rate_measured: Option<f64>,
+    /// Under stress control: the mean shear stress over the time of the measured part
+    /// (`stress_xy_mean` weighs by strain), the foam's point on a flow curve with
+    /// `rate_measured`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stress_xy_time_mean: Option<f64>,
     /// Under stress control: the time and the (accumulated) strain at the end; the run
     /// ends at `shear.duration` when the foam stops before its strain.
     #[serde(default, skip_serializing_if = "Option::is_none")]

@@ -41,6 +41,10 @@ pub struct Measurements {
     /// checkpoints): with the last state, the mean rate of a stress-controlled run.
     #[serde(default)]
     pub measured_since: Option<[f64; 2]>,
+    /// The shear stress averaged over time, from the first measured state, under stress
+    /// control (where the rate varies, so the strain-weighted mean overweights fast moments).
+    #[serde(default)]
+    pub stress_xy_in_time: Option<TrapezoidMean>,
 }
 
 /// Grid of the turnover sampler (strain): below the drops' durations at every rate.
@@ -71,6 +75,7 @@ impl Measurements {
             moduli: None,
             turnover: Some(Turnover::new(n_bubbles, measure_from, TURNOVER_GRID)),
             measured_since: None,
+            stress_xy_in_time: None,
         }
     }
 

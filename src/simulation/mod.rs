@@ -26,6 +26,7 @@ pub mod outputs;
 use crate::dynamics::integrate::{Counters, Integrator};
 use crate::dynamics::{Model, ModelState};
 use crate::io::config::Config;
+use crate::measure::energy::TrapezoidMean;
 use crate::measure::events::{Frame, Pair};
 use crate::measure::rearrangements::Snapshot;
 use crate::measure::{Measurements, Mechanics};
@@ -366,8 +367,9 @@ impl Simulation {
             &m.inter.overlaps,
             &mut self.bubble_energy,
         );
+        let mech_stress = m.inter.stress_xy(&m.bx);
         let mech = Mechanics {
-            stress_xy: m.inter.stress_xy(&m.bx),
+            stress_xy: mech_stress,
             pressure,
         };
         let snapshot = Snapshot {
@@ -381,6 +383,12 @@ impl Simulation {
             .observe(self.state.strain, &frame, &snapshot, mech);
         if self.measurements.measured_since.is_none() && self.state.strain >= self.transient {
             self.measurements.measured_since = Some([self.state.t, self.state.strain]);
+            if self.protocol.kind() == crate::protocol::ProtocolKind::Stress {
+                self.measurements.stress_xy_in_time = Some(TrapezoidMean::new(self.state.t));
+            }
+        }
+        if let Some(m) = &mut self.measurements.stress_xy_in_time {
+            m.observe(self.state.t, mech_stress);
         }
         let strain = self.state.strain;
         let view = StepView {
