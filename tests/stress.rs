@@ -8,6 +8,16 @@ use foam::model::geometry::SimBox;
 use foam::model::{Foam, Kind};
 use foam::simulation::Simulation;
 
+/// `foam run` into `out` under a constant applied `stress`, with the keys `sets`; its
+/// summary.json.
+fn run_under_stress(out: &std::path::Path, stress: f64, sets: &[&str]) -> serde_json::Value {
+    let stress = format!("shear.stress={stress}");
+    let mut all = vec!["shear.protocol=stress", stress.as_str()];
+    all.extend_from_slice(sets);
+    common::ok(&common::foam(&common::run_args(out, &all)));
+    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
+}
+
 fn stress_config(stress: f64, drag: f64, duration: f64, strain: f64) -> Config {
     let text = format!(
         "version = 1\n[shear]\nprotocol = \"stress\"\nstress = {stress:e}\nplate_drag = {drag:e}\n\
@@ -70,19 +80,12 @@ fn a_foam_creeps_and_stops_below_the_yield_stress_and_flows_above_it() {
     let run = |name: &str, stress: f64| {
         let out = d.path().join(name);
         let sets = [
-            "system.n_bubbles=64".to_string(),
-            "shear.protocol=stress".into(),
-            format!("shear.stress={stress}"),
-            "shear.duration=2e4".into(),
-            "shear.transient=0.3".into(),
-            "shear.strain=1.0".into(),
+            "system.n_bubbles=64",
+            "shear.duration=2e4",
+            "shear.transient=0.3",
+            "shear.strain=1.0",
         ];
-        let sets: Vec<&str> = sets.iter().map(String::as_str).collect();
-        common::ok(&common::foam(&common::run_args(&out, &sets)));
-        let s: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
-                .unwrap();
-        (s, out)
+        (run_under_stress(&out, stress, &sets), out)
     };
     let (creep, out) = run("creep", 1e-3);
     assert_eq!(creep["protocol"], "stress");
@@ -165,21 +168,14 @@ fn a_stress_controlled_run_resumes_exactly() {
 fn local_drag_creeps_and_flows_under_stress_control() {
     let d = tempfile::tempdir().unwrap();
     let run = |name: &str, stress: f64| {
-        let out = d.path().join(name);
         let sets = [
-            "system.n_bubbles=36".to_string(),
-            "dynamics.dissipation=local".into(),
-            "shear.protocol=stress".into(),
-            format!("shear.stress={stress}"),
-            "shear.duration=1e4".into(),
-            "shear.transient=0.2".into(),
-            "shear.strain=0.5".into(),
+            "system.n_bubbles=36",
+            "dynamics.dissipation=local",
+            "shear.duration=1e4",
+            "shear.transient=0.2",
+            "shear.strain=0.5",
         ];
-        let sets: Vec<&str> = sets.iter().map(String::as_str).collect();
-        common::ok(&common::foam(&common::run_args(&out, &sets)));
-        let s: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
-                .unwrap();
+        let s = run_under_stress(&d.path().join(name), stress, &sets);
         (
             s["time_end"].as_f64().unwrap(),
             s["strain_end"].as_f64().unwrap(),

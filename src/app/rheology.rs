@@ -158,12 +158,7 @@ pub struct FlowCurveArgs {
 /// Runs (or resumes) the flow-curve sweep into `args.runs.out`, then writes the table, the fit
 /// and the figure. Returns the result, also printed by the CLI.
 pub fn flow_curve(args: &FlowCurveArgs, log: &(dyn Fn(&str) + Sync)) -> Result<FlowCurve> {
-    let mut rates = args.rates.clone();
-    if let Some(r) = rates.iter().find(|r| !(r.is_finite() && **r > 0.0)) {
-        bail!("--rates: {r} is not a shear rate (each must be finite and > 0)");
-    }
-    rates.sort_by(f64::total_cmp);
-    rates.dedup();
+    let rates = positive_sorted(&args.rates, "--rates", "a shear rate")?;
     if rates.len() < 4 {
         bail!(
             "--rates: {} distinct rates; a Herschel–Bulkley fit (3 parameters) needs at least 4",
@@ -267,12 +262,7 @@ pub fn flow_curve(args: &FlowCurveArgs, log: &(dyn Fn(&str) + Sync)) -> Result<F
 /// Runs (or resumes) one oscillatory run per amplitude and seed into `args.runs.out`, then
 /// writes the moduli against amplitude, the crossing `G' = G''` and the figure.
 pub fn oscillation(args: &OscillationArgs, log: &(dyn Fn(&str) + Sync)) -> Result<Oscillation> {
-    let mut amps = args.amplitudes.clone();
-    if let Some(a) = amps.iter().find(|a| !(a.is_finite() && **a > 0.0)) {
-        bail!("--amplitudes: {a} is not a strain amplitude (each must be finite and > 0)");
-    }
-    amps.sort_by(f64::total_cmp);
-    amps.dedup();
+    let amps = positive_sorted(&args.amplitudes, "--amplitudes", "a strain amplitude")?;
     if args.cycles == 0 {
         bail!("--cycles 0: must be >= 1");
     }
@@ -389,12 +379,7 @@ pub fn oscillation(args: &OscillationArgs, log: &(dyn Fn(&str) + Sync)) -> Resul
 /// Runs (or resumes) the creep sweep into `args.runs.out`: one stress-controlled run per
 /// stress and seed, then the table, the bracket of the yield stress and the figure.
 pub fn creep(args: &CreepArgs, log: &(dyn Fn(&str) + Sync)) -> Result<Creep> {
-    let mut stresses = args.stresses.clone();
-    if let Some(s) = stresses.iter().find(|s| !(s.is_finite() && **s > 0.0)) {
-        bail!("--stresses: {s} is not an applied stress (each must be finite and > 0)");
-    }
-    stresses.sort_by(f64::total_cmp);
-    stresses.dedup();
+    let stresses = positive_sorted(&args.stresses, "--stresses", "an applied stress")?;
     for (name, v) in [("--duration", args.duration), ("--strain", args.strain)] {
         if !(v.is_finite() && v > 0.0) {
             bail!("{name} {v}: must be finite and > 0");
@@ -685,6 +670,17 @@ pub fn jamming(args: &JammingArgs, log: &(dyn Fn(&str) + Sync)) -> Result<Jammin
         &args.runs.out.join("jamming"),
     )?;
     Ok(result)
+}
+
+/// The values of option `option`, sorted and without repeats, each `what` (finite, > 0).
+fn positive_sorted(values: &[f64], option: &str, what: &str) -> Result<Vec<f64>> {
+    if let Some(v) = values.iter().find(|v| !(v.is_finite() && **v > 0.0)) {
+        bail!("{option}: {v} is not {what} (each must be finite and > 0)");
+    }
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    v.dedup();
+    Ok(v)
 }
 
 /// Refuses `--set` keys that `command` sets itself.

@@ -697,10 +697,7 @@ impl Figure for CreepPlot {
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {
         let root = root.titled(&self.title, ("sans-serif", 18)).map_err(pe)?;
-        let all = || self.curves.iter().flat_map(|c| c.1.iter());
-        let (x_lo, x_hi) = log_range(all().map(|p| p.0));
-        let (y_lo, y_hi) = log_range(all().map(|p| p.1));
-        let mut c = chart(&root, (x_lo..x_hi).log_scale(), (y_lo..y_hi).log_scale())?;
+        let mut c = log_log(&root, self.curves.iter().flat_map(|c| c.1.iter()))?;
         c.configure_mesh()
             .x_desc("time t (τ_d)")
             .y_desc("strain γ")
