@@ -47,10 +47,7 @@ fn load(path: &std::path::Path) -> Option<Foam> {
     let f64_at = |o: usize| f64::from_le_bytes(b[o..o + 8].try_into().unwrap());
     let n = u64::from_le_bytes(b[0..8].try_into().unwrap()) as usize;
     let mut foam = Foam {
-        bx: foam::model::geometry::SimBox {
-            lx: f64_at(8),
-            ly: f64_at(16),
-        },
+        bx: foam::model::geometry::SimBox::new(f64_at(8), f64_at(16)),
         pos: Vec::with_capacity(n),
         radii: Vec::with_capacity(n),
         kinds: Vec::with_capacity(n),
@@ -84,10 +81,7 @@ fn packed(n: usize, phi: f64) -> Foam {
     let foam = if n >= 1_000_000 && n.is_multiple_of(10) {
         let base = packed(n / 10, phi);
         let mut f = Foam {
-            bx: foam::model::geometry::SimBox {
-                lx: 10.0 * base.bx.lx,
-                ly: base.bx.ly,
-            },
+            bx: foam::model::geometry::SimBox::new(10.0 * base.bx.lx, base.bx.ly),
             pos: Vec::new(),
             radii: Vec::new(),
             kinds: Vec::new(),

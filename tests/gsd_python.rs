@@ -85,6 +85,65 @@ fn trajectory_round_trips_through_the_python_gsd_reader() {
     );
 }
 
+/// Lees–Edwards: the box has HOOMD's tilt factor `xy` (the images' offset over `L_y`),
+/// and each position is its image inside the tilted box, as HOOMD keeps particles.
+#[test]
+fn a_lees_edwards_trajectory_has_the_tilted_box() {
+    use foam::simulation::outputs::{hoomd_image, hoomd_tilt};
+    if !reader_available("a_lees_edwards_trajectory_has_the_tilted_box") {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let status = Command::new(env!("CARGO_BIN_EXE_foam"))
+        .args(["run", "-q", "--out", out.to_str().unwrap()])
+        .args(["--set", "system.boundary=lees-edwards"])
+        .args(["--set", "system.n_bubbles=36", "--set", "shear.rate=1e-2"])
+        .args(["--set", "shear.strain=0.7", "--set", "shear.transient=0.0"])
+        .args(["--set", "output.trajectory_interval=0.1"])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let frame = |foam: &foam::model::Foam, strain: f64| {
+        let xy = hoomd_tilt(&foam.bx);
+        serde_json::json!({
+            "position": foam.pos.iter().map(|&p| {
+                let (q, _) = hoomd_image(&foam.bx, xy, p);
+                vec![q[0], q[1], 0.0]
+            }).collect::<Vec<_>>(),
+            "diameter": foam.radii.iter().map(|r| 2.0 * r).collect::<Vec<_>>(),
+            "typeid": vec![0; foam.len()],
+            "box": [foam.bx.lx, foam.bx.ly, 0.0, xy, 0.0, 0.0],
+            "log": { "foam/strain": strain },
+        })
+    };
+    let first = foam::io::files::read_foam_csv(&out.join("start.csv")).unwrap();
+    let last = foam::io::files::read_foam_csv(&out.join("final.csv")).unwrap();
+    // strain 0.7 of a square box: the offset is past half the width and wraps
+    assert!(hoomd_tilt(&last.bx) < 0.0 && last.bx.tilt > 0.0);
+    let expected = serde_json::json!({
+        "frames": 8,
+        "N": 36,
+        "types": ["interior", "bottom", "top"],
+        "first": frame(&first, 0.0),
+        "last": frame(&last, 0.7),
+    });
+    let exp_path = dir.path().join("expected.json");
+    std::fs::write(&exp_path, expected.to_string()).unwrap();
+    let checker = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/python/check_gsd.py");
+    let o = python(&[
+        checker,
+        out.join("trajectory.gsd").to_str().unwrap(),
+        exp_path.to_str().unwrap(),
+    ]);
+    assert!(
+        o.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
 #[test]
 fn a_killed_run_leaves_a_readable_trajectory() {
     if !reader_available("a_killed_run_leaves_a_readable_trajectory") {

@@ -62,8 +62,8 @@ fn stepping_does_not_allocate() {
     let state_w = w.state();
     let (mut cr, mut cw) = (r.counters(), w.counters());
     let n = allocations_in(|| {
-        r.refresh(&mut sys_r, &yr).unwrap();
-        w.refresh(&mut sys_w, &yw).unwrap();
+        r.refresh(&mut sys_r, 0.0, &yr).unwrap();
+        w.refresh(&mut sys_w, 0.0, &yw).unwrap();
         // Every 7th step is clipped, as when landing on output times.
         for k in 0..300 {
             let cap = if k % 7 == 0 { 1e-3 } else { 1.0 };

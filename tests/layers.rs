@@ -7,7 +7,7 @@ const LAYERS: [(&str, &[&str]); 8] = [
     ("model", &[]),
     ("dynamics", &["model"]),
     ("protocol", &["model", "dynamics"]),
-    ("measure", &[]),
+    ("measure", &["model"]),
     ("io", &["model", "dynamics", "protocol", "measure"]),
     (
         "simulation",

@@ -179,7 +179,7 @@ fn drop_render_shows_the_changed_bubbles(run: &Path) {
 #[test]
 fn rendered_disks_sit_where_the_bubbles_are() {
     let foam_cfg = Foam {
-        bx: SimBox { lx: 20.0, ly: 16.0 },
+        bx: SimBox::new(20.0, 16.0),
         pos: vec![[3.0, 0.8], [10.0, 8.0], [15.0, 15.0], [19.5, 6.0]],
         radii: vec![0.8, 1.5, 1.0, 1.2],
         kinds: vec![Kind::Bottom, Kind::Interior, Kind::Top, Kind::Interior],

@@ -31,7 +31,7 @@ fn stress_config(stress: f64, drag: f64, duration: f64, strain: f64) -> Config {
 /// bubble follows the plate's affine flow.
 #[test]
 fn with_the_plates_alone_the_plate_moves_as_the_force_balance_says() {
-    let bx = SimBox { lx: 20.0, ly: 10.0 };
+    let bx = SimBox::new(20.0, 10.0);
     let foam = Foam {
         bx,
         pos: vec![[3.0, 0.5], [9.0, 9.5], [15.0, 9.5], [6.0, 4.0]],

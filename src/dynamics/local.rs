@@ -1,5 +1,8 @@
 //! Local dissipation (paper eqs. 3, 5; SPEC 4): for every interior bubble i,
 //! `b sum_j w_ij (v_i - v_j) + b sum_plates w_p (v_i - V_p) = F_i`.
+//! Under Lees–Edwards (SPEC 10) `v_j` is the velocity of the image of j that i touches,
+//! `v_j + n_ij gamma_dot L_y x_hat` for the image `n_ij` rows up; there are no plates, so
+//! the whole network floats and its mean velocity is the mean affine velocity.
 //!
 //! With boundary velocities known this is `A v_I = F_I / b + L_IB v_B + W_p V_p`, `A` the
 //! interior block of the weighted overlap-network Laplacian plus the plate weights on its
@@ -745,6 +748,13 @@ impl Dissipation for LocalDrag {
             let (iu, ju) = (i as usize, j as usize);
             match (kinds[iu] == Kind::Interior, kinds[ju] == Kind::Interior) {
                 (true, true) => {
+                    // under Lees–Edwards j's partner may be an image n rows away, moving
+                    // n gamma_dot L_y faster: w (v_i - v_j - n gamma_dot L_y) on i
+                    let jump = shear.image_velocity(pos[iu][1], pos[ju][1]);
+                    if jump != 0.0 {
+                        self.rhs[iu][0] += w * jump;
+                        self.rhs[ju][0] -= w * jump;
+                    }
                     self.edges.push((i, j, w, p));
                     let (a, b) = (find(&mut self.parent, i), find(&mut self.parent, j));
                     if a != b {
@@ -1031,7 +1041,7 @@ mod tests {
     fn free_pair_decays_at_half_the_mean_field_rate_and_moves_affinely() {
         let (r1, r2, d0, rate) = (1.0, 0.6, 1.2, 1e-2);
         let foam = Foam {
-            bx: SimBox { lx: 40.0, ly: 40.0 },
+            bx: SimBox::new(40.0, 40.0),
             pos: vec![[20.0, 12.0], [20.0 + d0, 12.0]],
             radii: vec![r1, r2],
             kinds: vec![Kind::Interior; 2],
@@ -1079,7 +1089,7 @@ mod tests {
     #[test]
     fn bubble_on_boundary_bubbles_of_one_plate_agrees_with_mean_field() {
         let foam = Foam {
-            bx: SimBox { lx: 30.0, ly: 30.0 },
+            bx: SimBox::new(30.0, 30.0),
             pos: vec![[10.0, 1.0], [12.0, 1.0], [11.0, 2.4]],
             radii: vec![1.0, 1.0, 1.0],
             kinds: vec![Kind::Top, Kind::Top, Kind::Interior],
@@ -1104,7 +1114,7 @@ mod tests {
     fn chain_between_the_plates_has_the_hand_solved_velocities() {
         // bottom - 1 - 2 - top, in a vertical line, every overlap above the ramp
         let foam = Foam {
-            bx: SimBox { lx: 30.0, ly: 7.4 },
+            bx: SimBox::new(30.0, 7.4),
             pos: vec![[10.0, 1.0], [10.0, 2.8], [10.0, 4.5], [10.0, 6.4]],
             radii: vec![1.0, 1.0, 1.0, 1.0],
             kinds: vec![Kind::Bottom, Kind::Interior, Kind::Interior, Kind::Top],
@@ -1201,7 +1211,7 @@ mod tests {
     fn floating_cluster_is_the_vanishing_background_drag_limit() {
         // a floating triangle, an isolated bubble, and an anchored pair on the bottom plate
         let foam = Foam {
-            bx: SimBox { lx: 40.0, ly: 30.0 },
+            bx: SimBox::new(40.0, 30.0),
             pos: vec![
                 [10.0, 15.0],
                 [11.7, 15.2],

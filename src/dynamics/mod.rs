@@ -74,17 +74,32 @@ impl std::error::Error for DynamicsError {}
 pub const MAX_OVERLAP_RATIO: f64 = 0.9;
 
 /// The imposed flow: affine velocity `gamma_dot y x_hat`; the top plate moves at
-/// `gamma_dot L_y`.
+/// `gamma_dot L_y`, or under Lees–Edwards the row of images above at that speed.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Shear {
     pub rate: f64,
     pub ly: f64,
+    /// Periodic in y with sheared images (no plates).
+    pub lees_edwards: bool,
 }
 
 impl Shear {
     #[inline(always)]
     pub fn affine(&self, y: f64) -> f64 {
         self.rate * y
+    }
+
+    /// The x velocity of the image of a bubble at `yb` nearest to a bubble at `ya`
+    /// relative to the bubble itself: `n gamma_dot L_y` for the image `n` rows up
+    /// (Lees–Edwards), 0 between plates. Unwrapped positions make `gamma_dot y` continuous
+    /// along a trajectory, so this jump appears only between a bubble and an image.
+    #[inline]
+    pub fn image_velocity(&self, ya: f64, yb: f64) -> f64 {
+        if self.lees_edwards {
+            crate::model::geometry::round_fast((ya - yb) / self.ly) * self.rate * self.ly
+        } else {
+            0.0
+        }
     }
 
     pub fn plate_velocity(&self, top: bool) -> f64 {
@@ -190,10 +205,23 @@ pub trait Dissipation {
     fn restore_carried_state(&mut self, _state: Vec<[f64; 2]>) {}
 }
 
+/// The imposed strain as a function of time on the current stretch of constant rate:
+/// `gamma(t) = strain0 + gamma_dot (t - t0)`. Under Lees–Edwards it places the images at
+/// every evaluation (an integrator's stages lie at different times); protocols whose rate
+/// changes set it where it does.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Clock {
+    pub t0: f64,
+    pub strain0: f64,
+}
+
 /// The saved state of a [`Model`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ModelState {
     pub nlist_reference: Vec<[f64; 2]>,
+    /// The images' offset at that build (Lees–Edwards).
+    #[serde(default)]
+    pub nlist_tilt: f64,
     pub nlist_builds: u64,
     pub dissipation: Vec<[f64; 2]>,
     pub contact_changes: u64,
@@ -204,8 +232,14 @@ pub struct ModelState {
 pub struct Model {
     pub radii: Vec<f64>,
     pub kinds: Vec<Kind>,
+    /// The box; under Lees–Edwards its offset is that of the last evaluation's time.
     pub bx: SimBox,
     pub shear: Shear,
+    /// The imposed strain in time, for the images' offset.
+    pub clock: Clock,
+    /// The strain the foam's images had when the model was built (a Lees–Edwards start
+    /// taken from a sheared configuration): the clock's strain counts from it.
+    start_strain: f64,
     pub drag_ramp: f64,
     pub nlist: NeighbourList,
     /// The interactions of the last evaluation (after an accepted step: at its end point).
@@ -242,7 +276,10 @@ impl Model {
             shear: Shear {
                 rate,
                 ly: foam.bx.ly,
+                lees_edwards: foam.bx.periodic_y(),
             },
+            clock: Clock::default(),
+            start_strain: foam.bx.tilt / foam.bx.ly,
             drag_ramp,
             nlist: NeighbourList::new(skin, reach),
             inter: Interactions::default(),
@@ -258,14 +295,27 @@ impl Model {
 
     /// The simple shear imposed between `reference` (a list's build) and `pos`: the top
     /// plate's displacement over `L_y` (every top bubble moves with the plate, so this is
-    /// exact); 0 without plate bubbles. Neighbour lists test staleness in this co-moving
-    /// frame ([`NeighbourList::update_sheared`]), so affine motion alone does not rebuild
-    /// them: under shear at rate 1e-3 the lab-frame test rebuilt every few steps.
+    /// exact), under Lees–Edwards the images' displacement; 0 without either. Neighbour
+    /// lists test staleness in this co-moving frame ([`NeighbourList::update_sheared`]),
+    /// so affine motion alone does not rebuild them: under shear at rate 1e-3 the
+    /// lab-frame test rebuilt every few steps.
     pub fn shear_since(&self, pos: &[[f64; 2]], reference: &[[f64; 2]]) -> f64 {
+        if self.bx.periodic_y() {
+            return (self.bx.tilt - self.nlist.reference_tilt()) / self.bx.ly;
+        }
         match self.plate_probe {
             Some(k) if reference.len() == pos.len() => (pos[k][0] - reference[k][0]) / self.bx.ly,
             _ => 0.0,
         }
+    }
+
+    /// Places the images for time `t` ([`Model::clock`]); nothing between plates, where
+    /// the plate bubbles' positions carry the strain.
+    #[inline]
+    pub fn at_time(&mut self, t: f64) {
+        let c = self.clock;
+        self.bx
+            .set_strain(self.start_strain + c.strain0 + self.shear.rate * (t - c.t0));
     }
 
     /// The top plate's velocity in `vel` (`None` without plate bubbles).
@@ -290,6 +340,7 @@ impl Model {
     pub fn save(&self) -> ModelState {
         ModelState {
             nlist_reference: self.nlist.reference().to_vec(),
+            nlist_tilt: self.nlist.reference_tilt(),
             nlist_builds: self.nlist.builds(),
             dissipation: self.dissipation.carried_state(),
             contact_changes: self.contact_changes,
@@ -314,8 +365,12 @@ impl Model {
                 s.dissipation.len()
             ));
         }
+        let at_build = SimBox {
+            tilt: s.nlist_tilt,
+            ..self.bx
+        };
         self.nlist
-            .restore(&s.nlist_reference, &self.radii, &self.bx, s.nlist_builds);
+            .restore(&s.nlist_reference, &self.radii, &at_build, s.nlist_builds);
         self.dissipation.restore_carried_state(s.dissipation);
         self.contact_changes = s.contact_changes;
         self.contact_hash = s.contact_hash;
@@ -474,7 +529,7 @@ impl Model {
         drive: PlateDrive,
     ) -> Result<(), DynamicsError> {
         let ly = self.shear.ly;
-        let at = |rate| Shear { rate, ly };
+        let at = |rate| Shear { rate, ..self.shear };
         let (kinds, nlist, inter) = (&self.kinds, &self.nlist, &self.inter);
         let d = &mut self.dissipation;
         d.velocities(pos, kinds, nlist, inter, at(0.0), vel, observed)?;
@@ -541,7 +596,7 @@ mod tests {
 
     fn pair(r1: f64, r2: f64, d: f64, drag_ramp: f64) -> (Model, Vec<[f64; 2]>) {
         let foam = Foam {
-            bx: SimBox { lx: 40.0, ly: 40.0 },
+            bx: SimBox::new(40.0, 40.0),
             pos: vec![[20.0 - d / 2.0, 20.0], [20.0 + d / 2.0, 20.0]],
             radii: vec![r1, r2],
             kinds: vec![Kind::Interior; 2],
@@ -598,7 +653,7 @@ mod tests {
     #[test]
     fn isolated_bubble_follows_affine_flow_and_boundaries_follow_plates() {
         let foam = Foam {
-            bx: SimBox { lx: 30.0, ly: 20.0 },
+            bx: SimBox::new(30.0, 20.0),
             pos: vec![[5.0, 7.0], [10.0, 0.5], [15.0, 19.5]],
             radii: vec![1.0, 1.0, 1.0],
             kinds: vec![Kind::Interior, Kind::Bottom, Kind::Top],
@@ -615,7 +670,7 @@ mod tests {
     #[test]
     fn a_driven_plate_moves_as_its_force_balance_says() {
         let foam = Foam {
-            bx: SimBox { lx: 30.0, ly: 20.0 },
+            bx: SimBox::new(30.0, 20.0),
             // the interior bubble below and to the left of the top bubble, overlapping it
             pos: vec![[10.0, 0.5], [15.0, 19.5], [14.0, 18.0]],
             radii: vec![1.0, 1.0, 1.0],
@@ -661,7 +716,7 @@ mod tests {
     fn a_driven_plate_under_local_drag_balances_its_contacts() {
         let local = || Box::new(LocalDrag::new(LocalSolver::Cholesky, 1e-10));
         let stack = |x: f64| Foam {
-            bx: SimBox { lx: 30.0, ly: 5.6 },
+            bx: SimBox::new(30.0, 5.6),
             pos: vec![[15.0, 1.0], [x, 2.8], [15.0, 4.6]],
             radii: vec![1.0; 3],
             kinds: vec![Kind::Bottom, Kind::Interior, Kind::Top],
@@ -701,7 +756,7 @@ mod tests {
     #[test]
     fn bubble_pressed_on_a_plate_relaxes_away_from_it() {
         let foam = Foam {
-            bx: SimBox { lx: 30.0, ly: 20.0 },
+            bx: SimBox::new(30.0, 20.0),
             pos: vec![[5.0, 0.8]],
             radii: vec![1.0],
             kinds: vec![Kind::Interior],
@@ -734,5 +789,142 @@ mod tests {
             m.eval(&pos, &mut v),
             Err(DynamicsError::NonFinite(_))
         ));
+    }
+
+    /// Lees–Edwards tests: both drag forms.
+    fn drags() -> [(&'static str, Box<dyn Dissipation + Send>); 2] {
+        [
+            ("mean-field", Box::new(MeanField::default())),
+            (
+                "local",
+                Box::new(LocalDrag::new(LocalSolver::Cholesky, 1e-10)),
+            ),
+        ]
+    }
+
+    /// A compressed triangular crystal (spacing 1.9, radius 1) filling a Lees–Edwards box,
+    /// sheared affinely to strain `gamma` with its images.
+    fn sheared_crystal(gamma: f64) -> Foam {
+        use crate::model::geometry::Boundary;
+        let (a, cols, rows) = (1.9, 8, 8);
+        let h = a * 3f64.sqrt() / 2.0;
+        let mut bx =
+            SimBox::new(cols as f64 * a, rows as f64 * h).with_boundary(Boundary::LeesEdwards);
+        bx.set_strain(gamma);
+        let pos = (0..rows * cols)
+            .map(|k| {
+                let (i, j) = (k % cols, k / cols);
+                let y = (j as f64 + 0.5) * h;
+                [(i as f64 + 0.5 * (j % 2) as f64) * a + gamma * y, y]
+            })
+            .collect();
+        Foam {
+            bx,
+            pos,
+            radii: vec![1.0; rows * cols],
+            kinds: vec![Kind::Interior; rows * cols],
+        }
+    }
+
+    /// Every bubble of a Bravais lattice sits in the same centrosymmetric surroundings,
+    /// across the sheared boundary too, so the forces vanish and the affine flow is the
+    /// solution: the crystal follows the imposed shear and its images exactly, under both
+    /// drag forms.
+    #[test]
+    fn an_affine_crystal_is_stationary_in_the_sheared_frame() {
+        use crate::dynamics::integrate::{rkc::Rkc, rkc::Settings, System, Tolerance};
+        let (gamma0, rate) = (0.07, 1e-2);
+        for (name, drag) in drags() {
+            let foam = sheared_crystal(gamma0);
+            let mut m = Model::new(&foam, rate, 1e-3, 0.3, 1.0, drag);
+            let mut v = vec![[0.0; 2]; foam.len()];
+            System::eval_final(&mut m, 0.0, &foam.pos, &mut v).unwrap();
+            assert!(
+                m.inter.contacts() == 3 * foam.len(),
+                "{name}: {}",
+                m.inter.contacts()
+            );
+            for (p, u) in foam.pos.iter().zip(&v) {
+                assert!(
+                    (u[0] - rate * p[1]).abs() < 1e-12 && u[1].abs() < 1e-12,
+                    "{name}: {u:?}"
+                );
+            }
+            // and it stays so: strain 0.3 later every bubble has moved affinely
+            let mut it = Rkc::new(foam.len(), Settings::default());
+            let (mut t, mut y) = (0.0, foam.pos.clone());
+            while t < 30.0 {
+                let cap = 30.0 - t;
+                it.step(&mut m, &mut t, &mut y, cap, Tolerance::absolute(1e-6))
+                    .unwrap();
+            }
+            for (p0, p) in foam.pos.iter().zip(&y) {
+                assert!(
+                    (p[0] - p0[0] - 0.3 * p0[1]).abs() < 1e-8 && (p[1] - p0[1]).abs() < 1e-8,
+                    "{name}"
+                );
+            }
+            assert!((m.bx.tilt - (gamma0 + 0.3) * m.bx.ly).abs() < 1e-12);
+        }
+    }
+
+    /// A pair touching across the sheared boundary moves relative to the image it touches
+    /// as the same pair inside the box: the image's own velocity (`gamma_dot L_y` more)
+    /// enters the local drag.
+    #[test]
+    fn a_pair_across_the_sheared_boundary_moves_as_the_pair_inside() {
+        use crate::model::geometry::Boundary;
+        let rate = 1e-2;
+        let relative = |drag: Box<dyn Dissipation + Send>, across: bool| {
+            let mut bx = SimBox::new(12.0, 10.0).with_boundary(Boundary::LeesEdwards);
+            bx.set_strain(0.4);
+            let (d, y_a) = ([0.6, 1.3], if across { 9.5 } else { 4.0 });
+            let b = [3.0 + d[0], y_a + d[1]];
+            // across: b's image one row down, where the file would put it
+            let b = if across {
+                [b[0] - bx.tilt, b[1] - bx.ly]
+            } else {
+                b
+            };
+            let foam = Foam {
+                bx,
+                pos: vec![[3.0, y_a], b],
+                radii: vec![1.0, 0.8],
+                kinds: vec![Kind::Interior; 2],
+            };
+            let mut m = Model::new(&foam, rate, 0.0, 0.3, 1.0, drag);
+            let mut v = vec![[0.0; 2]; 2];
+            m.eval(&foam.pos, &mut v).unwrap();
+            let jump = m.shear.image_velocity(foam.pos[0][1], foam.pos[1][1]);
+            assert_eq!(jump != 0.0, across);
+            // relative to the mean affine flow of the pair (the whole network floats)
+            let mean_affine = rate * (foam.pos[0][1] + foam.pos[1][1]) / 2.0;
+            let mean = [
+                (v[0][0] + v[1][0]) / 2.0 - mean_affine,
+                (v[0][1] + v[1][1]) / 2.0,
+            ];
+            ([v[0][0] - v[1][0] - jump, v[0][1] - v[1][1]], mean)
+        };
+        for (name, _) in drags() {
+            let make = || -> Box<dyn Dissipation + Send> {
+                if name == "local" {
+                    Box::new(LocalDrag::new(LocalSolver::Cholesky, 1e-10))
+                } else {
+                    Box::new(MeanField::default())
+                }
+            };
+            let (inside, _) = relative(make(), false);
+            let (across, mean) = relative(make(), true);
+            assert!(inside[0].abs() > 1e-3, "{name}: a pushing pair");
+            for c in 0..2 {
+                assert!(
+                    (inside[c] - across[c]).abs() < 1e-12,
+                    "{name}: {inside:?} vs {across:?}"
+                );
+            }
+            if name == "local" {
+                assert!(mean[0].abs() < 1e-12 && mean[1].abs() < 1e-12, "{mean:?}");
+            }
+        }
     }
 }

@@ -54,21 +54,8 @@ pub struct System {
     pub boundary: Boundary,
 }
 
-/// `system.boundary` (SPEC 10): the foam between plates, periodic in x. Lees–Edwards
-/// boundaries (`"lees-edwards"`) are specified but not built yet, so they are refused by
-/// name rather than run as something else.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Boundary {
-    #[default]
-    Plates,
-}
-
-impl std::fmt::Display for Boundary {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str("plates")
-    }
-}
+/// `system.boundary` (SPEC 10): plates (the paper's) or lees-edwards.
+pub use crate::model::geometry::Boundary;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -319,7 +306,7 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     (
         "system",
         "boundary",
-        "plates (between two plates, periodic in x); lees-edwards is specified (SPEC 10) but not built yet",
+        "plates (between two plates, periodic in x) | lees-edwards (periodic in x and y, images in y shifted by gamma L_y; no plates, so not with shear.protocol = stress)",
     ),
     (
         "packing",
@@ -707,6 +694,7 @@ impl Config {
             radius_half_width: s.radius_half_width,
             radius_sigma: s.radius_sigma,
             aspect: s.aspect,
+            boundary: s.boundary,
             seed: s.seed,
             force_tol: self.packing.force_tol,
             max_iterations: self.packing.max_iterations,
@@ -837,6 +825,12 @@ impl Config {
                 "shear.protocol = \"stress\" needs rkc or bs3 (ros2's Jacobian has no moving plate)",
             )?;
         }
+        check(
+            !(s.boundary == Boundary::LeesEdwards && sh.protocol == ProtocolKind::Stress),
+            "system.boundary",
+            "\"lees-edwards\"",
+            "shear.protocol = \"stress\" drives the top plate, and Lees–Edwards boundaries have no plates: use system.boundary = \"plates\"",
+        )?;
         check(
             !(i.method == Method::Ros2 && d.dissipation == DissipationForm::Local),
             "integrator.method",

@@ -1,8 +1,8 @@
 //! Files of a run folder (SPEC 9): atomic writes and the configuration CSVs.
 
 use super::tables::{parse_table, to_csv, BubbleRow};
-use crate::model::geometry::SimBox;
-use crate::model::Foam;
+use crate::model::geometry::{Boundary, SimBox};
+use crate::model::{Foam, Kind};
 use anyhow::{anyhow, bail, Context, Result};
 use std::io::Write;
 use std::path::Path;
@@ -34,19 +34,28 @@ pub fn sync_dir(path: &Path) -> Result<()> {
         .with_context(|| format!("cannot sync folder {}", dir.display()))
 }
 
-/// A configuration as CSV: `# lx=<L_x> ly=<L_y>`, a header, then `i,x,y,radius,kind` with
-/// x folded into `[0, L_x)`, every number in shortest round-trip form.
+/// A configuration as CSV: `# lx=<L_x> ly=<L_y>` (under Lees–Edwards followed by
+/// `boundary=lees-edwards tilt=<gamma L_y>`), a header, then `i,x,y,radius,kind` with each
+/// bubble in the primary cell (x in `[0, L_x)`; under Lees–Edwards y in `[0, L_y)` too),
+/// every number in shortest round-trip form.
 pub fn foam_csv(foam: &Foam) -> Result<Vec<u8>> {
     let rows: Vec<BubbleRow> = (0..foam.len())
-        .map(|i| BubbleRow {
-            i,
-            x: foam.bx.wrap_x(foam.pos[i][0]),
-            y: foam.pos[i][1],
-            radius: foam.radii[i],
-            kind: foam.kinds[i],
+        .map(|i| {
+            let [x, y] = foam.bx.wrap(foam.pos[i]);
+            BubbleRow {
+                i,
+                x,
+                y,
+                radius: foam.radii[i],
+                kind: foam.kinds[i],
+            }
         })
         .collect();
-    let mut out = format!("# lx={} ly={}\n", foam.bx.lx, foam.bx.ly).into_bytes();
+    let mut head = format!("# lx={} ly={}", foam.bx.lx, foam.bx.ly);
+    if foam.bx.periodic_y() {
+        head += &format!(" boundary={} tilt={}", foam.bx.boundary, foam.bx.tilt);
+    }
+    let mut out = format!("{head}\n").into_bytes();
     out.extend(to_csv(&rows)?);
     Ok(out)
 }
@@ -67,11 +76,18 @@ pub fn parse_foam_csv(text: &str) -> Result<Foam> {
     let meta = first
         .strip_prefix('#')
         .context("line 1: expected `# lx=<L_x> ly=<L_y>`")?;
-    let (mut lx, mut ly) = (None, None);
+    let (mut lx, mut ly, mut tilt) = (None, None, Some(0.0));
+    let mut boundary = Boundary::Plates;
     for kv in meta.split_whitespace() {
         match kv.split_once('=') {
             Some(("lx", v)) => lx = v.parse::<f64>().ok(),
             Some(("ly", v)) => ly = v.parse::<f64>().ok(),
+            Some(("tilt", v)) => tilt = v.parse::<f64>().ok().filter(|t| t.is_finite()),
+            Some(("boundary", "lees-edwards")) => boundary = Boundary::LeesEdwards,
+            Some(("boundary", "plates")) => boundary = Boundary::Plates,
+            Some(("boundary", b)) => {
+                bail!("line 1: boundary={b}: expected plates or lees-edwards")
+            }
             _ => {}
         }
     }
@@ -79,9 +95,14 @@ pub fn parse_foam_csv(text: &str) -> Result<Foam> {
         (Some(a), Some(b)) if a.is_finite() && b.is_finite() && a > 0.0 && b > 0.0 => (a, b),
         _ => bail!("line 1: expected `# lx=<L_x> ly=<L_y>` with positive numbers, found `{first}`"),
     };
+    let Some(tilt) = tilt else {
+        bail!("line 1: tilt must be a finite number, found `{first}`");
+    };
     let rows: Vec<BubbleRow> = parse_table(text.as_bytes()).map_err(|e| anyhow!("line {e}"))?;
+    let mut bx = SimBox::new(lx, ly).with_boundary(boundary);
+    bx.tilt = if bx.periodic_y() { tilt } else { 0.0 };
     let mut foam = Foam {
-        bx: SimBox { lx, ly },
+        bx,
         pos: Vec::with_capacity(rows.len()),
         radii: Vec::with_capacity(rows.len()),
         kinds: Vec::with_capacity(rows.len()),
@@ -102,7 +123,13 @@ pub fn parse_foam_csv(text: &str) -> Result<Foam> {
             bail!("bubble {n}: radius = {} must be > 0", r.radius);
         }
         if !(0.0..=ly).contains(&r.y) {
-            bail!("bubble {n}: y = {} lies outside the plates [0, {ly}]", r.y);
+            bail!("bubble {n}: y = {} lies outside the box [0, {ly}]", r.y);
+        }
+        if foam.bx.periodic_y() && r.kind != Kind::Interior {
+            bail!(
+                "bubble {n}: kind = {} under Lees–Edwards boundaries, which have no plates",
+                r.kind.name()
+            );
         }
         foam.pos.push([r.x, r.y]);
         foam.radii.push(r.radius);
@@ -119,15 +146,11 @@ pub fn parse_foam_csv(text: &str) -> Result<Foam> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::Kind;
 
     #[test]
     fn foam_csv_round_trips_bit_for_bit() {
         let foam = Foam {
-            bx: SimBox {
-                lx: 12.345678901234567,
-                ly: 9.87,
-            },
+            bx: SimBox::new(12.345678901234567, 9.87),
             pos: vec![[0.1 + 0.2, 1.0 / 3.0], [12.0, 9.0], [5.0, 0.25]],
             radii: vec![0.2, std::f64::consts::PI / 2.0, 1.0],
             kinds: vec![Kind::Bottom, Kind::Top, Kind::Interior],
@@ -135,6 +158,28 @@ mod tests {
         let text = String::from_utf8(foam_csv(&foam).unwrap()).unwrap();
         let back = parse_foam_csv(&text).unwrap();
         assert_eq!(back, foam);
+    }
+
+    #[test]
+    fn a_lees_edwards_foam_round_trips_with_its_images_offset() {
+        let mut bx = SimBox::new(12.0, 9.5).with_boundary(Boundary::LeesEdwards);
+        bx.set_strain(0.3);
+        // already in the primary cell, so the file holds the same numbers
+        let foam = Foam {
+            bx,
+            pos: vec![[0.5, 0.25], [11.0, 9.0], [5.0, 4.75]],
+            radii: vec![1.0, 0.5, 1.5],
+            kinds: vec![Kind::Interior; 3],
+        };
+        let text = String::from_utf8(foam_csv(&foam).unwrap()).unwrap();
+        assert!(
+            text.starts_with("# lx=12 ly=9.5 boundary=lees-edwards tilt="),
+            "{text}"
+        );
+        assert_eq!(parse_foam_csv(&text).unwrap(), foam);
+        let plate = text.replace("interior", "top");
+        let e = parse_foam_csv(&plate).unwrap_err().to_string();
+        assert!(e.contains("no plates"), "{e}");
     }
 
     #[test]
@@ -158,7 +203,7 @@ mod tests {
             ("# lx=10 ly=10\ni,x,y,kind\n0,1,1,interior\n", "radius"),
             (
                 "# lx=10 ly=10\ni,x,y,radius,kind\n0,1,1,1,interior\n1,5,11,1,top\n",
-                "outside the plates",
+                "outside the box",
             ),
             (
                 "# lx=10 ly=10\ni,x,y,radius,kind\n0,1,1,1,interior\n",

@@ -46,7 +46,7 @@ pub struct Summary {
     pub seed: u64,
     pub lx: f64,
     pub ly: f64,
-    /// `system.boundary` (`plates` for every run so far).
+    /// `system.boundary`.
     #[serde(default)]
     pub boundary: crate::io::config::Boundary,
     /// `shear.protocol` (runs written before there was a choice were all `rate`).

@@ -3,7 +3,7 @@
 //! The event detectors of SPEC 7 and the neighbour turnover behind them ([`events`]), averages ([`energy`]), the statistics of
 //! `foam analyze` ([`stats`]) and fits of flow laws ([`rheology`]). Detectors see a [`events::Frame`] (strain, energy, pair
 //! lists), never the simulation itself, so they are tested on constructed trajectories.
-//! Uses no other layer of the crate.
+//! Uses the model layer only for the box geometry (minimum image, primary cell).
 
 pub mod energy;
 pub mod events;

@@ -19,6 +19,7 @@
 //! it does not depend on the system size where the physics does not.
 
 use super::events::T1;
+use crate::model::geometry::SimBox;
 use serde::{Deserialize, Serialize};
 
 /// Events involving fewer bubbles than this are not counted (a single T1 involves four).
@@ -77,8 +78,8 @@ pub struct Snapshot<'a> {
     pub strain: f64,
     pub time: f64,
     pub pos: &'a [[f64; 2]],
-    /// Box width (periodic in x).
-    pub lx: f64,
+    /// The box (its minimum image).
+    pub bx: SimBox,
     /// Per-bubble elastic energy (half of each of its pairs').
     pub energy: &'a [f64],
 }
@@ -127,7 +128,7 @@ impl RearrangementDetector {
                     .any(|b| c.bubbles.binary_search_by_key(b, |e| e.0).is_ok())
                     || c.centres
                         .iter()
-                        .any(|x| distance(*x, centre, s.lx) < self.link_distance))
+                        .any(|x| distance(*x, centre, &s.bx) < self.link_distance))
         };
         // every open cluster this T1 touches merges into one
         let mut merged = Cluster {
@@ -217,28 +218,25 @@ impl RearrangementDetector {
     }
 }
 
-/// The mean position of `bubbles`, x on the circle of the periodic box (so a group across
-/// the seam has its centre at the seam, not in the middle of the box).
+/// The mean position of `bubbles`, each taken at its image nearest to the first (so a
+/// group across a seam has its centre at the seam, not in the middle of the box), folded
+/// into the primary cell.
 fn centre_of(bubbles: &[u32], s: &Snapshot) -> [f64; 2] {
-    let (mut c, mut sn, mut y) = (0.0, 0.0, 0.0);
+    let first = s.pos[bubbles[0] as usize];
+    let (mut dx, mut dy) = (0.0, 0.0);
     for &b in bubbles {
-        let p = s.pos[b as usize];
-        let phase = std::f64::consts::TAU * p[0] / s.lx;
-        c += phase.cos();
-        sn += phase.sin();
-        y += p[1];
+        let d = s.bx.separation(s.pos[b as usize], first);
+        dx += d[0];
+        dy += d[1];
     }
-    let x = sn.atan2(c).rem_euclid(std::f64::consts::TAU) / std::f64::consts::TAU * s.lx;
-    [x.min(s.lx * (1.0 - f64::EPSILON)), y / bubbles.len() as f64]
+    let n = bubbles.len() as f64;
+    s.bx.wrap([first[0] + dx / n, first[1] + dy / n])
 }
 
-/// Distance with the minimum image in x.
-fn distance(a: [f64; 2], b: [f64; 2], lx: f64) -> f64 {
-    let mut dx = (a[0] - b[0]).rem_euclid(lx);
-    if dx > 0.5 * lx {
-        dx -= lx;
-    }
-    (dx * dx + (a[1] - b[1]).powi(2)).sqrt()
+/// Distance with the minimum image.
+fn distance(a: [f64; 2], b: [f64; 2], bx: &SimBox) -> f64 {
+    let d = bx.separation(a, b);
+    d[0].hypot(d[1])
 }
 
 #[cfg(test)]
@@ -273,7 +271,7 @@ mod tests {
                 strain,
                 time: strain * 1e3,
                 pos,
-                lx,
+                bx: SimBox::new(lx, lx),
                 energy: &energy,
             };
             d.observe(&done, &s);
@@ -350,7 +348,7 @@ mod tests {
                 strain,
                 time: strain,
                 pos,
-                lx: 10.0,
+                bx: SimBox::new(10.0, 10.0),
                 energy,
             }
         }
@@ -388,7 +386,7 @@ mod tests {
                     strain,
                     time: strain,
                     pos: &pos,
-                    lx,
+                    bx: SimBox::new(lx, lx),
                     energy: &energy,
                 };
                 d.observe(&mine[..t.min(mine.len())], &s);
@@ -397,7 +395,7 @@ mod tests {
                 strain: 20.0,
                 time: 20.0,
                 pos: &pos,
-                lx,
+                bx: SimBox::new(lx, lx),
                 energy: &energy,
             })
             .len()

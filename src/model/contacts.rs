@@ -1,5 +1,6 @@
-//! Candidate pairs: a Verlet list with skin, built with a cell list periodic in x (O(N)),
-//! and the spatial order of bubbles that keeps neighbours close in memory.
+//! Candidate pairs: a Verlet list with skin, built with a cell list periodic in x (and
+//! under Lees–Edwards in y, its rows of cells meeting across `y = L_y` with the images'
+//! offset) in O(N), and the spatial order of bubbles that keeps neighbours close in memory.
 //!
 //! The list holds every pair with `d_ij < a (R_i + R_j) + skin` at build time (`a >= 1` the
 //! reach), as rows: row `i` holds its partners `j > i` in increasing order, stored as
@@ -28,6 +29,9 @@ pub struct NeighbourList {
     /// `k_ij = F0 / (R_i + R_j)`.
     k: Vec<f64>,
     reference: Vec<[f64; 2]>,
+    /// The box's Lees–Edwards offset at the last build (0 between plates): the strain since
+    /// then is its change over `L_y`.
+    reference_tilt: f64,
     /// Largest radius at the last build (bounds how far apart a listed pair can be).
     r_max: f64,
     builds: u64,
@@ -49,6 +53,7 @@ impl NeighbourList {
             sum_r: Vec::new(),
             k: Vec::new(),
             reference: Vec::new(),
+            reference_tilt: 0.0,
             r_max: 0.0,
             builds: 0,
             build_id: 0,
@@ -120,13 +125,19 @@ impl NeighbourList {
         self.builds
     }
 
-    /// The positions of the last build (the list is a function of them).
+    /// The positions of the last build (the list is a function of them and of the box's
+    /// offset then, [`NeighbourList::reference_tilt`]).
     pub fn reference(&self) -> &[[f64; 2]] {
         &self.reference
     }
 
-    /// Rebuilds the list a checkpoint saw: built from the same reference positions, with
-    /// the build count carried over.
+    /// The box's Lees–Edwards offset at the last build.
+    pub fn reference_tilt(&self) -> f64 {
+        self.reference_tilt
+    }
+
+    /// Rebuilds the list a checkpoint saw: built from the same reference positions and
+    /// images' offset (`bx` as it was then), with the build count carried over.
     pub fn restore(&mut self, reference: &[[f64; 2]], radii: &[f64], bx: &SimBox, builds: u64) {
         self.build(reference, radii, bx);
         self.builds = builds;
@@ -242,6 +253,7 @@ impl NeighbourList {
         }
         self.reference.clear();
         self.reference.extend_from_slice(pos);
+        self.reference_tilt = bx.tilt;
         self.builds += 1;
         static BUILDS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
         self.build_id = BUILDS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
@@ -283,28 +295,31 @@ struct RowBuilder<'a> {
 impl RowBuilder<'_> {
     /// Appends rows `range` to `out`: row `i` holds its partners `j > i` in increasing order.
     fn fill(&self, range: Range<usize>, out: &mut Rows) {
-        let (g, pos, radii) = (self.g, self.pos, self.radii);
-        // distinct neighbouring columns (fewer than three when the box is narrow)
-        let cols: &[isize] = match g.ncx {
-            1 => &[0],
-            2 => &[0, 1],
-            _ => &[-1, 0, 1],
-        };
+        let (g, pos, radii, bx) = (self.g, self.pos, self.radii, self.bx);
+        let (ncx, ncy) = (g.ncx as isize, g.ncy as isize);
+        let cw = bx.lx / g.ncx as f64;
         for i in range {
             let ci = g.cell_of[i] as usize;
             let (cxi, cyi) = ((ci % g.ncx) as isize, (ci / g.ncx) as isize);
             out.scratch.clear();
             for dy in -1isize..=1 {
-                let cy = cyi + dy;
-                if cy < 0 || cy >= g.ncy as isize {
-                    continue;
+                let mut cy = cyi + dy;
+                // the column of i's neighbourhood in the row of cells: under Lees–Edwards a
+                // row across y = L_y (or 0) holds images shifted by -tilt (or +tilt)
+                let mut centre = cxi;
+                if cy < 0 || cy >= ncy {
+                    if !bx.periodic_y() {
+                        continue;
+                    }
+                    let up = if cy >= ncy { 1.0 } else { -1.0 };
+                    cy = cy.rem_euclid(ncy);
+                    let x = bx.wrap(pos[i])[0] - up * bx.tilt;
+                    centre = ((bx.wrap_x(x) / cw) as isize).min(ncx - 1);
                 }
-                for &dc in cols {
-                    let cx = if g.ncx < 3 {
-                        dc
-                    } else {
-                        (cxi + dc).rem_euclid(g.ncx as isize)
-                    };
+                // distinct neighbouring columns (fewer than three when the box is narrow)
+                let cols: [isize; 3] = [-1, 0, 1].map(|d| (centre + d).rem_euclid(ncx));
+                let cols = &cols[..g.ncx.min(3)];
+                for &cx in cols {
                     for &j in g.members(cy as usize * g.ncx + cx as usize) {
                         if (j as usize) <= i {
                             continue;
@@ -318,6 +333,8 @@ impl RowBuilder<'_> {
                 }
             }
             out.scratch.sort_unstable();
+            // a low Lees–Edwards box reaches a row of cells both ways round
+            out.scratch.dedup();
             for &j in &out.scratch {
                 let s = radii[i] + radii[j as usize];
                 out.pi.push(i as u32);
@@ -349,8 +366,9 @@ impl CellGrid {
         self.ncx = ncx;
         self.ncy = ncy;
         self.cell_of.clear();
-        self.cell_of.extend(pos.iter().map(|p| {
-            let cx = ((bx.wrap_x(p[0]) / cw) as usize).min(ncx - 1);
+        self.cell_of.extend(pos.iter().map(|&p| {
+            let p = bx.wrap(p);
+            let cx = ((p[0] / cw) as usize).min(ncx - 1);
             // y may leave [0, L_y] slightly (wall overlap): the end rows absorb it
             let cy = ((p[1] / ch).max(0.0) as usize).min(ncy - 1);
             (cy * ncx + cx) as u32
@@ -401,8 +419,9 @@ fn cell_grid(bx: &SimBox, reach: f64, n: usize) -> (usize, usize) {
 pub fn spatial_order(pos: &[[f64; 2]], bx: &SimBox, cell: f64) -> Vec<u32> {
     let nx = ((bx.lx / cell).floor() as u64).clamp(1, 1 << 20);
     let ny = ((bx.ly / cell).floor() as u64).clamp(1, 1 << 20);
-    let key = |p: &[f64; 2]| {
-        let cx = ((bx.wrap_x(p[0]) / bx.lx * nx as f64) as u64).min(nx - 1);
+    let key = |&p: &[f64; 2]| {
+        let p = bx.wrap(p);
+        let cx = ((p[0] / bx.lx * nx as f64) as u64).min(nx - 1);
         let cy = ((p[1] / bx.ly * ny as f64).max(0.0) as u64).min(ny - 1);
         spread_bits(cx) | (spread_bits(cy) << 1)
     };
@@ -516,6 +535,7 @@ mod tests {
         assert!((z - 15.0 / 4.0).abs() < 1e-12, "{z}");
         assert_eq!(rigid_coordination(&[I, I], &[(0, 1)]), (0.0, 2));
     }
+    use crate::model::geometry::Boundary;
     use rand::{Rng, SeedableRng};
 
     fn brute_force(
@@ -574,15 +594,30 @@ mod tests {
     #[test]
     fn cell_list_matches_brute_force_including_narrow_boxes() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
-        for &(n, lx, ly) in &[(300, 40.0, 30.0), (30, 8.0, 40.0), (50, 15.0, 15.0)] {
-            let bx = SimBox { lx, ly };
+        let plates = [(300, 40.0, 30.0), (30, 8.0, 40.0), (50, 15.0, 15.0)]
+            .map(|(n, lx, ly)| (n, SimBox::new(lx, ly)));
+        // Lees–Edwards at several offsets, low boxes (two or one rows of cells) included
+        let sheared = [
+            (300, 40.0, 30.0, 3.7),
+            (60, 15.0, 8.0, -12.3),
+            (80, 40.0, 8.0, 1e3 + 0.5),
+        ]
+        .map(|(n, lx, ly, tilt)| {
+            let mut bx = SimBox::new(lx, ly).with_boundary(Boundary::LeesEdwards);
+            bx.tilt = tilt;
+            (n, bx)
+        });
+        for (n, bx) in plates.into_iter().chain(sheared) {
+            let (lx, ly) = (bx.lx, bx.ly);
             let radii: Vec<f64> = (0..n).map(|_| rng.gen_range(0.2..1.8)).collect();
-            // unwrapped x far outside the box and y slightly outside the plates
+            // unwrapped x far outside the box; y slightly outside the plates, or under
+            // Lees–Edwards several periods away
+            let y_out = if bx.periodic_y() { 2.0 * ly } else { 0.5 };
             let pos: Vec<[f64; 2]> = (0..n)
                 .map(|_| {
                     [
                         rng.gen_range(-3.0 * lx..3.0 * lx),
-                        rng.gen_range(-0.5..ly + 0.5),
+                        rng.gen_range(-y_out..ly + y_out),
                     ]
                 })
                 .collect();
@@ -616,7 +651,7 @@ mod tests {
     #[test]
     fn a_sheared_list_stays_complete_in_the_co_moving_frame() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
-        let bx = SimBox { lx: 30.0, ly: 30.0 };
+        let bx = SimBox::new(30.0, 30.0);
         let n = 300;
         let radii: Vec<f64> = (0..n).map(|_| rng.gen_range(0.2..1.8)).collect();
         let pos: Vec<[f64; 2]> = (0..n)
@@ -667,7 +702,7 @@ mod tests {
 
     #[test]
     fn a_huge_sparse_box_needs_few_cells() {
-        let bx = SimBox { lx: 1e9, ly: 1e9 };
+        let bx = SimBox::new(1e9, 1e9);
         let (cx, cy) = cell_grid(&bx, 2.3, 2);
         assert!(cx * cy <= 72, "{cx} x {cy}");
         let pos = vec![[1.0, 1.0], [2.0, 1.0], [5e8, 5e8]];
@@ -675,13 +710,13 @@ mod tests {
         nl.build(&pos, &[1.0; 3], &bx);
         assert_eq!(nl.len(), 1);
         // an ordinary foam keeps cells of about the reach
-        let bx = SimBox { lx: 40.0, ly: 40.0 };
+        let bx = SimBox::new(40.0, 40.0);
         assert_eq!(cell_grid(&bx, 4.0, 144), (10, 10));
     }
 
     #[test]
     fn rebuilds_only_after_half_skin_displacement() {
-        let bx = SimBox { lx: 20.0, ly: 20.0 };
+        let bx = SimBox::new(20.0, 20.0);
         let radii = vec![1.0; 2];
         let mut pos = vec![[5.0, 5.0], [8.0, 5.0]];
         let mut nl = NeighbourList::new(0.4, 1.0);
@@ -696,10 +731,7 @@ mod tests {
     #[test]
     fn spatial_order_is_a_permutation_that_keeps_neighbours_close() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
-        let bx = SimBox {
-            lx: 100.0,
-            ly: 100.0,
-        };
+        let bx = SimBox::new(100.0, 100.0);
         let pos: Vec<[f64; 2]> = (0..5000)
             .map(|_| [rng.gen_range(0.0..100.0), rng.gen_range(0.0..100.0)])
             .collect();

@@ -187,8 +187,8 @@ impl Ramp {
 }
 
 /// Evaluates all interactions at `pos` over the candidate pairs of `list` (SPEC 3):
-/// `F_ij = k_ij [(R_i + R_j) - d_ij] r_hat_ij`, `k_ij = 1/(R_i + R_j)`, and on interior
-/// bubbles the wall force `(1/R_i)(R_i - y_i) y_hat` (mirrored at the top). Runs on the
+/// `F_ij = k_ij [(R_i + R_j) - d_ij] r_hat_ij`, `k_ij = 1/(R_i + R_j)`, and between plates
+/// on interior bubbles the wall force `(1/R_i)(R_i - y_i) y_hat` (mirrored at the top). Runs on the
 /// threads of the current rayon pool when the foam is large enough to gain from them, with
 /// the same results for any number of threads.
 ///
@@ -494,6 +494,7 @@ fn gather(out: &mut Interactions, want: Want, chunks: usize) -> bool {
 pub(crate) mod tests {
     use super::*;
     use crate::model::contacts::NeighbourList;
+    use crate::model::geometry::Boundary;
     use rand::{Rng, SeedableRng};
 
     /// A random dense foam in a small box, some bubbles across the seam and the plates.
@@ -538,11 +539,26 @@ pub(crate) mod tests {
         let n = pos.len();
         let (mut f, mut drag) = (vec![[0.0; 2]; n], vec![0.0; n]);
         let (mut e, mut ew, mut vir, mut ov) = (0.0, 0.0, 0.0, Vec::new());
+        // the nearest image by search: rows of images n = -3..3 under Lees–Edwards (each
+        // shifted by n tilt), in each the nearest column
+        let rows = if bx.periodic_y() { 3 } else { 0 };
+        let nearest = |a: [f64; 2], b: [f64; 2]| {
+            let mut best = [f64::INFINITY; 2];
+            for n in -rows..=rows {
+                let dy = a[1] - b[1] - n as f64 * bx.ly;
+                let mut dx = (a[0] - b[0] - n as f64 * bx.tilt).rem_euclid(bx.lx);
+                if dx >= 0.5 * bx.lx {
+                    dx -= bx.lx;
+                }
+                if dx * dx + dy * dy < best[0] * best[0] + best[1] * best[1] {
+                    best = [dx, dy];
+                }
+            }
+            best
+        };
         for i in 0..n {
             for j in i + 1..n {
-                let mut dx = pos[i][0] - pos[j][0];
-                dx -= bx.lx * (dx / bx.lx).round();
-                let dy = pos[i][1] - pos[j][1];
+                let [dx, dy] = nearest(pos[i], pos[j]);
                 let d = (dx * dx + dy * dy).sqrt();
                 let sum = radii[i] + radii[j];
                 if d < sum {
@@ -566,7 +582,7 @@ pub(crate) mod tests {
                 }
             }
             let (r, y) = (radii[i], pos[i][1]);
-            if kinds[i] == Kind::Interior {
+            if kinds[i] == Kind::Interior && bx.has_plates() {
                 for (depth, sign) in [(r - y, 1.0), (y - (bx.ly - r), -1.0)] {
                     if depth > 0.0 {
                         f[i][1] += sign * depth / r;
@@ -583,24 +599,57 @@ pub(crate) mod tests {
         (f, drag, e, ew, vir, ov)
     }
 
+    /// A random dense foam in a Lees–Edwards box at an offset, y unwrapped over three
+    /// periods.
+    pub(crate) fn sheared_foam(
+        n: usize,
+        seed: u64,
+        tilt: f64,
+    ) -> (Vec<[f64; 2]>, Vec<f64>, SimBox) {
+        let (mut pos, radii, bx) = random_foam(n, seed);
+        let mut bx = bx.with_boundary(Boundary::LeesEdwards);
+        bx.tilt = tilt;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed + 100);
+        for p in &mut pos {
+            p[1] = rng.gen_range(-bx.ly..2.0 * bx.ly);
+        }
+        (pos, radii, bx)
+    }
+
     #[test]
     fn the_kernel_agrees_with_a_plain_evaluation() {
-        for seed in 0..6 {
-            let (pos, radii, bx) = random_foam(150, seed);
+        let plates = (0..6).map(|seed| random_foam(150, seed));
+        let sheared =
+            (0..4).map(|seed| sheared_foam(150, seed, [0.0, 2.3, -7.9, 31.7][seed as usize]));
+        for (seed, (pos, radii, bx)) in plates.chain(sheared).enumerate() {
             let kinds: Vec<Kind> = (0..pos.len())
-                .map(|i| [Kind::Interior, Kind::Interior, Kind::Bottom, Kind::Top][i % 4])
+                .map(|i| match bx.boundary {
+                    Boundary::Plates => {
+                        [Kind::Interior, Kind::Interior, Kind::Bottom, Kind::Top][i % 4]
+                    }
+                    Boundary::LeesEdwards => Kind::Interior,
+                })
                 .collect();
             let got = eval(&pos, &radii, &kinds, &bx);
             let (f, drag, e, ew, vir, ov) = plain(&pos, &radii, &kinds, &bx, 1e-3);
             let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * (1.0 + b.abs());
             for i in 0..pos.len() {
                 assert!(close(got.force[i][0], f[i][0]) && close(got.force[i][1], f[i][1]));
-                assert!(close(got.drag[i], drag[i]), "drag {i}");
+                assert!(
+                    close(got.drag[i], drag[i]),
+                    "case {seed} drag {i}: {} vs {}",
+                    got.drag[i],
+                    drag[i]
+                );
             }
             assert!(
-                close(got.energy, e) && close(got.wall_energy, ew) && close(got.virial_xy, vir)
+                close(got.energy, e) && close(got.wall_energy, ew) && close(got.virial_xy, vir),
+                "case {seed}"
             );
             assert_eq!(got.overlaps, ov);
+            if bx.periodic_y() {
+                assert!(got.walls.is_empty() && ew == 0.0);
+            }
             // a stage evaluation gives the same forces and drag, bit for bit
             let mut nl = NeighbourList::new(0.3, 1.0);
             nl.build(&pos, &radii, &bx);
@@ -683,8 +732,18 @@ pub(crate) mod tests {
             .into_iter()
             .filter(|i| i.available())
             .collect();
-        for (n, seed) in [(1, 0), (7, 1), (150, 2), (1000, 3), (3000, 4)] {
-            let (pos, radii, kinds, bx, nl) = case(n, seed);
+        let sheared = |n: usize, seed: u64| {
+            let (pos, radii, bx) = sheared_foam(n, seed, 5.1);
+            let mut nl = NeighbourList::new(0.3, 1.0);
+            nl.build(&pos, &radii, &bx);
+            (pos, radii, vec![Kind::Interior; n], bx, nl)
+        };
+        let cases = [(1, 0), (7, 1), (150, 2), (1000, 3), (3000, 4)]
+            .map(|(n, seed)| case(n, seed))
+            .into_iter()
+            .chain([(150, 5), (1000, 6)].map(|(n, seed)| sheared(n, seed)));
+        for (pos, radii, kinds, bx, nl) in cases {
+            let n = pos.len();
             for ramp in [1e-3, 0.0, 0.05] {
                 for want in [ALL, Want::default(), Want::OBSERVED] {
                     let mut reference = None;
@@ -848,8 +907,12 @@ pub(crate) mod tests {
 
     #[test]
     fn forces_are_minus_the_gradient_of_the_energy() {
-        for seed in 0..4 {
-            let (pos, radii, bx) = random_foam(60, seed);
+        let sheared = (4..6).map(|seed| sheared_foam(60, seed, 1.9));
+        for (seed, (pos, radii, bx)) in (0..4)
+            .map(|seed| random_foam(60, seed))
+            .chain(sheared)
+            .enumerate()
+        {
             let kinds = vec![Kind::Interior; pos.len()];
             let base = eval(&pos, &radii, &kinds, &bx);
             let h = 1e-6;
@@ -867,7 +930,7 @@ pub(crate) mod tests {
                 }
             }
             assert!(worst < 1e-6, "seed {seed}: |F + dE/dr| = {worst}");
-            assert!(!base.walls.is_empty() && base.overlaps.len() > pos.len());
+            assert!(base.walls.is_empty() != bx.has_plates() && base.overlaps.len() > pos.len());
         }
     }
 
@@ -879,10 +942,7 @@ pub(crate) mod tests {
             // E of bubble pairs only, with positions and box scaled by s
             let pair_energy = |s: f64| {
                 let p: Vec<[f64; 2]> = pos.iter().map(|q| [s * q[0], s * q[1]]).collect();
-                let b = SimBox {
-                    lx: s * bx.lx,
-                    ly: s * bx.ly,
-                };
+                let b = SimBox::new(s * bx.lx, s * bx.ly);
                 let inter = eval(&p, &radii, &kinds, &b);
                 let mut e = Vec::new();
                 bubble_energies(&p, &radii, &b, &inter.overlaps, &mut e);
@@ -915,13 +975,69 @@ pub(crate) mod tests {
             .fold([0.0, 0.0], |a, f| [a[0] + f[0], a[1] + f[1]]);
         assert!(s[0].abs() < 1e-10 && s[1].abs() < 1e-10, "{s:?}");
         // a pair straddling the seam
-        let bx = SimBox { lx: 10.0, ly: 10.0 };
+        let bx = SimBox::new(10.0, 10.0);
         let pos = vec![[0.2, 5.0], [9.6, 5.0]];
         let radii = vec![0.5, 0.5];
         let out = eval(&pos, &radii, &[Kind::Interior; 2], &bx);
         // d = 0.6, overlap 0.4, k = 1: bubble 0 pushed in +x
         assert!((out.force[0][0] - 0.4).abs() < 1e-12);
         assert!((out.energy - 0.08).abs() < 1e-12);
+    }
+
+    /// Lees–Edwards: moving bubbles by lattice vectors of the images, `m (L_x, 0) +
+    /// n (tilt, L_y)`, changes no force, energy or stress.
+    #[test]
+    fn lees_edwards_forces_are_invariant_under_a_shift_by_the_image_offset() {
+        for (seed, tilt) in [(1, 0.0), (2, 3.3), (3, -40.1)] {
+            let (pos, radii, bx) = sheared_foam(120, seed, tilt);
+            let kinds = vec![Kind::Interior; pos.len()];
+            let a = eval(&pos, &radii, &kinds, &bx);
+            let moved: Vec<[f64; 2]> = pos
+                .iter()
+                .enumerate()
+                .map(|(i, p)| {
+                    let (m, n) = ((i % 5) as f64 - 2.0, (i % 3) as f64 - 1.0);
+                    [p[0] + m * bx.lx + n * bx.tilt, p[1] + n * bx.ly]
+                })
+                .collect();
+            let b = eval(&moved, &radii, &kinds, &bx);
+            assert!(a.overlaps.len() > pos.len(), "a dense foam");
+            assert_eq!(a.overlaps, b.overlaps);
+            assert!((a.energy - b.energy).abs() < 1e-10 * a.energy);
+            assert!((a.virial_xy - b.virial_xy).abs() < 1e-10 * a.virial_xy.abs().max(1.0));
+            for (fa, fb) in a.force.iter().zip(&b.force) {
+                assert!((fa[0] - fb[0]).abs() < 1e-9 && (fa[1] - fb[1]).abs() < 1e-9);
+            }
+        }
+    }
+
+    /// A pair touching across the sheared boundary (one bubble near the top, the other
+    /// near the bottom, the images offset by the tilt) acts as the same pair placed inside
+    /// an unsheared box.
+    #[test]
+    fn a_pair_across_the_sheared_boundary_matches_the_pair_in_an_unsheared_copy() {
+        let radii = vec![1.0, 0.7];
+        let (dx, dy) = (0.55, 1.2);
+        let mut bx = SimBox::new(12.0, 10.0).with_boundary(Boundary::LeesEdwards);
+        bx.set_strain(0.83);
+        // b's image one row up sits at (x_b + tilt, y_b + L_y) = a + (dx, dy)
+        let a = [4.0, 9.6];
+        let b = [a[0] + dx - bx.tilt + 2.0 * bx.lx, a[1] + dy - bx.ly];
+        let across = eval(&[a, b], &radii, &[Kind::Interior; 2], &bx);
+        let inside = eval(
+            &[[4.0, 4.0], [4.0 + dx, 4.0 + dy]],
+            &radii,
+            &[Kind::Interior; 2],
+            &SimBox::new(12.0, 10.0),
+        );
+        assert_eq!(across.overlaps.len(), 1);
+        assert!((across.energy - inside.energy).abs() < 1e-12);
+        assert!((across.virial_xy - inside.virial_xy).abs() < 1e-12);
+        assert!(inside.virial_xy.abs() > 1e-3 && inside.energy > 1e-3);
+        for c in 0..2 {
+            assert!((across.force[0][c] - inside.force[0][c]).abs() < 1e-12);
+            assert!((across.force[1][c] - inside.force[1][c]).abs() < 1e-12);
+        }
     }
 
     #[test]
@@ -950,7 +1066,7 @@ pub(crate) mod tests {
 
     #[test]
     fn stress_is_positive_for_a_pair_compressed_along_the_shear_compression_axis() {
-        let bx = SimBox { lx: 10.0, ly: 10.0 };
+        let bx = SimBox::new(10.0, 10.0);
         // simple shear with the top plate moving +x compresses pairs along (1, -1)
         let along_compression = vec![[5.0, 5.0], [5.6, 4.4]];
         let s1 = eval(&along_compression, &[1.0, 1.0], &[Kind::Interior; 2], &bx).stress_xy(&bx);
@@ -961,7 +1077,7 @@ pub(crate) mod tests {
 
     #[test]
     fn same_plate_energy_counts_only_pairs_on_one_plate() {
-        let bx = SimBox { lx: 10.0, ly: 10.0 };
+        let bx = SimBox::new(10.0, 10.0);
         // bottom pair across the x seam (distance 1.8: delta 0.2), a top bubble
         // overlapping the first of them, an interior bubble overlapping the second
         let pos = vec![[0.4, 1.0], [8.6, 1.0], [0.4, 2.5], [8.6, 2.0]];

@@ -1,9 +1,10 @@
 //! The initial packing (SPEC 5): radii, box, random placement, equilibration at zero shear
-//! with repulsive plates, then the boundary bubbles.
+//! with repulsive plates, then the boundary bubbles (under Lees–Edwards: periodic in both
+//! directions, no plates, every bubble interior).
 
 use super::contacts::{spatial_order, NeighbourList};
 use super::forces::{self, Interactions, Want};
-use super::geometry::SimBox;
+use super::geometry::{Boundary, SimBox};
 use super::{Foam, Kind};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -36,6 +37,7 @@ pub struct PackingSpec {
     pub radius_sigma: f64,
     /// `L_x / L_y`.
     pub aspect: f64,
+    pub boundary: Boundary,
     pub seed: u64,
     /// Equilibration ends when the largest interior force is below this (units F0).
     pub force_tol: f64,
@@ -75,7 +77,7 @@ pub fn draw_radii(spec: &PackingSpec, rng: &mut ChaCha8Rng) -> Vec<f64> {
 pub fn random_foam(spec: &PackingSpec) -> Result<Foam, String> {
     let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
     let radii = draw_radii(spec, &mut rng);
-    let bx = SimBox::from_phi(&radii, spec.phi, spec.aspect);
+    let bx = SimBox::from_phi(&radii, spec.phi, spec.aspect).with_boundary(spec.boundary);
     let r_max = radii.iter().cloned().fold(0.0, f64::max);
     bx.check_width(r_max)?;
     let pos = (0..radii.len())
@@ -243,7 +245,7 @@ pub fn equilibrate(
         energy = evaluate(foam, &mut nl, &mut inter, true);
     }
     for p in foam.pos.iter_mut() {
-        p[0] = foam.bx.wrap_x(p[0]);
+        *p = foam.bx.wrap(*p);
     }
     reorder(foam, &mut vel);
     Equilibration {
@@ -339,7 +341,9 @@ pub fn generate(
             spec.force_tol, spec.max_iterations, eq.max_force
         ));
     }
-    foam.assign_boundaries();
+    if foam.bx.has_plates() {
+        foam.assign_boundaries();
+    }
     Ok((foam, eq))
 }
 
@@ -353,6 +357,7 @@ pub(crate) fn test_spec(n: usize) -> PackingSpec {
         radius_half_width: 0.8,
         radius_sigma: 0.4,
         aspect: 1.0,
+        boundary: Boundary::Plates,
         seed: 1,
         force_tol: 1e-7,
         max_iterations: 2_000_000,

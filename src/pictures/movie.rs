@@ -2,7 +2,7 @@
 //! energy in each frame; and an MP4 when an `ffmpeg` binary is on the PATH.
 
 use crate::io::gsd::GsdReader;
-use crate::model::geometry::SimBox;
+use crate::model::geometry::{Boundary, SimBox};
 use crate::model::Kind;
 use crate::pictures::plot::{pe, Figure};
 use crate::pictures::render::{kind_color, Panel, Sheet};
@@ -14,7 +14,6 @@ use std::path::{Path, PathBuf};
 /// Frame `k` of a trajectory as a [`Panel`] (positions back in the box frame).
 fn panel(r: &GsdReader, k: u64) -> Result<Panel> {
     let b = r.read_f64(k, "configuration/box")?;
-    let bx = SimBox { lx: b[0], ly: b[1] };
     let p = r.read_f64(k, "particles/position")?;
     let radii: Vec<f64> = r
         .read_f64(k, "particles/diameter")?
@@ -26,6 +25,13 @@ fn panel(r: &GsdReader, k: u64) -> Result<Panel> {
         .iter()
         .map(|&t| kind_of_typeid(t))
         .collect();
+    // a run between plates always has plate bubbles, a Lees–Edwards run none; the tilt
+    // factor places the images of a sheared box
+    let mut bx = SimBox::new(b[0], b[1]);
+    if !kinds.iter().any(|&k| k != Kind::Interior) {
+        bx = bx.with_boundary(Boundary::LeesEdwards);
+        bx.tilt = b.get(3).copied().unwrap_or(0.0) * b[1];
+    }
     let strain = r
         .read_f64(k, "log/foam/strain")
         .map(|v| v[0])

@@ -70,10 +70,14 @@ impl Panel {
         (self.scale() * self.bx.ly).round() as u32 + 2 * self.margin()
     }
 
-    /// Pixel of a point: x folded into the box, y up.
+    /// Pixel of a point: folded into the primary cell (x, and under Lees–Edwards y), y up.
     pub fn pixel(&self, p: [f64; 2], height: u32) -> (i32, i32) {
+        self.pixel_of_wrapped(self.bx.wrap(p), height)
+    }
+
+    fn pixel_of_wrapped(&self, p: [f64; 2], height: u32) -> (i32, i32) {
         let m = self.margin() as f64;
-        let x = m + self.bx.wrap_x(p[0]) * self.scale();
+        let x = m + p[0] * self.scale();
         let y = height as f64 - m - p[1] * self.scale();
         (x.round() as i32, y.round() as i32)
     }
@@ -83,19 +87,35 @@ impl Panel {
         let s = self.scale();
         let m = self.margin() as i32;
         let shift = (self.bx.lx * s).round() as i32;
-        // a disk crossing the seam is drawn at both ends
+        let bx = &self.bx;
+        // a disk crossing a seam is drawn at both ends; under Lees–Edwards a disk across
+        // the top or bottom also as its image in the row below or above (shifted by tilt)
         let images = |p: [f64; 2], r: f64| {
-            let (x, y) = self.pixel(p, h);
-            let rp = r * s;
-            let mut v = vec![(x, y)];
-            if (x - m) as f64 <= rp {
-                v.push((x + shift, y));
+            let w = bx.wrap(p);
+            let mut rows = vec![w];
+            if bx.periodic_y() {
+                if w[1] + r > bx.ly {
+                    rows.push([bx.wrap_x(w[0] - bx.tilt), w[1] - bx.ly]);
+                }
+                if w[1] < r {
+                    rows.push([bx.wrap_x(w[0] + bx.tilt), w[1] + bx.ly]);
+                }
             }
-            if ((m + shift) - x) as f64 <= rp {
-                v.push((x - shift, y));
+            let rp = r * s;
+            let mut v = Vec::with_capacity(3 * rows.len());
+            for q in rows {
+                let (x, y) = self.pixel_of_wrapped(q, h);
+                v.push((x, y));
+                if (x - m) as f64 <= rp {
+                    v.push((x + shift, y));
+                }
+                if ((m + shift) - x) as f64 <= rp {
+                    v.push((x - shift, y));
+                }
             }
             v
         };
+        let jump_y = (bx.ly * s / 2.0) as i32;
         if let Some(ghost) = &self.ghost {
             for (p, r) in ghost.iter().zip(&self.radii) {
                 for c in images(*p, *r) {
@@ -125,7 +145,7 @@ impl Panel {
             let pts: Vec<(i32, i32)> = track.iter().map(|p| self.pixel(*p, h)).collect();
             // break the line where it wraps through the seam
             for seg in pts.windows(2) {
-                if (seg[0].0 - seg[1].0).abs() < shift / 2 {
+                if (seg[0].0 - seg[1].0).abs() < shift / 2 && (seg[0].1 - seg[1].1).abs() < jump_y {
                     area.draw(&PathElement::new(
                         vec![seg[0], seg[1]],
                         BLACK.stroke_width(2),
@@ -134,15 +154,17 @@ impl Panel {
                 }
             }
         }
-        // the plates, and the periodic seams as thin lines
+        // the plates (under Lees–Edwards seams too), and the periodic seams as thin lines
         let (l, r) = (m, m + shift);
         let (top, bottom) = (m, h as i32 - m);
         for y in [top, bottom] {
-            area.draw(&PathElement::new(
-                vec![(l, y), (r, y)],
-                BLACK.stroke_width(3),
-            ))
-            .map_err(pe)?;
+            let style = if bx.has_plates() {
+                BLACK.stroke_width(3)
+            } else {
+                BLACK.mix(0.3).stroke_width(1)
+            };
+            area.draw(&PathElement::new(vec![(l, y), (r, y)], style))
+                .map_err(pe)?;
         }
         for x in [l, r] {
             area.draw(&PathElement::new(
@@ -154,7 +176,8 @@ impl Panel {
         Ok(())
     }
 
-    /// Whites out the side margins (the seam images drawn outside the box), then labels.
+    /// Whites out the side margins (the seam images drawn outside the box; under
+    /// Lees–Edwards the top and bottom margins too), then labels.
     fn finish<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>) -> Result<()> {
         let (w, h) = area.dim_in_pixel();
         let m = self.margin() as i32;
@@ -162,6 +185,14 @@ impl Panel {
         for (x0, x1) in [(0, m - 1), (m + box_w + 1, w as i32)] {
             area.draw(&Rectangle::new([(x0, 0), (x1, h as i32)], WHITE.filled()))
                 .map_err(pe)?;
+        }
+        if self.bx.periodic_y() {
+            let box_h = (self.bx.ly * self.scale()).round() as i32;
+            let bottom = self.height() as i32 - m;
+            for (y0, y1) in [(0, bottom - box_h - 1), (bottom + 1, h as i32)] {
+                area.draw(&Rectangle::new([(0, y0), (w as i32, y1)], WHITE.filled()))
+                    .map_err(pe)?;
+            }
         }
         area.draw(&Text::new(self.label.clone(), (m, 4), ("sans-serif", 16)))
             .map_err(pe)?;

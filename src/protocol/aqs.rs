@@ -6,7 +6,7 @@
 
 use super::{Advance, Protocol, ProtocolError, ProtocolKind, Relaxation, State};
 use crate::dynamics::integrate::{Integrator, Tolerance};
-use crate::dynamics::Model;
+use crate::dynamics::{Clock, Model};
 use crate::model::Kind;
 
 /// Quasistatic shear in steps of `step`.
@@ -36,6 +36,14 @@ impl Protocol for Aqs {
         ProtocolKind::Aqs
     }
 
+    /// Relaxation runs at the state's strain: the Lees–Edwards images stay where it puts them.
+    fn prepare(&self, state: &State, model: &mut Model) {
+        model.clock = Clock {
+            t0: 0.0,
+            strain0: state.strain,
+        };
+    }
+
     fn advance(
         &mut self,
         state: &mut State,
@@ -46,7 +54,8 @@ impl Protocol for Aqs {
         debug_assert_eq!(model.shear.rate, 0.0, "relaxation at fixed strain");
         let d = self.step.min(limit - state.strain);
         let landed = d == limit - state.strain;
-        // the affine step: interior bubbles with the flow, the top plate by d L_y
+        // the affine step: interior bubbles with the flow, the top plate by d L_y (or the
+        // Lees–Edwards images)
         let ly = model.bx.ly;
         for (p, k) in state.pos.iter_mut().zip(&model.kinds) {
             match k {
@@ -56,10 +65,11 @@ impl Protocol for Aqs {
             }
         }
         state.strain = if landed { limit } else { state.strain + d };
+        self.prepare(state, model);
         let strain = state.strain;
         let fail = |source| ProtocolError::Integration { strain, source };
         let before = integrator.counters();
-        integrator.refresh(model, &state.pos).map_err(fail)?;
+        integrator.refresh(model, 0.0, &state.pos).map_err(fail)?;
         let mut time = 0.0;
         let mut steps = 0u64;
         while model.inter.max_interior_force >= self.force_tol {
@@ -87,7 +97,7 @@ impl Protocol for Aqs {
             if total_energy(model) > e0 + ENERGY_ROUNDOFF * e0.abs() {
                 state.pos.clone_from(&self.before);
                 time = t0;
-                integrator.refresh(model, &state.pos).map_err(fail)?;
+                integrator.refresh(model, time, &state.pos).map_err(fail)?;
                 integrator.shorten(0.5 * h);
             }
         }

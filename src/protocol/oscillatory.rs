@@ -14,7 +14,7 @@
 
 use super::{Advance, Protocol, ProtocolError, ProtocolKind, State};
 use crate::dynamics::integrate::{Integrator, Tolerance};
-use crate::dynamics::Model;
+use crate::dynamics::{Clock, Model};
 use std::f64::consts::PI;
 
 /// Pieces of the drive polygon per period (a multiple of 4).
@@ -87,6 +87,16 @@ impl Oscillatory {
         quarters as f64 * self.amplitude + in_quarter
     }
 
+    /// Drives the model on piece `k`: its rate, and the strain in time that places
+    /// Lees–Edwards images.
+    fn drive(&self, k: u64, model: &mut Model) {
+        model.shear.rate = self.rate_on(k);
+        model.clock = Clock {
+            t0: self.start(k),
+            strain0: self.at(k),
+        };
+    }
+
     /// The progress variable at `t`: the accumulated strain.
     pub fn progress_at(&self, t: f64) -> f64 {
         let k = self.piece_of(t);
@@ -100,7 +110,7 @@ impl Protocol for Oscillatory {
     }
 
     fn prepare(&self, state: &State, model: &mut Model) {
-        model.shear.rate = self.rate_on(self.piece_of(state.t));
+        self.drive(self.piece_of(state.t), model);
     }
 
     fn progress_at(&self, t: f64) -> Option<f64> {
@@ -120,8 +130,10 @@ impl Protocol for Oscillatory {
         let rate = self.rate_on(k);
         if state.t == self.start(k) {
             // a new piece: the plates change speed, the derivative jumps
-            model.shear.rate = rate;
-            integrator.refresh(model, &state.pos).map_err(fail)?;
+            self.drive(k, model);
+            integrator
+                .refresh(model, state.t, &state.pos)
+                .map_err(fail)?;
         }
         let end = self.start(k + 1);
         let path_end = self.path_at(k + 1);

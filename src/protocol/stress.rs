@@ -89,7 +89,9 @@ impl Protocol for Stress {
                 tries += 1;
                 state.pos.clone_from(&self.before);
                 state.t = t0;
-                integrator.refresh(model, &state.pos).map_err(fail)?;
+                integrator
+                    .refresh(model, state.t, &state.pos)
+                    .map_err(fail)?;
                 cap = h * (limit - p0) / (p1 - p0);
                 continue;
             }

@@ -154,6 +154,13 @@ pub struct Simulation {
 impl Simulation {
     /// A simulation of `foam` as `cfg` describes it, at strain 0 (no output yet).
     pub fn new(foam: &Foam, cfg: &Config) -> Result<Simulation> {
+        if foam.bx.boundary != cfg.system.boundary {
+            return Err(anyhow!(
+                "the starting configuration has {} boundaries, and system.boundary = \"{}\"",
+                foam.bx.boundary,
+                cfg.system.boundary
+            ));
+        }
         if cfg.shear.protocol == crate::protocol::ProtocolKind::Stress
             && !foam.kinds.contains(&crate::model::Kind::Top)
         {
@@ -262,7 +269,7 @@ impl Simulation {
         sim.protocol.prepare(&saved.state, &mut sim.model);
         sim.model.restore(saved.model).map_err(|e| anyhow!(e))?;
         sim.integrator
-            .refresh(&mut sim.model, &saved.state.pos)
+            .refresh(&mut sim.model, saved.state.t, &saved.state.pos)
             .map_err(|e| anyhow!("cannot restart the integration: {e}"))?;
         sim.integrator
             .restore(saved.integrator)
@@ -376,7 +383,7 @@ impl Simulation {
             strain: self.state.strain,
             time: self.state.t,
             pos: &self.state.pos,
-            lx: m.bx.lx,
+            bx: m.bx,
             energy: &self.bubble_energy,
         };
         self.measurements
@@ -430,7 +437,7 @@ impl Simulation {
         if !self.started {
             self.started = true;
             self.integrator
-                .refresh(&mut self.model, &self.state.pos)
+                .refresh(&mut self.model, self.state.t, &self.state.pos)
                 .map_err(|e| anyhow!("cannot start the integration: {e}"))?;
             self.observe(0.0, None)?;
         }
@@ -481,7 +488,7 @@ impl Simulation {
             strain: self.state.strain,
             time: self.state.t,
             pos: &self.state.pos,
-            lx: m.bx.lx,
+            bx: m.bx,
             energy: &self.bubble_energy,
         });
         let view = StepView {

@@ -5,6 +5,7 @@ use super::{Output, StepView, Trigger};
 use crate::dynamics::nonaffine_power;
 use crate::io::gsd::{GsdWriter, HoomdFrame};
 use crate::io::tables::{AqsRow, Counting, Table, TableWriter, TimeseriesRow};
+use crate::model::geometry::SimBox;
 use crate::model::Kind;
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
@@ -232,6 +233,33 @@ impl Trajectory {
     }
 }
 
+/// HOOMD's tilt factor `xy` of the box: the images' offset reduced to `[-L_x/2, L_x/2)`
+/// over `L_y` (HOOMD's box vectors `(L_x, 0)`, `(xy L_y, L_y)` span the same lattice of
+/// images); 0 between plates.
+pub fn hoomd_tilt(bx: &SimBox) -> f64 {
+    let t = bx.tilt - bx.lx * (bx.tilt / bx.lx).round();
+    let t = if t >= 0.5 * bx.lx { t - bx.lx } else { t };
+    t / bx.ly
+}
+
+/// A position `p` (unwrapped, units `<R>`) in HOOMD's convention: its image in the box
+/// centred on the origin with tilt `xy` (`-L_y/2 <= y < L_y/2`,
+/// `-L_x/2 <= x - xy y < L_x/2`; between plates y is only shifted by `-L_y/2`), and the
+/// image flags `(i_x, i_y)` with `p - centre = q + i_x (L_x, 0) + i_y (xy L_y, L_y)`.
+pub fn hoomd_image(bx: &SimBox, xy: f64, p: [f64; 2]) -> ([f64; 2], [i32; 2]) {
+    let (lx, ly) = (bx.lx, bx.ly);
+    let (x, y) = (p[0] - 0.5 * lx, p[1] - 0.5 * ly);
+    let iy = if bx.periodic_y() {
+        (y / ly + 0.5).floor()
+    } else {
+        0.0
+    };
+    let y = y - iy * ly;
+    let x = x - iy * xy * ly;
+    let ix = ((x - xy * y) / lx + 0.5).floor();
+    ([x - ix * lx, y], [ix as i32, iy as i32])
+}
+
 impl Output for Trajectory {
     fn name(&self) -> &'static str {
         Self::NAME
@@ -243,14 +271,13 @@ impl Output for Trajectory {
 
     fn write(&mut self, s: &StepView) -> Result<()> {
         let bx = &s.model.bx;
+        let xy = hoomd_tilt(bx);
         self.positions.clear();
         self.images.clear();
-        for p in s.pos {
-            let image = (p[0] / bx.lx).floor();
-            let x = p[0] - image * bx.lx - 0.5 * bx.lx;
-            self.positions
-                .push([x as f32, (p[1] - 0.5 * bx.ly) as f32, 0.0]);
-            self.images.push([image as i32, 0, 0]);
+        for &p in s.pos {
+            let (q, image) = hoomd_image(bx, xy, p);
+            self.positions.push([q[0] as f32, q[1] as f32, 0.0]);
+            self.images.push([image[0], image[1], 0]);
         }
         let inter = &s.model.inter;
         self.energy.clear();
@@ -278,6 +305,7 @@ impl Output for Trajectory {
             step: s.step,
             box_lx: bx.lx as f32,
             box_ly: bx.ly as f32,
+            box_xy: xy as f32,
             positions: &self.positions,
             diameters: &self.diameters,
             typeid: &self.typeids,
@@ -298,5 +326,53 @@ impl Output for Trajectory {
         Ok(serde_json::to_value(TrajectoryState {
             frames: self.writer.frames(),
         })?)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::geometry::Boundary;
+
+    #[test]
+    fn hoomd_images_lie_in_the_tilted_box_and_unwrap_to_the_position() {
+        for (boundary, tilt) in [
+            (Boundary::LeesEdwards, 0.0),
+            (Boundary::LeesEdwards, 3.7),
+            (Boundary::LeesEdwards, -51.9),
+            (Boundary::Plates, 0.0),
+        ] {
+            let mut bx = SimBox::new(10.0, 8.0).with_boundary(boundary);
+            bx.tilt = tilt;
+            let xy = hoomd_tilt(&bx);
+            assert!((-0.5 * bx.lx..0.5 * bx.lx).contains(&(xy * bx.ly)), "{xy}");
+            let wrapped = bx.periodic_y();
+            for p in [[0.1f64, 0.2f64], [-33.0, 7.9], [104.0, -17.5], [5.0, 30.25]] {
+                let p = if wrapped {
+                    p
+                } else {
+                    [p[0], p[1].rem_euclid(bx.ly)]
+                };
+                let (q, [ix, iy]) = hoomd_image(&bx, xy, p);
+                if wrapped {
+                    assert!((-0.5 * bx.ly..0.5 * bx.ly).contains(&q[1]), "{p:?} {q:?}");
+                } else {
+                    assert_eq!(iy, 0);
+                }
+                let s = q[0] - xy * q[1];
+                assert!((-0.5 * bx.lx..0.5 * bx.lx).contains(&s), "{p:?} {q:?}");
+                let (ix, iy) = (ix as f64, iy as f64);
+                let back = [
+                    q[0] + ix * bx.lx + iy * xy * bx.ly + 0.5 * bx.lx,
+                    q[1] + iy * bx.ly + 0.5 * bx.ly,
+                ];
+                // an image of p: the same point up to the lattice
+                let d = bx.separation(back, p);
+                assert!(d[0].abs() < 1e-9 && d[1].abs() < 1e-9, "{p:?} -> {back:?}");
+                if tilt == 0.0 {
+                    assert!((back[0] - p[0]).abs() < 1e-9 && (back[1] - p[1]).abs() < 1e-9);
+                }
+            }
+        }
     }
 }

@@ -225,7 +225,7 @@ impl Linear {
 impl System for Linear {
     type Error = Fail;
 
-    fn eval(&mut self, y: &[V2], dydt: &mut [V2]) -> Result<(), Fail> {
+    fn eval(&mut self, _t: f64, y: &[V2], dydt: &mut [V2]) -> Result<(), Fail> {
         let d = self.dim;
         let yf = y.as_flattened();
         let out = dydt.as_flattened_mut();
@@ -324,7 +324,7 @@ impl Ring {
 impl System for Ring {
     type Error = Fail;
 
-    fn eval(&mut self, y: &[V2], dydt: &mut [V2]) -> Result<(), Fail> {
+    fn eval(&mut self, _t: f64, y: &[V2], dydt: &mut [V2]) -> Result<(), Fail> {
         let n = y.len() - 1;
         let tau = y[n][0];
         for i in 0..n {
@@ -384,11 +384,11 @@ impl<S: Clone> FdW<S> {
 impl<S: System<Error = Fail>> System for FdW<S> {
     type Error = Fail;
 
-    fn eval(&mut self, y: &[V2], dydt: &mut [V2]) -> Result<(), Fail> {
+    fn eval(&mut self, t: f64, y: &[V2], dydt: &mut [V2]) -> Result<(), Fail> {
         if self.fresh {
             self.bumps += 1;
         }
-        self.inner.eval(y, dydt)
+        self.inner.eval(t, y, dydt)
     }
 
     fn structure_version(&self) -> u64 {
@@ -404,9 +404,9 @@ impl<S: System<Error = Fail>> LinearlyImplicit for FdW<S> {
             let x = y.as_flattened()[k];
             let dx = 1e-6 * x.abs().max(1.0);
             self.yp.as_flattened_mut()[k] = x + dx;
-            self.inner.eval(&self.yp, &mut self.f1)?;
+            self.inner.eval(0.0, &self.yp, &mut self.f1)?;
             self.yp.as_flattened_mut()[k] = x - dx;
-            self.inner.eval(&self.yp, &mut self.f2)?;
+            self.inner.eval(0.0, &self.yp, &mut self.f2)?;
             self.yp.as_flattened_mut()[k] = x;
             for r in 0..d {
                 let j = (self.f1.as_flattened()[r] - self.f2.as_flattened()[r]) / (2.0 * dx);
@@ -463,7 +463,7 @@ impl Switching {
 impl System for Switching {
     type Error = Fail;
 
-    fn eval(&mut self, y: &[V2], dydt: &mut [V2]) -> Result<(), Fail> {
+    fn eval(&mut self, _t: f64, y: &[V2], dydt: &mut [V2]) -> Result<(), Fail> {
         let d = self.lambda.len();
         let yf = y.as_flattened();
         let tau = yf[d];
@@ -524,13 +524,13 @@ pub fn rk4<S: System<Error = Fail>>(sys: &mut S, y0: &[V2], t_end: f64, steps: u
         }
     };
     for _ in 0..steps {
-        sys.eval(&y, &mut k1).unwrap();
+        sys.eval(0.0, &y, &mut k1).unwrap();
         stage(&mut tmp, &y, &k1, h / 2.0);
-        sys.eval(&tmp, &mut k2).unwrap();
+        sys.eval(0.0, &tmp, &mut k2).unwrap();
         stage(&mut tmp, &y, &k2, h / 2.0);
-        sys.eval(&tmp, &mut k3).unwrap();
+        sys.eval(0.0, &tmp, &mut k3).unwrap();
         stage(&mut tmp, &y, &k3, h);
-        sys.eval(&tmp, &mut k4).unwrap();
+        sys.eval(0.0, &tmp, &mut k4).unwrap();
         for i in 0..n {
             for c in 0..2 {
                 y[i][c] += h / 6.0 * (k1[i][c] + 2.0 * k2[i][c] + 2.0 * k3[i][c] + k4[i][c]);
@@ -566,7 +566,7 @@ pub fn bs3<S: System<Error = Fail>>(
         accepted: 0,
         rejected: 0,
     };
-    sys.eval(&y, &mut k1).unwrap();
+    sys.eval(0.0, &y, &mut k1).unwrap();
     let (mut t, mut h) = (0.0, h0);
     while t < t_end {
         let last = h >= t_end - t;
@@ -576,20 +576,20 @@ pub fn bs3<S: System<Error = Fail>>(
                 tmp[i][c] = y[i][c] + 0.5 * hs * k1[i][c];
             }
         }
-        sys.eval(&tmp, &mut k2).unwrap();
+        sys.eval(0.0, &tmp, &mut k2).unwrap();
         for i in 0..n {
             for c in 0..2 {
                 tmp[i][c] = y[i][c] + 0.75 * hs * k2[i][c];
             }
         }
-        sys.eval(&tmp, &mut k3).unwrap();
+        sys.eval(0.0, &tmp, &mut k3).unwrap();
         for i in 0..n {
             for c in 0..2 {
                 y1[i][c] = y[i][c]
                     + hs * (2.0 / 9.0 * k1[i][c] + 1.0 / 3.0 * k2[i][c] + 4.0 / 9.0 * k3[i][c]);
             }
         }
-        sys.eval(&y1, &mut k4).unwrap();
+        sys.eval(0.0, &y1, &mut k4).unwrap();
         run.evaluations += 3;
         let mut err = 0.0f64;
         for i in 0..n {

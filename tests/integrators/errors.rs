@@ -15,7 +15,7 @@ struct Wall {
 
 impl System for Wall {
     type Error = Fail;
-    fn eval(&mut self, y: &[V2], dydt: &mut [V2]) -> Result<(), Fail> {
+    fn eval(&mut self, _t: f64, y: &[V2], dydt: &mut [V2]) -> Result<(), Fail> {
         if y.as_flattened().iter().any(|&v| v > self.limit) {
             return Err("beyond the wall");
         }

@@ -114,7 +114,7 @@ fn d_reestimates_after_refresh_and_when_the_structure_changes() {
     assert_eq!(before, 1);
     // The stiffness jumps 16-fold from outside (a new shear rate, say): refresh.
     sys.scale = 16.0;
-    it.refresh(&mut sys, &y).unwrap();
+    it.refresh(&mut sys, 0.0, &y).unwrap();
     let mut t = 0.0;
     it.step(&mut sys, &mut t, &mut y, h, Tolerance::FIXED)
         .unwrap();
@@ -183,7 +183,7 @@ fn d_spectral_bound_caps_the_estimate() {
         "a loose bound must not raise ρ"
     );
     sys.bound = Some(1.1e3);
-    it.refresh(&mut sys, &y).unwrap();
+    it.refresh(&mut sys, 0.0, &y).unwrap();
     fixed_steps(&mut it, &mut sys, &mut y, 1e-3, 1);
     assert_eq!(it.spectral_radius(), Some(1.1e3));
 }

@@ -98,8 +98,9 @@ impl Integrator for Bs3 {
         self.counters
     }
 
-    fn refresh(&mut self, model: &mut Model, y: &[V2]) -> Result<(), IntegrationError> {
+    fn refresh(&mut self, model: &mut Model, t: f64, y: &[V2]) -> Result<(), IntegrationError> {
         self.counters.rhs_evaluations += 1;
+        model.at_time(t);
         model
             .eval_observed(y, &mut self.k1)
             .map_err(IntegrationError::Dynamics)
@@ -128,7 +129,7 @@ impl Integrator for Bs3 {
             }
             let clipped = h_cap < self.h;
             let h = if clipped { h_cap } else { self.h };
-            let attempt = self.attempt(model, y, h, tol.of_step(h));
+            let attempt = self.attempt(model, *t, y, h, tol.of_step(h));
             let err = match &attempt {
                 Ok(e) if e.is_finite() => *e,
                 _ => f64::INFINITY,
@@ -181,15 +182,19 @@ impl Bs3 {
     fn attempt(
         &mut self,
         model: &mut Model,
+        t: f64,
         y: &[V2],
         h: f64,
         tol: f64,
     ) -> Result<f64, DynamicsError> {
+        // stages at t + h/2, t + 3h/4 and t + h
         axpy_into(&mut self.stage, y, &[(h * A21, &self.k1)]);
         self.counters.rhs_evaluations += 1;
+        model.at_time(t + A21 * h);
         model.eval(&self.stage, &mut self.k2)?;
         axpy_into(&mut self.stage, y, &[(h * A32, &self.k2)]);
         self.counters.rhs_evaluations += 1;
+        model.at_time(t + A32 * h);
         model.eval(&self.stage, &mut self.k3)?;
         axpy_into(
             &mut self.y_new,
@@ -198,6 +203,7 @@ impl Bs3 {
         );
         // the end point may be accepted: it is the state the run observes
         self.counters.rhs_evaluations += 1;
+        model.at_time(t + h);
         model.eval_observed(&self.y_new, &mut self.k4)?;
         let mut err: f64 = 0.0;
         for i in 0..y.len() {

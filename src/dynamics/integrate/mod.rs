@@ -20,17 +20,20 @@ use std::fmt;
 /// A position or velocity of one bubble.
 pub type V2 = [f64; 2];
 
-/// The right-hand side of an autonomous system `dy/dt = f(y)` as the integrators see it.
+/// The right-hand side of a system `dy/dt = f(t, y)` as the integrators see it. The model
+/// depends on `t` only through the images of Lees–Edwards boundaries (between plates the
+/// plate bubbles' positions carry the strain), so every method evaluates its stages at
+/// their own times `t + c_j h`.
 pub trait System {
     type Error: fmt::Debug + Clone;
 
-    /// `dy/dt` at an intermediate point of a step.
-    fn eval(&mut self, y: &[V2], dydt: &mut [V2]) -> Result<(), Self::Error>;
+    /// `dy/dt` at an intermediate point `(t, y)` of a step.
+    fn eval(&mut self, t: f64, y: &[V2], dydt: &mut [V2]) -> Result<(), Self::Error>;
 
     /// `dy/dt` at a point that becomes the new state if the step is accepted (and at the
     /// state itself after a refresh): there the system may compute what the run observes.
-    fn eval_final(&mut self, y: &[V2], dydt: &mut [V2]) -> Result<(), Self::Error> {
-        self.eval(y, dydt)
+    fn eval_final(&mut self, t: f64, y: &[V2], dydt: &mut [V2]) -> Result<(), Self::Error> {
+        self.eval(t, y, dydt)
     }
 
     /// A number that changes whenever the Jacobian may have changed by more than the smooth
@@ -60,11 +63,13 @@ pub trait LinearlyImplicit: System {
 impl System for Model {
     type Error = DynamicsError;
 
-    fn eval(&mut self, y: &[V2], dydt: &mut [V2]) -> Result<(), DynamicsError> {
+    fn eval(&mut self, t: f64, y: &[V2], dydt: &mut [V2]) -> Result<(), DynamicsError> {
+        self.at_time(t);
         Model::eval(self, y, dydt)
     }
 
-    fn eval_final(&mut self, y: &[V2], dydt: &mut [V2]) -> Result<(), DynamicsError> {
+    fn eval_final(&mut self, t: f64, y: &[V2], dydt: &mut [V2]) -> Result<(), DynamicsError> {
+        self.at_time(t);
         Model::eval_observed(self, y, dydt)
     }
 
@@ -272,9 +277,9 @@ pub trait Integrator: Send {
         tol: Tolerance,
     ) -> Result<f64, IntegrationError>;
 
-    /// Re-evaluates the right-hand side at `y` after `y` or the model changed from outside
-    /// (an affine strain step, a new shear rate).
-    fn refresh(&mut self, model: &mut Model, y: &[V2]) -> Result<(), IntegrationError>;
+    /// Re-evaluates the right-hand side at `(t, y)` after `y` or the model changed from
+    /// outside (an affine strain step, a new shear rate).
+    fn refresh(&mut self, model: &mut Model, t: f64, y: &[V2]) -> Result<(), IntegrationError>;
 
     /// `dy/dt` at the current point.
     fn velocity(&self) -> &[V2];
@@ -302,8 +307,8 @@ impl Integrator for rkc::Rkc {
         rkc::Rkc::step(self, model, t, y, h_cap, tol).map_err(IntegrationError::from)
     }
 
-    fn refresh(&mut self, model: &mut Model, y: &[V2]) -> Result<(), IntegrationError> {
-        rkc::Rkc::refresh(self, model, y).map_err(IntegrationError::Dynamics)
+    fn refresh(&mut self, model: &mut Model, t: f64, y: &[V2]) -> Result<(), IntegrationError> {
+        rkc::Rkc::refresh(self, model, t, y).map_err(IntegrationError::Dynamics)
     }
 
     fn velocity(&self) -> &[V2] {
@@ -343,8 +348,8 @@ impl Integrator for ros2::Ros2 {
         ros2::Ros2::step(self, model, t, y, h_cap, tol).map_err(IntegrationError::from)
     }
 
-    fn refresh(&mut self, model: &mut Model, y: &[V2]) -> Result<(), IntegrationError> {
-        ros2::Ros2::refresh(self, model, y).map_err(IntegrationError::Dynamics)
+    fn refresh(&mut self, model: &mut Model, t: f64, y: &[V2]) -> Result<(), IntegrationError> {
+        ros2::Ros2::refresh(self, model, t, y).map_err(IntegrationError::Dynamics)
     }
 
     fn velocity(&self) -> &[V2] {
@@ -443,7 +448,7 @@ pub(crate) mod tests {
             y: &[V2],
         ) -> Stepper {
             let mut it = new(method, settings, y.len());
-            it.refresh(model, y).unwrap();
+            it.refresh(model, 0.0, y).unwrap();
             Stepper {
                 it,
                 tol: Tolerance::absolute(tol),
@@ -469,7 +474,7 @@ pub(crate) mod tests {
 
     fn pair(d0: f64, r: [f64; 2]) -> Foam {
         Foam {
-            bx: SimBox { lx: 40.0, ly: 40.0 },
+            bx: SimBox::new(40.0, 40.0),
             pos: vec![[20.0, 20.0], [20.0 + d0, 20.0]],
             radii: r.to_vec(),
             kinds: vec![Kind::Interior; 2],

@@ -291,13 +291,13 @@ impl Rkc {
 
     /// Re-evaluates `f` at `y` after `y` or the system changed from outside; the spectral
     /// radius is re-estimated and the controller's history dropped before the next step.
-    pub fn refresh<S: System>(&mut self, sys: &mut S, y: &[V2]) -> Result<(), S::Error> {
+    pub fn refresh<S: System>(&mut self, sys: &mut S, t: f64, y: &[V2]) -> Result<(), S::Error> {
         assert_eq!(y.len(), self.n, "state has the wrong number of bubbles");
         self.have_velocity = false;
         self.rho_valid = false;
         self.control.forget();
         self.counters.rhs_evaluations += 1;
-        sys.eval_final(y, &mut self.f)?;
+        sys.eval_final(t, y, &mut self.f)?;
         self.have_velocity = true;
         Ok(())
     }
@@ -418,7 +418,7 @@ impl Rkc {
         assert_eq!(y.len(), self.n, "state has the wrong number of bubbles");
         assert!(h_cap > 0.0, "h_cap must be positive, got {h_cap}");
         if !self.have_velocity {
-            self.refresh(sys, y)
+            self.refresh(sys, *t, y)
                 .map_err(|error| StepError::System { t: *t, error })?;
         }
         let mut last_error = None;
@@ -435,7 +435,7 @@ impl Rkc {
                 self.rho_valid = false;
             }
             if !self.rho_valid {
-                self.estimate_rho(sys, y)
+                self.estimate_rho(sys, *t, y)
                     .map_err(|error| StepError::System { t: *t, error })?;
             }
             let mut clipped = h_cap < self.control.h_next;
@@ -448,7 +448,7 @@ impl Rkc {
                 clipped = false;
             }
             self.last_stages = s;
-            let err = match self.attempt(sys, y, h, s) {
+            let err = match self.attempt(sys, *t, y, h, s) {
                 Ok(()) => Some(self.error_ratio(y, h, &tol)),
                 Err(e) => {
                     last_error = Some(e);
@@ -495,15 +495,19 @@ impl Rkc {
         }
     }
 
-    /// Runs the `s` stages from `y` into `y_jm1`, and `F(Y_s)` into `f_new`.
+    /// Runs the `s` stages from `(t, y)` into `y_jm1`, and `F(Y_s)` into `f_new`.
     fn attempt<S: System>(
         &mut self,
         sys: &mut S,
+        t: f64,
         y: &[V2],
         h: f64,
         s: usize,
     ) -> Result<(), S::Error> {
         let mut coef = Coefficients::new(s);
+        // stage times t + c_j h: the stage recurrence applied to the clock (dt/dt = 1),
+        // c_0 = 0, c_1 = mu~_1, c_j = mu_j c_{j-1} + nu_j c_{j-2} + mu~_j + gamma~_j; c_s = 1
+        let (mut c_jm2, mut c_jm1) = (0.0, coef.mu_tilde_1);
         let y0 = y.as_flattened();
         let f0 = self.f.as_flattened();
         self.y_jm2.copy_from_slice(y);
@@ -514,7 +518,11 @@ impl Rkc {
         for _ in 2..=s {
             let c = coef.next_stage();
             self.counters.rhs_evaluations += 1;
-            sys.eval(&self.y_jm1, &mut self.y_j)?;
+            sys.eval(t + c_jm1 * h, &self.y_jm1, &mut self.y_j)?;
+            (c_jm2, c_jm1) = (
+                c_jm1,
+                c.mu * c_jm1 + c.nu * c_jm2 + c.mu_tilde + c.gamma_tilde,
+            );
             let c0 = 1.0 - c.mu - c.nu;
             let (hm, hg) = (h * c.mu_tilde, h * c.gamma_tilde);
             for ((((yj, &a1), &a2), &yn), &fn0) in self
@@ -534,7 +542,7 @@ impl Rkc {
         }
         // the end point may be accepted: the state the run observes
         self.counters.rhs_evaluations += 1;
-        sys.eval_final(&self.y_jm1, &mut self.f_new)
+        sys.eval_final(t + h, &self.y_jm1, &mut self.f_new)
     }
 
     /// `|Est|_max / tol.of_step(h)` for the step from `y` to `y_jm1`.
@@ -552,7 +560,7 @@ impl Rkc {
     }
 
     /// RKC's `rkcrho`: nonlinear power iteration around `y` (where `f` holds `f(y)`).
-    fn estimate_rho<S: System>(&mut self, sys: &mut S, y: &[V2]) -> Result<(), S::Error> {
+    fn estimate_rho<S: System>(&mut self, sys: &mut S, t: f64, y: &[V2]) -> Result<(), S::Error> {
         let yf = y.as_flattened();
         let dir = if self.have_eigenvector {
             self.eigenvector.as_flattened()
@@ -594,7 +602,7 @@ impl Rkc {
         for iter in 1..=self.settings.rho_max_iterations {
             self.counters.rhs_evaluations += 1;
             self.rho_evaluations += 1;
-            sys.eval(&self.y_jm1, &mut self.y_jm2)?;
+            sys.eval(t, &self.y_jm1, &mut self.y_jm2)?;
             let fv = self.y_jm2.as_flattened();
             let f0 = self.f.as_flattened();
             let dfnrm = fv
@@ -735,6 +743,40 @@ mod tests {
             assert!(worst <= 1.0, "s={s}: max |R| = {worst}");
             assert!(r_stages(s, -beta).abs() < 0.97, "s={s}: R(-β) not damped");
         }
+    }
+
+    /// `u' = -50 u` (stiff: it sets the number of stages) beside `w' = cos t` (a
+    /// quadrature that sees only the stage times).
+    struct Driven;
+
+    impl System for Driven {
+        type Error = ();
+        fn eval(&mut self, t: f64, y: &[V2], dydt: &mut [V2]) -> Result<(), ()> {
+            dydt[0] = [-50.0 * y[0][0], t.cos()];
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn stages_see_their_own_times_second_order_for_a_driven_system() {
+        let error = |h: f64| {
+            let settings = Settings {
+                h_init: h,
+                ..Settings::default()
+            };
+            let mut it = Rkc::new(1, settings);
+            let (mut t, mut y) = (0.0, vec![[1.0, 0.0]]);
+            let steps = (2.0 / h).round() as usize;
+            for _ in 0..steps {
+                it.step(&mut Driven, &mut t, &mut y, h, Tolerance::FIXED)
+                    .unwrap();
+            }
+            (it.last_stages(), (y[0][1] - t.sin()).abs())
+        };
+        let ((s, coarse), (_, fine)) = (error(0.2), error(0.1));
+        assert!(s >= 4, "{s} stages");
+        // stages evaluated at the step's start would give first order (a ratio near 2)
+        assert!(coarse / fine > 3.3, "{coarse:e} / {fine:e}");
     }
 
     #[test]

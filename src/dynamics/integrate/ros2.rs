@@ -155,13 +155,18 @@ impl Ros2 {
 
     /// Re-evaluates `f` at `y` after `y` or the system changed from outside; the next step
     /// refactorises and the controller's history is dropped.
-    pub fn refresh<S: LinearlyImplicit>(&mut self, sys: &mut S, y: &[V2]) -> Result<(), S::Error> {
+    pub fn refresh<S: LinearlyImplicit>(
+        &mut self,
+        sys: &mut S,
+        t: f64,
+        y: &[V2],
+    ) -> Result<(), S::Error> {
         assert_eq!(y.len(), self.n, "state has the wrong number of bubbles");
         self.have_velocity = false;
         self.need_prepare = true;
         self.control.forget();
         self.counters.rhs_evaluations += 1;
-        sys.eval_final(y, &mut self.f)?;
+        sys.eval_final(t, y, &mut self.f)?;
         self.have_velocity = true;
         Ok(())
     }
@@ -261,7 +266,7 @@ impl Ros2 {
         assert_eq!(y.len(), self.n, "state has the wrong number of bubbles");
         assert!(h_cap > 0.0, "h_cap must be positive, got {h_cap}");
         if !self.have_velocity {
-            self.refresh(sys, y)
+            self.refresh(sys, *t, y)
                 .map_err(|error| StepError::System { t: *t, error })?;
         }
         let mut last_error = None;
@@ -280,7 +285,7 @@ impl Ros2 {
             let clipped = h_cap < self.control.h_next;
             let h = if clipped { h_cap } else { self.control.h_next };
             let exponent = Control::exponent(2.0, &tol, h);
-            let err = match self.attempt(sys, y, h, &tol) {
+            let err = match self.attempt(sys, *t, y, h, &tol) {
                 Ok(err) => Some(err),
                 Err(e) => {
                     last_error = Some(e);
@@ -332,6 +337,7 @@ impl Ros2 {
     fn attempt<S: LinearlyImplicit>(
         &mut self,
         sys: &mut S,
+        t: f64,
         y: &[V2],
         h: f64,
         tol: &Tolerance,
@@ -364,7 +370,8 @@ impl Ros2 {
             *a = yn + h * k;
         }
         self.counters.rhs_evaluations += 1;
-        sys.eval(&self.y_new, &mut self.k2)?;
+        // the second stage at t + h (c_2 = 1)
+        sys.eval(t + h, &self.y_new, &mut self.k2)?;
         for (b, &a) in self
             .k2
             .as_flattened_mut()
@@ -396,7 +403,7 @@ impl Ros2 {
         if err <= 1.0 {
             // the state the run observes if this step is accepted
             self.counters.rhs_evaluations += 1;
-            sys.eval_final(&self.y_new, &mut self.k1)?;
+            sys.eval_final(t + h, &self.y_new, &mut self.k1)?;
         }
         Ok(err)
     }

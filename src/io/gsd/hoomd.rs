@@ -9,10 +9,13 @@ use super::writer::GsdWriter;
 pub struct HoomdFrame<'a> {
     /// `configuration/step`.
     pub step: u64,
-    /// `configuration/box` is `[box_lx, box_ly, 0, 0, 0, 0]` (Lz = 0: a 2D box, as HOOMD v3+ writes it).
+    /// `configuration/box` is `[box_lx, box_ly, 0, box_xy, 0, 0]` (Lz = 0: a 2D box, as
+    /// HOOMD v3+ writes it; `xy` the tilt factor of a sheared box, 0 between plates).
     pub box_lx: f32,
     /// See [`Self::box_lx`].
     pub box_ly: f32,
+    /// See [`Self::box_lx`].
+    pub box_xy: f32,
     /// `particles/position`: z = 0, centred box coordinates in [-L/2, L/2).
     pub positions: &'a [[f32; 3]],
     /// `particles/diameter`.
@@ -35,7 +38,7 @@ impl GsdWriter {
     /// Writes one frame in the HOOMD schema (`gsd/hoomd.py`) and ends it.
     ///
     /// Every frame gets `configuration/step` (uint64, 1x1),
-    /// `configuration/box` (float32, 6x1: `[Lx, Ly, 1, 0, 0, 0]`),
+    /// `configuration/box` (float32, 6x1: `[Lx, Ly, 0, xy, 0, 0]`),
     /// `particles/N` (uint32, 1x1), `particles/position` (float32, Nx3),
     /// `particles/diameter` (float32, Nx1), `particles/typeid` (uint32, Nx1),
     /// `particles/image` (int32, Nx3) and one `log/<name>` (float64, 1x1) per
@@ -53,7 +56,7 @@ impl GsdWriter {
             self.write_chunk("configuration/dimensions", 1, 1, ChunkData::U8(&[2]))?;
         }
         self.write_chunk("configuration/step", 1, 1, ChunkData::U64(&[f.step]))?;
-        let box_ = [f.box_lx, f.box_ly, 0.0, 0.0, 0.0, 0.0];
+        let box_ = [f.box_lx, f.box_ly, 0.0, f.box_xy, 0.0, 0.0];
         self.write_chunk("configuration/box", 6, 1, ChunkData::F32(&box_))?;
         self.write_chunk("particles/N", 1, 1, ChunkData::U32(&[n_u32]))?;
         if first {
@@ -177,6 +180,7 @@ mod tests {
             step: 0,
             box_lx: 1.0,
             box_ly: 1.0,
+            box_xy: 0.0,
             positions: &[[0.0; 3]; 2],
             diameters: &[1.0; 2],
             typeid,

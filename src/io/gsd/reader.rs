@@ -257,6 +257,7 @@ mod tests {
                 step: k,
                 box_lx: 10.0,
                 box_ly: 8.0,
+                box_xy: 0.0,
                 positions: &pos,
                 diameters: &[1.0, 2.0, 1.5, 0.5, 1.0],
                 typeid: &[0, 1, 2, 0, 0],

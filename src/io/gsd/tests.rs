@@ -175,6 +175,7 @@ pub(super) fn write_sample(w: &mut GsdWriter, k: u64, n: usize, logs: &[&str]) -
         step: 1000 * k,
         box_lx: 4.0,
         box_ly: 4.0 + k as f32,
+        box_xy: 0.0,
         positions: &s.positions,
         diameters: &s.diameters,
         typeid: &s.typeid,

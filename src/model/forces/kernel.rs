@@ -88,9 +88,10 @@ pub(super) struct Ctx<'a> {
     pub radii: &'a [f64],
     pub kinds: &'a [Kind],
     pub list: &'a NeighbourList,
-    pub lx: f64,
-    pub inv_lx: f64,
+    pub img: Images,
     pub ly: f64,
+    /// Whether the plates' walls act (not under Lees–Edwards).
+    pub walls: bool,
     pub ramp: Ramp,
     pub want: Want,
     /// Positions to measure displacements from, the square of the largest displacement
@@ -121,9 +122,9 @@ impl<'a> Ctx<'a> {
             radii,
             kinds,
             list,
-            lx: bx.lx,
-            inv_lx: 1.0 / bx.lx,
+            img: Images::of(bx),
             ly: bx.ly,
+            walls: bx.has_plates(),
             ramp,
             want,
             moved: None,
@@ -252,22 +253,52 @@ impl Outs {
     }
 }
 
+/// The lattice of images the pair pass needs ([`SimBox::separation`] in its own
+/// arithmetic): `lx`, and under Lees–Edwards the row height and its x offset.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Images {
+    pub lx: f64,
+    pub inv_lx: f64,
+    pub ly: f64,
+    pub inv_ly: f64,
+    pub tilt: f64,
+    /// Periodic in y (the pass is instantiated for each case).
+    pub sheared: bool,
+}
+
+impl Images {
+    fn of(bx: &SimBox) -> Images {
+        Images {
+            lx: bx.lx,
+            inv_lx: 1.0 / bx.lx,
+            ly: bx.ly,
+            inv_ly: 1.0 / bx.ly,
+            tilt: bx.tilt,
+            sheared: bx.periodic_y(),
+        }
+    }
+}
+
 /// One pair: `(F_x, F_y, w)` on the first bubble, and the energy terms
-/// `(k delta^2 / 2, x F_y, delta k)`. Zero for pairs not overlapping.
+/// `(k delta^2 / 2, x F_y, delta k)`. Zero for pairs not overlapping. `LE`: the Lees–Edwards
+/// minimum image (the row of images first).
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn pair(
+fn pair<const LE: bool>(
     a: [f64; 2],
     b: [f64; 2],
     sum_r: f64,
     k: f64,
-    lx: f64,
-    inv_lx: f64,
+    img: &Images,
     ramp: Ramp,
 ) -> ([f64; 3], [f64; 3]) {
     let mut dx = a[0] - b[0];
-    dx -= lx * ((dx * inv_lx + MAGIC) - MAGIC);
-    let dy = a[1] - b[1];
+    let mut dy = a[1] - b[1];
+    if LE {
+        let n = (dy * img.inv_ly + MAGIC) - MAGIC;
+        dy -= img.ly * n;
+        dx -= img.tilt * n;
+    }
+    dx -= img.lx * ((dx * img.inv_lx + MAGIC) - MAGIC);
     let d2 = dx * dx + dy * dy;
     let d = d2.sqrt();
     // k overlap / d = 1/d - k: one division per pair; coincident centres get no force
@@ -294,7 +325,13 @@ fn pair(
 /// The pair pass of pairs `p0..p0 + len` in plain code (or the tail of a SIMD pass from
 /// `from`).
 #[inline(always)]
-fn pair_pass_plain<const E: bool>(cx: &Ctx, p0: usize, len: usize, from: usize, ch: &mut Chunk) {
+fn pair_pass_plain<const E: bool, const LE: bool>(
+    cx: &Ctx,
+    p0: usize,
+    len: usize,
+    from: usize,
+    ch: &mut Chunk,
+) {
     let l = cx.list;
     let (pi, pj) = (&l.first()[p0..p0 + len], &l.second()[p0..p0 + len]);
     let (sums, ks) = (&l.sum_r()[p0..p0 + len], &l.stiffness()[p0..p0 + len]);
@@ -307,7 +344,7 @@ fn pair_pass_plain<const E: bool>(cx: &Ctx, p0: usize, len: usize, from: usize, 
                 *cx.pos.get_unchecked(pj[q] as usize),
             )
         };
-        let (f, en) = pair(a, b, sums[q], ks[q], cx.lx, cx.inv_lx, cx.ramp);
+        let (f, en) = pair::<LE>(a, b, sums[q], ks[q], &cx.img, cx.ramp);
         // lane 3: whether the pair continues the row of the one before (a mask)
         let keep = f64::from_bits(((q > 0 && pi[q] == pi[q - 1]) as u64).wrapping_neg());
         g[q] = Q([f[0], f[1], f[2], keep]);
@@ -326,7 +363,7 @@ mod x86 {
 
     /// The pair pass, four pairs at a time: the same operations as [`pair`].
     #[target_feature(enable = "avx2")]
-    pub(super) unsafe fn pair_pass_avx2<const E: bool>(
+    pub(super) unsafe fn pair_pass_avx2<const E: bool, const LE: bool>(
         cx: &Ctx,
         p0: usize,
         len: usize,
@@ -339,8 +376,11 @@ mod x86 {
         let sr = l.sum_r().as_ptr().add(p0);
         let kk = l.stiffness().as_ptr().add(p0);
         let g = ch.g.as_mut_ptr() as *mut f64;
-        let lx = _mm256_set1_pd(cx.lx);
-        let inv_lx = _mm256_set1_pd(cx.inv_lx);
+        let lx = _mm256_set1_pd(cx.img.lx);
+        let inv_lx = _mm256_set1_pd(cx.img.inv_lx);
+        let ly = _mm256_set1_pd(cx.img.ly);
+        let inv_ly = _mm256_set1_pd(cx.img.inv_ly);
+        let tilt = _mm256_set1_pd(cx.img.tilt);
         let magic = _mm256_set1_pd(MAGIC);
         let one = _mm256_set1_pd(1.0);
         let half = _mm256_set1_pd(0.5);
@@ -368,6 +408,15 @@ mod x86 {
             );
             let dx = _mm256_sub_pd(_mm256_unpacklo_pd(a02, a13), _mm256_unpacklo_pd(b02, b13));
             let dy = _mm256_sub_pd(_mm256_unpackhi_pd(a02, a13), _mm256_unpackhi_pd(b02, b13));
+            let (dx, dy) = if LE {
+                let n = _mm256_sub_pd(_mm256_add_pd(_mm256_mul_pd(dy, inv_ly), magic), magic);
+                (
+                    _mm256_sub_pd(dx, _mm256_mul_pd(tilt, n)),
+                    _mm256_sub_pd(dy, _mm256_mul_pd(ly, n)),
+                )
+            } else {
+                (dx, dy)
+            };
             let t = _mm256_sub_pd(_mm256_add_pd(_mm256_mul_pd(dx, inv_lx), magic), magic);
             let dx = _mm256_sub_pd(dx, _mm256_mul_pd(lx, t));
             let d2 = _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy));
@@ -419,7 +468,7 @@ mod x86 {
             }
             q += 4;
         }
-        pair_pass_plain::<E>(cx, p0, len, q, ch);
+        pair_pass_plain::<E, LE>(cx, p0, len, q, ch);
     }
 
     /// [`sums_plain`]: first the shares (in pair order), then the running sums, in two
@@ -491,7 +540,13 @@ mod x86 {
             sink,
             |cx: &Ctx, p0, len, ch: &mut Chunk| {
                 // SAFETY: this function runs only where the CPU has AVX2
-                unsafe { pair_pass_avx2::<E>(cx, p0, len, ch) }
+                unsafe {
+                    if cx.img.sheared {
+                        pair_pass_avx2::<E, true>(cx, p0, len, ch)
+                    } else {
+                        pair_pass_avx2::<E, false>(cx, p0, len, ch)
+                    }
+                }
             },
             |pj, g, len, nlow, owned, dummy| {
                 // SAFETY: as above, and the caller's
@@ -600,7 +655,9 @@ unsafe fn chunk<const E: bool, S: Sink>(
             }
             if *cx.kinds.get_unchecked(i) == Kind::Interior {
                 let (y, r) = (cx.pos.get_unchecked(i)[1], *cx.radii.get_unchecked(i));
-                let plate = if y < r {
+                let plate = if !cx.walls {
+                    None
+                } else if y < r {
                     Some((r - y, false))
                 } else if y > cx.ly - r {
                     Some((y - (cx.ly - r), true))
@@ -703,15 +760,12 @@ fn sent(cx: &Ctx, pairs: &[u32], out: &mut Sent) {
         let p = p as usize;
         let (i, j) = (pi[p] as usize, pj[p]);
         let (a, b) = (cx.pos[i], cx.pos[j as usize]);
-        let (f, _) = pair(
-            a,
-            b,
-            l.sum_r()[p],
-            l.stiffness()[p],
-            cx.lx,
-            cx.inv_lx,
-            cx.ramp,
-        );
+        let (sum_r, k) = (l.sum_r()[p], l.stiffness()[p]);
+        let (f, _) = if cx.img.sheared {
+            pair::<true>(a, b, sum_r, k, &cx.img, cx.ramp)
+        } else {
+            pair::<false>(a, b, sum_r, k, &cx.img, cx.ramp)
+        };
         out.push((j, Q([f[0], f[1], f[2], 0.0])));
     }
 }
@@ -745,15 +799,18 @@ pub(super) unsafe fn run_chunk<S: Sink>(
             }
         }
         _ => {
-            let plain =
-                |cx: &Ctx, p0, len, ch: &mut Chunk| pair_pass_plain::<true>(cx, p0, len, 0, ch);
-            let plain_f =
-                |cx: &Ctx, p0, len, ch: &mut Chunk| pair_pass_plain::<false>(cx, p0, len, 0, ch);
+            fn plain<const E: bool>(cx: &Ctx, p0: usize, len: usize, ch: &mut Chunk) {
+                if cx.img.sheared {
+                    pair_pass_plain::<E, true>(cx, p0, len, 0, ch)
+                } else {
+                    pair_pass_plain::<E, false>(cx, p0, len, 0, ch)
+                }
+            }
             let sums = |pj, g, len, nlow, owned, dummy| sums_plain(pj, g, len, nlow, owned, dummy);
             if energy {
-                chunk::<true, S>(cx, rows, owned, dummy, outs, ch, sink, plain, sums)
+                chunk::<true, S>(cx, rows, owned, dummy, outs, ch, sink, plain::<true>, sums)
             } else {
-                chunk::<false, S>(cx, rows, owned, dummy, outs, ch, sink, plain_f, sums)
+                chunk::<false, S>(cx, rows, owned, dummy, outs, ch, sink, plain::<false>, sums)
             }
         }
     }
