@@ -1,5 +1,6 @@
-//! `foam rheology flow-curve`: a small flow curve runs, writes its table, fit and figure,
-//! a second invocation reuses the runs, and bad input is refused with the option named.
+//! `foam rheology`: a small flow curve runs, writes its table, fit and figure, a second
+//! invocation reuses the runs, and bad input is refused with the option named; likewise
+//! the oscillation, jamming, creep and critical-scaling commands.
 
 mod common;
 
@@ -87,6 +88,72 @@ fn bad_flow_curve_input_is_refused_with_the_option_named() {
         assert!(err.contains(needle), "{extra:?}: `{err}` lacks `{needle}`");
         assert!(!err.contains("panicked"), "{err}");
     }
+}
+
+/// `foam rheology collapse` on tiny foams either side of jamming: Lees–Edwards by default,
+/// a table with the scaled coordinates, the fit beside Olsson & Teitel's, the figure; too
+/// few gas fractions are refused.
+#[test]
+fn a_collapse_runs_either_side_of_jamming() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("collapse");
+    let o = common::foam(&[
+        "rheology",
+        "collapse",
+        "--out",
+        out.to_str().unwrap(),
+        "--n-bubbles",
+        "36",
+        "--strain",
+        "0.3",
+        "--seeds",
+        "1",
+        "--phis",
+        "0.78,0.84,0.92",
+        "--rates",
+        "1e-3,1e-2,1e-1",
+        "--jobs",
+        "2",
+    ]);
+    common::ok(&o);
+    let csv = std::fs::read_to_string(out.join("collapse.csv")).unwrap();
+    assert!(csv.starts_with(
+        "phi,rate,stress_xy_mean,stress_xy_sem,scaled_stress,scaled_fluidity,above,runs\n"
+    ));
+    assert_eq!(csv.lines().count(), 1 + 9);
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("collapse.json")).unwrap()).unwrap();
+    assert_eq!(json["boundary"], "lees-edwards");
+    assert_eq!(json["olsson_teitel"][0], 0.8415);
+    if let Some(phi_c) = json["fit"]["phi_c"].as_f64() {
+        assert!((0.78..=0.92).contains(&phi_c), "{json}");
+    }
+    // the denser foam carries more stress at every rate
+    let stress = |phi: f64, rate: f64| {
+        json["points"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|p| p["phi"] == phi && p["rate"] == rate)
+            .and_then(|p| p["stress_xy_mean"].as_f64())
+            .unwrap()
+    };
+    for rate in [1e-3, 1e-2, 1e-1] {
+        assert!(stress(0.92, rate) > stress(0.78, rate), "{json}");
+    }
+    for f in ["collapse.png", "collapse.svg"] {
+        assert!(std::fs::metadata(out.join(f)).unwrap().len() > 1000, "{f}");
+    }
+    let o = common::foam(&[
+        "rheology",
+        "collapse",
+        "--out",
+        out.to_str().unwrap(),
+        "--phis",
+        "0.8,0.9",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("at least 3 gas fractions"));
 }
 
 fn oscillation(out: &std::path::Path, omega: &str) -> Vec<String> {

@@ -3,7 +3,7 @@
 
 use crate::dynamics::integrate::Method;
 use crate::dynamics::{DissipationForm, LocalSolver};
-use crate::io::config::Config;
+use crate::io::config::{Boundary, Config};
 use crate::model::{packing, Foam};
 use crate::simulation::{build, Simulation};
 use anyhow::{anyhow, Result};
@@ -21,6 +21,9 @@ pub struct BenchArgs {
     /// Dissipation forms to benchmark: mean-field, local (= local-cholesky), local-cg.
     #[arg(long, value_delimiter = ',', default_values = ["mean-field"])]
     pub dissipation: Vec<String>,
+    /// Boundaries of the right-hand-side and sheared-run benchmarks: plates, lees-edwards.
+    #[arg(long, value_delimiter = ',', default_values = ["plates"])]
+    pub boundaries: Vec<Boundary>,
     /// Strain of the sheared-run benchmark (144 bubbles, rate 1e-3); 0 skips it.
     #[arg(long, default_value_t = 2.0)]
     pub strain: f64,
@@ -95,7 +98,9 @@ pub fn rhs_ns_per_bubble_on(foam: &Foam, cfg: &Config, seconds: f64) -> Result<R
     let mut model = build::model(foam, cfg);
     let mut vel = vec![[0.0; 2]; foam.len()];
     let mut pos = foam.pos.clone();
-    model.eval(&pos, &mut vel)?;
+    // an observed evaluation lists the contacts
+    model.eval_observed(&pos, &mut vel)?;
+    let contacts = model.inter.contacts();
     // the fastest of several trials: the machine's noise only ever adds time
     let mut best = f64::INFINITY;
     for _ in 0..25 {
@@ -115,7 +120,7 @@ pub fn rhs_ns_per_bubble_on(foam: &Foam, cfg: &Config, seconds: f64) -> Result<R
     Ok(RhsBench {
         ns_per_bubble: best * 1e9 / n,
         candidates_per_bubble: model.nlist.len() as f64 / n,
-        contacts_per_bubble: model.inter.contacts() as f64 / n,
+        contacts_per_bubble: contacts as f64 / n,
     })
 }
 
@@ -127,14 +132,19 @@ pub struct RhsBench {
 }
 
 pub fn run(args: &BenchArgs) -> Result<()> {
-    println!("| N | phi | dissipation | threads | ns / bubble / RHS | bubble-RHS / s | candidate pairs / bubble | contacts / bubble |");
-    println!("|---|---|---|---|---|---|---|---|");
+    println!("| N | phi | boundary | dissipation | threads | ns / bubble / RHS | bubble-RHS / s | candidate pairs / bubble | contacts / bubble |");
+    println!("|---|---|---|---|---|---|---|---|---|");
     for d in &args.dissipation {
-        for &n in &args.sizes {
+        for (&n, &boundary) in args
+            .sizes
+            .iter()
+            .flat_map(|n| args.boundaries.iter().map(move |b| (n, b)))
+        {
             for &phi in &args.phis {
                 let mut cfg = Config::default();
                 cfg.system.n_bubbles = n;
                 cfg.system.phi = phi;
+                cfg.system.boundary = boundary;
                 cfg.packing.force_tol = 1e-4;
                 set_form(&mut cfg, d)?;
                 let (foam, _) = packing::generate(&cfg.packing_spec(), &mut |_, _, _| {})
@@ -146,7 +156,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
                         .map_err(|e| anyhow!(e))?;
                     let b = pool.install(|| rhs_ns_per_bubble_on(&foam, &cfg, args.seconds))?;
                     println!(
-                        "| {n} | {phi} | {d} | {t} | {:.1} | {:.3e} | {:.2} | {:.2} |",
+                        "| {n} | {phi} | {boundary} | {d} | {t} | {:.1} | {:.3e} | {:.2} | {:.2} |",
                         b.ns_per_bubble,
                         1e9 / b.ns_per_bubble,
                         b.candidates_per_bubble,
@@ -201,12 +211,16 @@ fn packings(args: &BenchArgs) -> Result<()> {
 /// packing, timed over `strain` after `warmup`.
 fn runs(args: &BenchArgs) -> Result<()> {
     println!();
-    println!("| N | phi | rate | dissipation | method | tol | tol_strain | drag_ramp | eps | strain | steps/strain | rejected/strain | RHS/strain | s/strain | bubble-RHS/s | CPU s/strain | CPU µs/RHS | factorisations/RHS | reuses/RHS | updates/RHS | rank/update | new columns/update |");
+    println!("| N | phi | boundary | rate | dissipation | method | tol | tol_strain | drag_ramp | eps | strain | steps/strain | rejected/strain | RHS/strain | s/strain | bubble-RHS/s | CPU s/strain | CPU µs/RHS | factorisations/RHS | reuses/RHS | updates/RHS | rank/update | new columns/update |");
     println!(
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
     );
     for d in &args.dissipation {
-        for &n in &args.run_sizes {
+        for (&n, &boundary) in args
+            .run_sizes
+            .iter()
+            .flat_map(|n| args.boundaries.iter().map(move |b| (n, b)))
+        {
             for &rate in &args.rates {
                 for method in &args.methods {
                     let method_kind: Method = method
@@ -226,6 +240,7 @@ fn runs(args: &BenchArgs) -> Result<()> {
                             {
                                 let mut cfg = Config::default();
                                 cfg.system.n_bubbles = n;
+                                cfg.system.boundary = boundary;
                                 cfg.shear.transient = 0.0;
                                 cfg.shear.rate = rate;
                                 cfg.dynamics.drag_ramp = ramp;
@@ -238,7 +253,7 @@ fn runs(args: &BenchArgs) -> Result<()> {
                                 cfg.validate()?;
                                 let r = one_run(&cfg, args.warmup, args.strain)?;
                                 println!(
-                                    "| {n} | {} | {rate:e} | {d} | {method} | {tol:e} | {tol_strain:e} | {ramp:e} | {eps:e} | {} | {:.0} | {:.0} | {:.0} | {:.3e} | {:.3e} | {:.3e} | {:.1} | {:.3} | {:.3} | {:.3} | {:.1} | {:.1} |",
+                                    "| {n} | {} | {boundary} | {rate:e} | {d} | {method} | {tol:e} | {tol_strain:e} | {ramp:e} | {eps:e} | {} | {:.0} | {:.0} | {:.0} | {:.3e} | {:.3e} | {:.3e} | {:.1} | {:.3} | {:.3} | {:.3} | {:.1} | {:.1} |",
                                     cfg.system.phi,
                                     args.strain,
                                     r.accepted / args.strain,

@@ -90,8 +90,9 @@ pub enum Command {
     Bench(crate::app::bench::BenchArgs),
     /// The foam as a material: `foam rheology flow-curve` (stress against rate, with a
     /// Herschel–Bulkley fit), `oscillation` (G', G'' against amplitude), `jamming` (G,
-    /// yield stress, pressure, contact number against phi; phi_c) and `creep` (strain
-    /// against time under applied stresses).
+    /// yield stress, pressure, contact number against phi; phi_c), `creep` (strain
+    /// against time under applied stresses) and `collapse` (the critical scaling of flow
+    /// curves near phi_c).
     #[command(subcommand, after_help = EXIT_CODES)]
     Rheology(crate::app::rheology::RheologyCommand),
 }
@@ -547,6 +548,12 @@ fn main_with_pool(cli: Cli) -> Result<()> {
             let result = crate::app::rheology::creep(&a, &|line| eprintln!("{line}"))?;
             print!("{}", result.table());
             println!("{}", a.runs.out.join("creep.json").display());
+            Ok(())
+        }
+        Command::Rheology(crate::app::rheology::RheologyCommand::Collapse(a)) => {
+            let result = crate::app::rheology::collapse(&a, &|line| eprintln!("{line}"))?;
+            print!("{}", result.table());
+            println!("{}", a.runs.out.join("collapse.json").display());
             Ok(())
         }
         Command::Rheology(crate::app::rheology::RheologyCommand::Jamming(a)) => {

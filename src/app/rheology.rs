@@ -9,14 +9,19 @@ use crate::app::sweep::{collect, run_to_end, Sweep};
 use crate::io::config::{apply_override, Config};
 use crate::io::files::write_atomic;
 use crate::io::rheology::{
-    Creep, CreepPoint, FlowCurve, FlowPoint, Jamming, JammingPoint, Oscillation, OscillationPoint,
+    CollapsePoint, CollapseResult, Creep, CreepPoint, FlowCurve, FlowPoint, Jamming, JammingPoint,
+    Oscillation, OscillationPoint,
 };
 use crate::io::summary;
 use crate::io::tables::to_csv;
-use crate::measure::rheology::{fit_critical_power_law, fit_herschel_bulkley};
+use crate::measure::rheology::{
+    fit_collapse, fit_critical_power_law, fit_herschel_bulkley, scaled,
+};
 use crate::measure::stats::Spread;
 use crate::model::contacts::{pairs_within, rigid_coordination, NeighbourList};
-use crate::pictures::plot::{save, CreepPlot, FlowCurvePlot, JammingPlot, ModuliPlot};
+use crate::pictures::plot::{
+    save, CollapsePlot, CreepPlot, FlowCurvePlot, JammingPlot, ModuliPlot,
+};
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 use std::path::{Path, PathBuf};
@@ -37,6 +42,10 @@ pub enum RheologyCommand {
     /// that stops below the yield stress, flow above it), the mean rate of each, and the
     /// stresses that bracket the yield stress: `<out>/creep.{csv,json,png,svg}`.
     Creep(CreepArgs),
+    /// Flow curves at gas fractions around the jamming point (Lees–Edwards by default) and
+    /// their critical-scaling collapse in the style of Olsson & Teitel (PRL 99, 178001
+    /// (2007)): phi_c and the exponents beta and Delta, `<out>/collapse.{csv,json,png,svg}`.
+    Collapse(CollapseArgs),
 }
 
 /// What every `foam rheology` command takes besides its own parameters.
@@ -192,29 +201,7 @@ pub fn flow_curve(args: &FlowCurveArgs, log: &(dyn Fn(&str) + Sync)) -> Result<F
     )?
     .pop()
     .context("one sweep")?;
-    let mut points = Vec::new();
-    for g in collect(&sweep)?.groups {
-        let a = &g.report;
-        let (Some(sxy), Some(p)) = (&a.stress_xy, &a.pressure) else {
-            bail!("{}: runs without stress statistics", g.name);
-        };
-        let sem = match (sxy.std_error, a.runs.as_slice()) {
-            (Some(e), _) => e,
-            (None, [one]) => summary::read(Path::new(&one.run))?
-                .stress_xy_sem
-                .unwrap_or(0.0),
-            _ => 0.0,
-        };
-        points.push(FlowPoint {
-            phi: a.phi,
-            rate: a.rate,
-            stress_xy_mean: sxy.mean.unwrap_or(f64::NAN),
-            stress_xy_sem: sem,
-            pressure_mean: p.mean.unwrap_or(f64::NAN),
-            runs: a.runs.len(),
-        });
-    }
-    points.sort_by(|a, b| a.rate.total_cmp(&b.rate));
+    let points = flow_points(&sweep)?;
     let fit = fit_herschel_bulkley(
         &points
             .iter()
@@ -257,6 +244,165 @@ pub fn flow_curve(args: &FlowCurveArgs, log: &(dyn Fn(&str) + Sync)) -> Result<F
         &args.runs.out.join("flow_curve"),
     )?;
     Ok(curve)
+}
+
+/// The mean stress of each group of a sweep of `(phi, rate)` across its seeds, sorted by
+/// `phi`, then rate.
+fn flow_points(sweep: &Sweep) -> Result<Vec<FlowPoint>> {
+    let mut points = Vec::new();
+    for g in collect(sweep)?.groups {
+        let a = &g.report;
+        let (Some(sxy), Some(p)) = (&a.stress_xy, &a.pressure) else {
+            bail!("{}: runs without stress statistics", g.name);
+        };
+        let sem = match (sxy.std_error, a.runs.as_slice()) {
+            (Some(e), _) => e,
+            (None, [one]) => summary::read(Path::new(&one.run))?
+                .stress_xy_sem
+                .unwrap_or(0.0),
+            _ => 0.0,
+        };
+        points.push(FlowPoint {
+            phi: a.phi,
+            rate: a.rate,
+            stress_xy_mean: sxy.mean.unwrap_or(f64::NAN),
+            stress_xy_sem: sem,
+            pressure_mean: p.mean.unwrap_or(f64::NAN),
+            runs: a.runs.len(),
+        });
+    }
+    points.sort_by(|a, b| a.phi.total_cmp(&b.phi).then(a.rate.total_cmp(&b.rate)));
+    Ok(points)
+}
+
+#[derive(Args, Clone, Debug)]
+pub struct CollapseArgs {
+    /// Gas area fractions, on both sides of the jamming point.
+    #[arg(long, value_delimiter = ',', default_values_t = vec![0.8, 0.82, 0.83, 0.84, 0.85, 0.86, 0.88])]
+    pub phis: Vec<f64>,
+    /// Shear rates (units 1/tau_d).
+    #[arg(long, value_delimiter = ',', default_values_t = vec![1e-5, 3e-5, 1e-4, 3e-4, 1e-3, 3e-3])]
+    pub rates: Vec<f64>,
+    /// Bubbles per foam.
+    #[arg(long, default_value_t = 256)]
+    pub n_bubbles: usize,
+    /// Strain measured per run (after a transient of 0.5).
+    #[arg(long, default_value_t = 2.0)]
+    pub strain: f64,
+    /// Seeds per point.
+    #[arg(long, default_value_t = 2)]
+    pub seeds: u32,
+    #[command(flatten)]
+    pub runs: RunsArgs,
+}
+
+/// Runs (or resumes) flow curves at every `phi` into `args.runs.out` (Lees–Edwards
+/// boundaries unless `--set system.boundary=plates`: the bulk foam), then fits the
+/// Olsson–Teitel collapse ([`fit_collapse`]) and writes `collapse.{csv,json,png,svg}`.
+pub fn collapse(args: &CollapseArgs, log: &(dyn Fn(&str) + Sync)) -> Result<CollapseResult> {
+    let phis = positive_sorted(&args.phis, "--phis", "a gas fraction")?;
+    let rates = positive_sorted(&args.rates, "--rates", "a shear rate")?;
+    if phis.len() < 3 || rates.len() < 2 {
+        bail!(
+            "--phis: {} and --rates: {} distinct values; a collapse needs at least 3 gas fractions and 2 rates",
+            phis.len(),
+            rates.len()
+        );
+    }
+    refuse_own_keys(
+        &args.runs.sets,
+        "collapse",
+        &[
+            "shear.rate",
+            "shear.protocol",
+            "system.phi",
+            "shear.strain",
+            "shear.transient",
+        ],
+    )?;
+    let (base, cfg) = base_config(
+        [
+            format!("system.n_bubbles={}", args.n_bubbles),
+            "system.boundary=\"lees-edwards\"".to_string(),
+            format!("shear.strain={:?}", args.strain),
+            "shear.transient=0.5".to_string(),
+        ],
+        &args.runs.sets,
+    )?;
+    let floats = |v: &[f64]| toml::Value::Array(v.iter().map(|&x| toml::Value::Float(x)).collect());
+    let vary = [
+        ("system.phi", floats(&phis)),
+        ("shear.rate", floats(&rates)),
+    ];
+    let sweep = run_sweeps(
+        &args.runs.out,
+        &[(args.runs.out.join("collapse.toml"), base, &vary[..])],
+        args.seeds,
+        args.runs.jobs,
+        log,
+    )?
+    .pop()
+    .context("one sweep")?;
+    let flow = flow_points(&sweep)?;
+    let curves: Vec<(f64, Vec<(f64, f64)>)> = phis
+        .iter()
+        .map(|&phi| {
+            let pts = flow.iter().filter(|p| p.phi == phi);
+            (phi, pts.map(|p| (p.rate, p.stress_xy_mean)).collect())
+        })
+        .collect();
+    let fit = fit_collapse(&curves);
+    let points = flow
+        .iter()
+        .map(|p| {
+            let at = fit.filter(|_| p.stress_xy_mean > 0.0).map(|f| {
+                (
+                    f,
+                    scaled((p.phi, p.rate, p.stress_xy_mean), f.phi_c, f.beta, f.delta),
+                )
+            });
+            CollapsePoint {
+                phi: p.phi,
+                rate: p.rate,
+                stress_xy_mean: p.stress_xy_mean,
+                stress_xy_sem: p.stress_xy_sem,
+                scaled_stress: at.map(|(_, s)| s.0.exp()),
+                scaled_fluidity: at.map(|(_, s)| s.1.exp()),
+                above: at.map(|(f, _)| p.phi > f.phi_c),
+                runs: p.runs,
+            }
+        })
+        .collect();
+    let result = CollapseResult {
+        n_bubbles: args.n_bubbles,
+        boundary: cfg.system.boundary.to_string(),
+        dissipation: cfg.dynamics.dissipation.to_string(),
+        strain_per_run: args.strain,
+        seeds: args.seeds,
+        fit,
+        olsson_teitel: [0.8415, 1.65, 1.2],
+        points,
+    };
+    write_atomic(
+        &args.runs.out.join("collapse.csv"),
+        &to_csv(&result.points)?,
+    )?;
+    write_atomic(
+        &args.runs.out.join("collapse.json"),
+        (serde_json::to_string_pretty(&result)? + "\n").as_bytes(),
+    )?;
+    save(
+        &CollapsePlot {
+            title: format!(
+                "critical scaling: {} bubbles, {} boundaries, {} dissipation",
+                result.n_bubbles, result.boundary, result.dissipation
+            ),
+            points: result.points.clone(),
+            fit,
+        },
+        &args.runs.out.join("collapse"),
+    )?;
+    Ok(result)
 }
 
 /// Runs (or resumes) one oscillatory run per amplitude and seed into `args.runs.out`, then

@@ -1,8 +1,9 @@
 //! The files of `foam rheology` (SPEC 10): `flow_curve.{csv,json}`,
-//! `oscillation.{csv,json}`, `jamming.{csv,json}` and `creep.{csv,json}`.
+//! `oscillation.{csv,json}`, `jamming.{csv,json}`, `creep.{csv,json}` and
+//! `collapse.{csv,json}`.
 
 use super::tables::Table;
-use crate::measure::rheology::{CriticalFit, HerschelBulkley};
+use crate::measure::rheology::{Collapse, CriticalFit, HerschelBulkley};
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
 
@@ -312,6 +313,80 @@ impl Creep {
                 .map_or("none".into(), |s| format!("{s:e}")),
             self.flowing_above
                 .map_or("none".into(), |s| format!("{s:e}"))
+        );
+        t
+    }
+}
+
+/// One `(phi, rate)` of the critical-scaling collapse (`collapse.csv`), with its scaled
+/// coordinates at the fitted parameters (empty without a fit).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CollapsePoint {
+    pub phi: f64,
+    pub rate: f64,
+    pub stress_xy_mean: f64,
+    pub stress_xy_sem: f64,
+    /// `sigma / |phi - phi_c|^Delta`.
+    pub scaled_stress: Option<f64>,
+    /// `(gamma_dot / sigma) / |phi - phi_c|^beta`.
+    pub scaled_fluidity: Option<f64>,
+    /// Above `phi_c` (the jammed branch).
+    pub above: Option<bool>,
+    pub runs: usize,
+}
+
+impl Table for CollapsePoint {
+    const COLUMNS: &'static [&'static str] = &[
+        "phi",
+        "rate",
+        "stress_xy_mean",
+        "stress_xy_sem",
+        "scaled_stress",
+        "scaled_fluidity",
+        "above",
+        "runs",
+    ];
+}
+
+/// `collapse.json`: the fit beside Olsson & Teitel's values.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CollapseResult {
+    pub n_bubbles: usize,
+    pub boundary: String,
+    pub dissipation: String,
+    pub strain_per_run: f64,
+    pub seeds: u32,
+    /// `null` when no collapse was found (no curves on both sides that overlap).
+    pub fit: Option<Collapse>,
+    /// Olsson & Teitel, PRL 99, 178001 (2007), bidisperse disks: `phi_c`, `beta`, `Delta`.
+    pub olsson_teitel: [f64; 3],
+    pub points: Vec<CollapsePoint>,
+}
+
+impl CollapseResult {
+    /// The fit, for the terminal.
+    pub fn table(&self) -> String {
+        let mut t = format!(
+            "critical scaling, {} bubbles, {} boundaries, {} dissipation, {} seeds x strain {}\n",
+            self.n_bubbles, self.boundary, self.dissipation, self.seeds, self.strain_per_run
+        );
+        match &self.fit {
+            Some(f) => {
+                let _ = writeln!(
+                    t,
+                    "gamma_dot/sigma = |phi - phi_c|^beta f(sigma/|phi - phi_c|^Delta): phi_c = {:.4} [{:.4}, {:.4}], beta = {:.2} [{:.2}, {:.2}], Delta = {:.2} [{:.2}, {:.2}] (quality {:.3e}, {} pairs)",
+                    f.phi_c, f.phi_c_range.0, f.phi_c_range.1, f.beta, f.beta_range.0, f.beta_range.1,
+                    f.delta, f.delta_range.0, f.delta_range.1, f.quality, f.overlaps
+                );
+            }
+            None => {
+                t.push_str("no collapse: the curves do not overlap on both sides of any phi_c\n")
+            }
+        }
+        let [c, b, d] = self.olsson_teitel;
+        let _ = writeln!(
+            t,
+            "Olsson & Teitel (2007): phi_c = {c}, beta = {b}, Delta = {d}"
         );
         t
     }

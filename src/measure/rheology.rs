@@ -235,6 +235,180 @@ pub fn fit_critical_power_law(points: &[(f64, f64)], phi_c: Option<f64>) -> Opti
     })
 }
 
+/// The critical scaling of flow curves near jamming of Olsson & Teitel (PRL 99, 178001
+/// (2007)): `gamma_dot / sigma = |phi - phi_c|^beta f_±(sigma / |phi - phi_c|^Delta)`, one
+/// scaling function above `phi_c` (the yielding solid) and one below (the liquid), so that
+/// the flow curves of all `phi` fall on two curves. They found `phi_c = 0.8415`,
+/// `beta = 1.65`, `Delta = 1.2` for bidisperse disks under mean-field drag, the model here
+/// with other radii.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Collapse {
+    pub phi_c: f64,
+    pub beta: f64,
+    pub delta: f64,
+    /// Mean squared distance in `ln(gamma_dot / sigma)` of each point to the other curves
+    /// of its branch where they overlap it (a Bhattacharjee–Seno measure) at the best
+    /// parameters: 0 is a perfect collapse.
+    pub quality: f64,
+    /// The ranges of each parameter over which the quality stays within twice its minimum
+    /// (the others free): how well the data fix it.
+    pub phi_c_range: (f64, f64),
+    pub beta_range: (f64, f64),
+    pub delta_range: (f64, f64),
+    /// Point pairs behind the measure.
+    pub overlaps: usize,
+}
+
+/// `(ln x, ln y)` of a point `(phi, rate, stress)` under the scaling
+/// `x = sigma / |dphi|^Delta`, `y = (gamma_dot / sigma) / |dphi|^beta`.
+pub fn scaled(p: (f64, f64, f64), phi_c: f64, beta: f64, delta: f64) -> (f64, f64) {
+    let (phi, rate, stress) = p;
+    let l = (phi - phi_c).abs().ln();
+    (stress.ln() - delta * l, (rate / stress).ln() - beta * l)
+}
+
+/// [`Collapse::quality`] and the pairs behind it; `None` when a branch has fewer than two
+/// curves, or fewer than half of its points overlap another curve of the branch (a
+/// collapse that spreads the curves apart, or leaves a branch alone, is no collapse), or a
+/// `phi` lies within 1e-4 of `phi_c`.
+fn collapse_quality(
+    curves: &[(f64, Vec<(f64, f64)>)],
+    phi_c: f64,
+    beta: f64,
+    delta: f64,
+    buf: &mut Vec<Vec<(f64, f64)>>,
+) -> Option<(f64, usize)> {
+    if curves.iter().any(|c| (c.0 - phi_c).abs() < 1e-4) {
+        return None;
+    }
+    buf.resize(curves.len(), Vec::new());
+    for ((phi, pts), out) in curves.iter().zip(buf.iter_mut()) {
+        out.clear();
+        out.extend(
+            pts.iter()
+                .map(|&(rate, stress)| scaled((*phi, rate, stress), phi_c, beta, delta)),
+        );
+        out.sort_by(|a, b| a.0.total_cmp(&b.0));
+    }
+    let (mut sum, mut pairs) = (0.0, 0usize);
+    // per branch (below, above): curves, points, points that overlap another curve
+    let mut branch = [[0usize; 3]; 2];
+    for (i, (phi_i, _)) in curves.iter().enumerate() {
+        let b = &mut branch[(*phi_i > phi_c) as usize];
+        b[0] += 1;
+        b[1] += buf[i].len();
+    }
+    for (i, (phi_i, _)) in curves.iter().enumerate() {
+        for &(x, y) in &buf[i] {
+            let mut hit = false;
+            for (j, (phi_j, _)) in curves.iter().enumerate() {
+                let other = &buf[j];
+                if j == i || (phi_j > &phi_c) != (phi_i > &phi_c) || other.len() < 2 {
+                    continue;
+                }
+                if x < other[0].0 || x > other[other.len() - 1].0 {
+                    continue;
+                }
+                let k = other.partition_point(|q| q.0 < x).clamp(1, other.len() - 1);
+                let (a, b) = (other[k - 1], other[k]);
+                let t = if b.0 > a.0 {
+                    (x - a.0) / (b.0 - a.0)
+                } else {
+                    0.0
+                };
+                let d = y - (a.1 + t * (b.1 - a.1));
+                sum += d * d;
+                pairs += 1;
+                hit = true;
+            }
+            branch[(*phi_i > phi_c) as usize][2] += hit as usize;
+        }
+    }
+    let ok = branch.iter().all(|b| b[0] >= 2 && 2 * b[2] >= b[1]);
+    (ok && pairs > 0).then(|| (sum / pairs as f64, pairs))
+}
+
+/// The best collapse of flow curves `(phi, [(rate, stress > 0)])` on a grid: `phi_c`
+/// between the second smallest and second largest `phi` (two curves on each side) in steps
+/// of 0.001, `beta` in `[0.2, 5]` and
+/// `Delta` in `[0.2, 3]` in steps of 0.05, then a grid 5 times finer around the best.
+/// `None` without curves on both sides of some `phi_c` that overlap.
+pub fn fit_collapse(curves: &[(f64, Vec<(f64, f64)>)]) -> Option<Collapse> {
+    let curves: Vec<(f64, Vec<(f64, f64)>)> = curves
+        .iter()
+        .map(|(phi, pts)| {
+            let ok = pts
+                .iter()
+                .copied()
+                .filter(|&(r, s)| r > 0.0 && s > 0.0 && r.is_finite() && s.is_finite());
+            (*phi, ok.collect())
+        })
+        .collect();
+    let mut phis: Vec<f64> = curves.iter().map(|c| c.0).collect();
+    phis.sort_by(f64::total_cmp);
+    if phis.len() < 4 {
+        return None;
+    }
+    let (lo, hi) = (phis[1], phis[phis.len() - 2]);
+    let mut buf = Vec::new();
+    let steps = |from: f64, to: f64, h: f64| {
+        let n = ((to - from) / h).round() as usize;
+        (0..=n).map(move |k| from + h * k as f64)
+    };
+    // every grid point with its quality, for the ranges
+    let mut seen: Vec<([f64; 3], f64)> = Vec::new();
+    let mut search = |phis: Vec<f64>, betas: Vec<f64>, deltas: Vec<f64>, seen: &mut Vec<_>| {
+        for &c in &phis {
+            for &b in &betas {
+                for &d in &deltas {
+                    if let Some((q, _)) = collapse_quality(&curves, c, b, d, &mut buf) {
+                        seen.push(([c, b, d], q));
+                    }
+                }
+            }
+        }
+    };
+    search(
+        steps(lo, hi, 0.001).collect(),
+        steps(0.2, 5.0, 0.05).collect(),
+        steps(0.2, 3.0, 0.05).collect(),
+        &mut seen,
+    );
+    let best =
+        |seen: &[([f64; 3], f64)]| seen.iter().min_by(|a, b| a.1.total_cmp(&b.1)).map(|s| s.0);
+    let [c, b, d] = best(&seen)?;
+    search(
+        steps(c - 0.001, c + 0.001, 0.0002).collect(),
+        steps(b - 0.05, b + 0.05, 0.01).collect(),
+        steps(d - 0.05, d + 0.05, 0.01).collect(),
+        &mut seen,
+    );
+    let [c, b, d] = best(&seen)?;
+    let (quality, overlaps) = collapse_quality(&curves, c, b, d, &mut buf)?;
+    let within: Vec<[f64; 3]> = seen
+        .iter()
+        .filter(|s| s.1 <= 2.0 * quality)
+        .map(|s| s.0)
+        .collect();
+    let span = |k: usize| {
+        within
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, z), p| {
+                (a.min(p[k]), z.max(p[k]))
+            })
+    };
+    Some(Collapse {
+        phi_c: c,
+        beta: b,
+        delta: d,
+        quality,
+        phi_c_range: span(0),
+        beta_range: span(1),
+        delta_range: span(2),
+        overlaps,
+    })
+}
+
 /// Storage and loss moduli of an oscillation `gamma_0 sin(omega t)` from the stress,
 /// over whole cycles: `G' = (omega / (pi gamma_0 n)) int sigma sin(omega t) dt` and
 /// `G'' = (omega / (pi gamma_0 n)) int sigma cos(omega t) dt` over `n` complete cycles
@@ -310,6 +484,51 @@ impl Moduli {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Flow curves made from known scaling functions, `g_-(x) = (1 + x)^(beta/Delta)` below
+    /// `phi_c` (a liquid: finite viscosity at small stress) and `g_+(x) = (x - 1)^(beta/Delta)`
+    /// above (yielding at `x = 1`), both `~ x^(beta/Delta)` at large `x` as criticality asks.
+    fn scaling_data(phi_c: f64, beta: f64, delta: f64) -> Vec<(f64, Vec<(f64, f64)>)> {
+        [0.80, 0.82, 0.83, 0.835, 0.845, 0.85, 0.86, 0.88]
+            .iter()
+            .map(|&phi: &f64| {
+                let dphi: f64 = phi - phi_c;
+                let pts = (0..8)
+                    .map(|k| {
+                        let x = 1.5 * 10f64.powf(0.4 * k as f64);
+                        let g = if dphi > 0.0 { x - 1.0 } else { 1.0 + x }.powf(beta / delta);
+                        let sigma = x * dphi.abs().powf(delta);
+                        (sigma * dphi.abs().powf(beta) * g, sigma)
+                    })
+                    .collect();
+                (phi, pts)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_family_of_scaling_flow_curves_collapses_at_its_own_exponents() {
+        let (phi_c, beta, delta) = (0.84, 1.65, 1.2);
+        let data = scaling_data(phi_c, beta, delta);
+        let c = fit_collapse(&data).unwrap();
+        assert!((c.phi_c - phi_c).abs() < 1.5e-3, "{c:?}");
+        assert!(
+            (c.beta - beta).abs() < 0.1 && (c.delta - delta).abs() < 0.1,
+            "{c:?}"
+        );
+        assert!(c.quality < 1e-3 && c.overlaps > 50, "{c:?}");
+        assert!(c.phi_c_range.0 <= c.phi_c && c.phi_c <= c.phi_c_range.1);
+        // the wrong exponents leave the curves apart
+        let mut buf = Vec::new();
+        let (wrong, _) = collapse_quality(&data, 0.84, 1.0, 2.0, &mut buf).unwrap();
+        assert!(
+            wrong > 100.0 * c.quality.max(1e-6),
+            "{wrong} vs {}",
+            c.quality
+        );
+        // no curve below any phi_c: nothing to fit
+        assert!(fit_collapse(&data[..1]).is_none());
+    }
 
     fn rates() -> Vec<f64> {
         (0..7).map(|i| 1e-4 * 10f64.powf(0.5 * i as f64)).collect()

@@ -23,6 +23,17 @@ pub enum Boundary {
     LeesEdwards,
 }
 
+impl std::str::FromStr for Boundary {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Boundary, String> {
+        match s {
+            "plates" => Ok(Boundary::Plates),
+            "lees-edwards" => Ok(Boundary::LeesEdwards),
+            _ => Err(format!("unknown boundary `{s}` (plates or lees-edwards)")),
+        }
+    }
+}
+
 impl fmt::Display for Boundary {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(match self {

@@ -858,3 +858,107 @@ impl Figure for JammingPlot {
         Ok(())
     }
 }
+
+/// `foam rheology collapse`: the flow curves of each phi (left) and the same points
+/// rescaled by the fitted critical scaling (right), the jammed branch filled, the liquid
+/// branch open.
+pub struct CollapsePlot {
+    pub title: String,
+    pub points: Vec<crate::io::rheology::CollapsePoint>,
+    pub fit: Option<crate::measure::rheology::Collapse>,
+}
+
+impl Figure for CollapsePlot {
+    fn size(&self) -> (u32, u32) {
+        (1200, 520)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {
+        let root = root.titled(&self.title, ("sans-serif", 18)).map_err(pe)?;
+        let panels = root.split_evenly((1, 2));
+        let mut phis: Vec<f64> = self.points.iter().map(|p| p.phi).collect();
+        phis.dedup();
+        let positive = |p: &&crate::io::rheology::CollapsePoint| p.stress_xy_mean > 0.0;
+        let raw: Vec<(f64, f64)> = self
+            .points
+            .iter()
+            .filter(positive)
+            .map(|p| (p.rate, p.stress_xy_mean))
+            .collect();
+        let mut c = log_log(&panels[0], raw.iter())?;
+        c.configure_mesh()
+            .x_desc("shear rate dγ/dt (1/τ_d)")
+            .y_desc("shear stress σ_xy (F0/<R>)")
+            .x_label_formatter(&log_label)
+            .y_label_formatter(&|v| format!("{v:.0e}"))
+            .draw()
+            .map_err(pe)?;
+        for (k, &phi) in phis.iter().enumerate() {
+            let col = color(k);
+            let pts: Vec<(f64, f64)> = self
+                .points
+                .iter()
+                .filter(positive)
+                .filter(|p| p.phi == phi)
+                .map(|p| (p.rate, p.stress_xy_mean))
+                .collect();
+            c.draw_series(LineSeries::new(pts.iter().copied(), col.stroke_width(2)))
+                .map_err(pe)?
+                .label(format!("φ = {phi}"))
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col));
+            c.draw_series(pts.iter().map(|&p| Circle::new(p, 3, col.filled())))
+                .map_err(pe)?;
+        }
+        legend(&mut c, SeriesLabelPosition::UpperLeft)?;
+        let Some(f) = self.fit else {
+            return Ok(());
+        };
+        let scaled: Vec<(f64, f64)> = self
+            .points
+            .iter()
+            .filter_map(|p| Some((p.scaled_stress?, p.scaled_fluidity?)))
+            .collect();
+        let mut c = log_log(&panels[1], scaled.iter())?;
+        c.configure_mesh()
+            .x_desc("σ / |φ - φ_c|^Δ")
+            .y_desc("(dγ/dt / σ) / |φ - φ_c|^β")
+            .x_label_formatter(&|v| format!("{v:.0e}"))
+            .y_label_formatter(&|v| format!("{v:.0e}"))
+            .draw()
+            .map_err(pe)?;
+        for (k, &phi) in phis.iter().enumerate() {
+            let col = color(k);
+            let above = phi > f.phi_c;
+            let pts: Vec<(f64, f64)> = self
+                .points
+                .iter()
+                .filter(|p| p.phi == phi)
+                .filter_map(|p| Some((p.scaled_stress?, p.scaled_fluidity?)))
+                .collect();
+            c.draw_series(pts.iter().map(|&p| {
+                let style = if above {
+                    col.filled()
+                } else {
+                    col.stroke_width(2)
+                };
+                Circle::new(p, 4, style)
+            }))
+            .map_err(pe)?
+            .label(format!("φ = {phi}{}", if above { " (jammed)" } else { "" }))
+            .legend(move |(x, y)| Circle::new((x + 10, y), 4, col.filled()));
+        }
+        c.draw_series(std::iter::once(Text::new(
+            format!(
+                "φ_c = {:.4}, β = {:.2}, Δ = {:.2}",
+                f.phi_c, f.beta, f.delta
+            ),
+            (
+                scaled.iter().map(|p| p.0).fold(f64::INFINITY, f64::min),
+                scaled.iter().map(|p| p.1).fold(0.0, f64::max),
+            ),
+            ("sans-serif", 15),
+        )))
+        .map_err(pe)?;
+        legend(&mut c, SeriesLabelPosition::LowerRight)
+    }
+}
