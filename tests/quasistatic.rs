@@ -160,3 +160,38 @@ fn aqs_relaxes_every_step_and_resumes_exactly() {
         );
     }
 }
+
+/// Regression (2026-12-17): with seed 2 and `aqs_step = 4e-4` the relaxation of the step
+/// to strain 0.332 settled on an orbit that hopped for 1.9 million integration steps at a
+/// largest force of 6e-6 (the tolerance is 1e-6) with the energy constant to 16 digits, so
+/// the energy check that undoes uphill steps never fired. A relaxation step that goes
+/// nowhere or back to where the one before started is now shortened, and a step undone by
+/// the energy check makes RKC estimate its stiffness afresh; this run finishes, every step
+/// relaxed well within `aqs_max_relax`.
+#[test]
+fn an_aqs_relaxation_does_not_settle_on_an_orbit() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("orbit");
+    let o = foam(&run_args(
+        &out,
+        &[
+            "system.seed=2",
+            "shear.protocol=aqs",
+            "shear.aqs_step=4e-4",
+            "shear.aqs_max_relax=2e5",
+            "shear.transient=0.5",
+            "shear.strain=0.0004",
+            "output.trajectory_interval=0",
+            "output.checkpoint_interval=0.1",
+        ],
+    ));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let mut rows = csv::Reader::from_path(out.join("aqs.csv")).unwrap();
+    let headers = rows.headers().unwrap().clone();
+    let relax = headers.iter().position(|h| h == "relax_time").unwrap();
+    let longest = rows
+        .records()
+        .map(|r| r.unwrap()[relax].parse::<f64>().unwrap())
+        .fold(0.0, f64::max);
+    assert!(longest < 2e5, "{longest}");
+}

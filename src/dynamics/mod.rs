@@ -1,11 +1,12 @@
 //! Dynamics: how a foam moves. Overdamped equations of motion (SPEC 4), velocities from
 //! forces, and the integrators that advance them in time ([`integrate`]).
 //!
-//! [`Model`] is the right-hand side `dr/dt = v(r)` the integrators advance: it refreshes the
-//! neighbour list, evaluates the interactions ([`forces::compute`]) and hands them to a
+//! [`Model`] is the right-hand side `dr/dt = v(t, r)` the integrators advance: it refreshes
+//! the neighbour list, evaluates the interactions ([`forces::compute`]) and hands them to a
 //! [`Dissipation`], the seam between the two drag forms ([`mean_field`], [`local`]).
 //! Boundary bubbles always move with their plates: bottom at rest, top at
-//! `V = gamma_dot L_y` in +x. Uses the model layer only.
+//! `V = gamma_dot L_y` in +x. Under Lees–Edwards there are none, and the time places the
+//! images ([`Model::at_time`]). Uses the model layer only.
 
 pub mod implicit;
 pub mod integrate;

@@ -19,9 +19,37 @@ pub struct Aqs {
     pub max_relax: f64,
     /// Error allowed per integration step of the relaxation.
     pub tol: Tolerance,
-    /// Positions before the last integration step (scratch, sized on first use).
+    /// Positions before the last integration step and before the one before it (scratch,
+    /// sized on first use).
     pub before: Vec<[f64; 2]>,
+    pub before_last: Vec<[f64; 2]>,
 }
+
+/// The largest coordinate difference between two configurations.
+fn max_gap(a: &[[f64; 2]], b: &[[f64; 2]]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(p, q)| (p[0] - q[0]).abs().max((p[1] - q[1]).abs()))
+        .fold(0.0, f64::max)
+}
+
+/// Whether the last relaxation step went nowhere (it moved no coordinate by more than
+/// [`STILL`]) or back to where the step before started: explicit steps across the kinks of
+/// the right-hand side (a contact at zero overlap, a drag weight at the end of its ramp)
+/// can settle on such orbits and fixed points that are no force balance, and the energy
+/// check above cannot see them. Measured, seed 2: at `aqs_step = 4e-4` the step to strain
+/// 0.332 hopped for 1.9 million steps at |F| = 6e-6 with E constant to 16 digits (a bubble
+/// held by a contact inside the drag ramp); at `5e-5` the step to 0.5796 took steps of
+/// 71 tau_d that moved nothing, at |F| = 2.8e-5, until `aqs_max_relax`. Relaxing
+/// monotonically, a step moves on from the one before; a shorter step breaks both.
+fn stalled(pos: &[[f64; 2]], before: &[[f64; 2]], before_last: &[[f64; 2]], steps: u64) -> bool {
+    let moved = max_gap(pos, before);
+    moved < STILL || (steps >= 2 && max_gap(pos, before_last) < 0.5 * moved)
+}
+
+/// A relaxation step that moves no coordinate farther than this (units `<R>`, some
+/// thousand times the round-off of unwrapped positions) went nowhere.
+const STILL: f64 = 1e-10;
 
 /// A step may raise `E` by this much relative to `|E|` (round-off of the sums) before it
 /// is undone.
@@ -83,6 +111,7 @@ impl Protocol for Aqs {
             }
             let cap = self.max_relax - time;
             let (e0, t0) = (total_energy(model), time);
+            std::mem::swap(&mut self.before_last, &mut self.before);
             self.before.clone_from(&state.pos);
             let h = integrator
                 .step(model, &mut time, &mut state.pos, cap, self.tol)
@@ -98,6 +127,8 @@ impl Protocol for Aqs {
                 state.pos.clone_from(&self.before);
                 time = t0;
                 integrator.refresh(model, time, &state.pos).map_err(fail)?;
+                integrator.shorten(0.5 * h);
+            } else if stalled(&state.pos, &self.before, &self.before_last, steps) {
                 integrator.shorten(0.5 * h);
             }
         }

@@ -76,6 +76,7 @@ pub fn protocol(cfg: &Config, foam_lx: f64) -> Box<dyn Protocol> {
                 cfg.integrator.tol + cfg.integrator.tol_strain * sh.aqs_step(),
             ),
             before: Vec::new(),
+            before_last: Vec::new(),
         }),
         ProtocolKind::Oscillatory => Box::new(Oscillatory {
             amplitude: sh.amplitude(),

@@ -284,7 +284,11 @@ pub trait Integrator: Send {
     /// `dy/dt` at the current point.
     fn velocity(&self) -> &[V2];
 
-    /// Proposes at most `h` for the next step (after a step was undone from outside).
+    /// Proposes at most `h` for the next step (after a step was undone from outside); RKC
+    /// also estimates its spectral radius afresh (measured: restarted from its last
+    /// direction, the power iteration found the same low radius, and an AQS relaxation
+    /// alternated for 10^6 τ_d between an unstable step that was undone and a step that
+    /// went nowhere).
     fn shorten(&mut self, h: f64);
 
     fn counters(&self) -> Counters;
@@ -318,6 +322,7 @@ impl Integrator for rkc::Rkc {
     fn shorten(&mut self, h: f64) {
         let h = h.min(self.proposed_step());
         self.set_proposed_step(h);
+        self.forget_stiffness();
     }
 
     fn counters(&self) -> Counters {

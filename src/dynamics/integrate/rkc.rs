@@ -337,6 +337,16 @@ impl Rkc {
     }
 
     /// Overrides the next proposal (e.g. `h_cap` or more, for fixed steps).
+    /// Drops the spectral radius and the direction of the last power iteration, so the
+    /// next step estimates both afresh from `f`: after a step that was undone from outside
+    /// (it raised the energy), the estimate that sized it is not to be trusted, and a
+    /// power iteration restarted from the same direction can find the same low value
+    /// again.
+    pub fn forget_stiffness(&mut self) {
+        self.rho_valid = false;
+        self.have_eigenvector = false;
+    }
+
     pub fn set_proposed_step(&mut self, h: f64) {
         assert!(h > 0.0);
         self.control.h_next = h.clamp(self.settings.h_min, self.settings.h_max);

@@ -1,0 +1,61 @@
+//! Contacts made and broken per unit strain against the shear rate, beside the integrator's
+//! work: why the quasistatic regime costs more per strain (BENCHMARKS.md). Every contact
+//! made or broken is a kink in the right-hand side, where the local error of a step does
+//! not shrink as fast as the step, so each costs short steps; and slower shear makes more
+//! of them per strain.
+//!
+//! `cargo run --release --example contact_changes -- 1e-3 1e-4 1e-5` (144 bubbles, phi = 1,
+//! the default integrator, strain 0.5 after 0.2).
+
+use foam::io::config::Config;
+use foam::model::packing;
+use foam::simulation::Simulation;
+
+fn main() -> anyhow::Result<()> {
+    let rates: Vec<f64> = std::env::args()
+        .skip(1)
+        .map(|a| a.parse::<f64>())
+        .collect::<Result<_, _>>()?;
+    let (warmup, strain) = (0.2, 0.5);
+    println!("| rate | contacts made / strain | broken / strain | steps / strain | rejected / strain | RHS / strain | RHS per contact change |");
+    println!("|---|---|---|---|---|---|---|");
+    for rate in rates {
+        let mut cfg = Config::default();
+        cfg.shear.rate = rate;
+        cfg.shear.transient = 0.0;
+        let (foam, _) = packing::generate(&cfg.packing_spec(), &mut |_, _, _| {})
+            .map_err(anyhow::Error::msg)?;
+        let mut sim = Simulation::new(&foam, &cfg)?;
+        sim.run_until(warmup)?;
+        let before = sim.counters();
+        let mut last = sim.model.inter.overlaps.clone();
+        let (mut made, mut broken) = (0usize, 0usize);
+        while sim.state.strain < warmup + strain {
+            sim.step(warmup + strain)?;
+            // both lists are sorted pairs (i < j)
+            let now = &sim.model.inter.overlaps;
+            made += now
+                .iter()
+                .filter(|p| last.binary_search(p).is_err())
+                .count();
+            broken += last
+                .iter()
+                .filter(|p| now.binary_search(p).is_err())
+                .count();
+            last.clone_from(now);
+        }
+        let c = sim.counters();
+        let per = |x: f64| x / strain;
+        let rhs = (c.rhs_evaluations - before.rhs_evaluations) as f64;
+        println!(
+            "| {rate:e} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | {:.1} |",
+            per(made as f64),
+            per(broken as f64),
+            per((c.accepted - before.accepted) as f64),
+            per((c.rejected - before.rejected) as f64),
+            per(rhs),
+            rhs / (made + broken) as f64
+        );
+    }
+    Ok(())
+}
