@@ -32,6 +32,24 @@ fn python(args: &[&str]) -> std::process::Output {
         .expect("python3 on the PATH (pip install gsd numpy)")
 }
 
+/// Runs `tests/python/check_gsd.py` on `gsd` against `expected` (written into `scratch`).
+fn check_trajectory(
+    gsd: &std::path::Path,
+    expected: &serde_json::Value,
+    scratch: &std::path::Path,
+) {
+    let exp_path = scratch.join("expected.json");
+    std::fs::write(&exp_path, expected.to_string()).unwrap();
+    let checker = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/python/check_gsd.py");
+    let o = python(&[checker, gsd.to_str().unwrap(), exp_path.to_str().unwrap()]);
+    assert!(
+        o.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
 /// The expected frame of a configuration: centred positions, diameters, type ids, box.
 fn frame_json(foam: &foam::model::Foam, strain: f64) -> serde_json::Value {
     let (lx, ly) = (foam.bx.lx, foam.bx.ly);
@@ -69,20 +87,7 @@ fn trajectory_round_trips_through_the_python_gsd_reader() {
         "first": frame_json(&first, 0.0),
         "last": frame_json(&last, 0.5),
     });
-    let exp_path = dir.path().join("expected.json");
-    std::fs::write(&exp_path, expected.to_string()).unwrap();
-    let checker = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/python/check_gsd.py");
-    let o = python(&[
-        checker,
-        out.join("trajectory.gsd").to_str().unwrap(),
-        exp_path.to_str().unwrap(),
-    ]);
-    assert!(
-        o.status.success(),
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
+    check_trajectory(&out.join("trajectory.gsd"), &expected, dir.path());
 }
 
 /// Lees–Edwards: the box has HOOMD's tilt factor `xy` (the images' offset over `L_y`),
@@ -128,20 +133,7 @@ fn a_lees_edwards_trajectory_has_the_tilted_box() {
         "first": frame(&first, 0.0),
         "last": frame(&last, 0.7),
     });
-    let exp_path = dir.path().join("expected.json");
-    std::fs::write(&exp_path, expected.to_string()).unwrap();
-    let checker = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/python/check_gsd.py");
-    let o = python(&[
-        checker,
-        out.join("trajectory.gsd").to_str().unwrap(),
-        exp_path.to_str().unwrap(),
-    ]);
-    assert!(
-        o.status.success(),
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
+    check_trajectory(&out.join("trajectory.gsd"), &expected, dir.path());
 }
 
 #[test]

@@ -4,9 +4,8 @@
 
 mod common;
 
-use common::{comparable as read, foam, ok, run_args};
+use common::{foam, ok, run_args};
 use std::path::Path;
-use std::process::Command;
 
 const LE: &str = "system.boundary=lees-edwards";
 
@@ -92,25 +91,21 @@ fn a_killed_and_resumed_lees_edwards_run_equals_an_uninterrupted_one() {
         )
     };
     ok(&foam(&args(&a)));
-    let o = Command::new(env!("CARGO_BIN_EXE_foam"))
-        .args(args(&b))
-        .env("FOAM_ABORT_AFTER_CHECKPOINT", "2,50")
-        .output()
-        .unwrap();
-    assert!(!o.status.success(), "the run was not aborted");
-    ok(&foam(&["run", "-q", "--resume", b.to_str().unwrap()]));
-    for f in [
-        "start.csv",
-        "final.csv",
-        "timeseries.csv",
-        "drops.csv",
-        "t1.csv",
-        "events.csv",
-        "trajectory.gsd",
-        "summary.json",
-    ] {
-        assert!(read(&a, f) == read(&b, f), "{f} differs after resume");
-    }
+    common::crash_and_resume(&args(&b), &b, "2,50");
+    common::same_files(
+        &a,
+        &b,
+        &[
+            "start.csv",
+            "final.csv",
+            "timeseries.csv",
+            "drops.csv",
+            "t1.csv",
+            "events.csv",
+            "trajectory.gsd",
+            "summary.json",
+        ],
+    );
 }
 
 #[test]

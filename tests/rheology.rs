@@ -213,29 +213,17 @@ fn an_oscillation_resumes_exactly_and_its_keys_belong_to_it() {
     let d = tempfile::tempdir().unwrap();
     let (a, b) = (d.path().join("a"), d.path().join("b"));
     common::ok(&common::foam(&oscillation(&a, "1e-2")));
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_foam"))
-        .args(oscillation(&b, "1e-2"))
-        .env("FOAM_ABORT_AFTER_CHECKPOINT", "3,7")
-        .output()
-        .unwrap();
-    assert!(!o.status.success(), "the run was not aborted");
-    common::ok(&common::foam(&[
-        "run",
-        "-q",
-        "--resume",
-        b.to_str().unwrap(),
-    ]));
-    for f in [
-        "final.csv",
-        "timeseries.csv",
-        "trajectory.gsd",
-        "summary.json",
-    ] {
-        assert!(
-            common::comparable(&a, f) == common::comparable(&b, f),
-            "{f} differs after resume"
-        );
-    }
+    common::crash_and_resume(&oscillation(&b, "1e-2"), &b, "3,7");
+    common::same_files(
+        &a,
+        &b,
+        &[
+            "final.csv",
+            "timeseries.csv",
+            "trajectory.gsd",
+            "summary.json",
+        ],
+    );
     // keys of another protocol, and bad values, are refused with the key named
     for (sets, needle) in [
         (

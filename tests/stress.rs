@@ -142,24 +142,12 @@ fn a_stress_controlled_run_resumes_exactly() {
     let a = d.path().join("a");
     common::ok(&common::foam(&common::run_args(&a, &sets)));
     let b = d.path().join("b");
-    let killed = std::process::Command::new(env!("CARGO_BIN_EXE_foam"))
-        .args(common::run_args(&b, &sets))
-        .env("FOAM_ABORT_AFTER_CHECKPOINT", "2,3")
-        .output()
-        .unwrap();
-    assert!(!killed.status.success());
-    common::ok(&common::foam(&[
-        "run",
-        "--resume",
-        b.to_str().unwrap(),
-        "-q",
-    ]));
-    for f in ["final.csv", "timeseries.csv", "drops.csv", "summary.json"] {
-        assert!(
-            common::comparable(&a, f) == common::comparable(&b, f),
-            "{f} differs after resume"
-        );
-    }
+    common::crash_and_resume(&common::run_args(&b, &sets), &b, "2,3");
+    common::same_files(
+        &a,
+        &b,
+        &["final.csv", "timeseries.csv", "drops.csv", "summary.json"],
+    );
 }
 
 /// Under local drag too: a small stress stops, a large one flows (the plate's contacts

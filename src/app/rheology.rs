@@ -13,14 +13,14 @@ use crate::io::rheology::{
     Oscillation, OscillationPoint,
 };
 use crate::io::summary;
-use crate::io::tables::to_csv;
+use crate::io::tables::{to_csv, Table};
 use crate::measure::rheology::{
     fit_collapse, fit_critical_power_law, fit_herschel_bulkley, scaled,
 };
 use crate::measure::stats::Spread;
 use crate::model::contacts::{pairs_within, rigid_coordination, NeighbourList};
 use crate::pictures::plot::{
-    save, CollapsePlot, CreepPlot, FlowCurvePlot, JammingPlot, ModuliPlot,
+    save, CollapsePlot, CreepPlot, Figure, FlowCurvePlot, JammingPlot, ModuliPlot,
 };
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
@@ -220,15 +220,11 @@ pub fn flow_curve(args: &FlowCurveArgs, log: &(dyn Fn(&str) + Sync)) -> Result<F
         fit,
         points,
     };
-    write_atomic(
-        &args.runs.out.join("flow_curve.csv"),
-        &to_csv(&curve.points)?,
-    )?;
-    write_atomic(
-        &args.runs.out.join("flow_curve.json"),
-        (serde_json::to_string_pretty(&curve)? + "\n").as_bytes(),
-    )?;
-    save(
+    write_result(
+        &args.runs.out,
+        "flow_curve",
+        &curve.points,
+        &curve,
         &FlowCurvePlot {
             title: format!(
                 "flow curve: φ = {}, {} bubbles, {} dissipation",
@@ -241,7 +237,6 @@ pub fn flow_curve(args: &FlowCurveArgs, log: &(dyn Fn(&str) + Sync)) -> Result<F
                 .collect(),
             fit: curve.fit,
         },
-        &args.runs.out.join("flow_curve"),
     )?;
     Ok(curve)
 }
@@ -383,15 +378,11 @@ pub fn collapse(args: &CollapseArgs, log: &(dyn Fn(&str) + Sync)) -> Result<Coll
         olsson_teitel: [0.8415, 1.65, 1.2],
         points,
     };
-    write_atomic(
-        &args.runs.out.join("collapse.csv"),
-        &to_csv(&result.points)?,
-    )?;
-    write_atomic(
-        &args.runs.out.join("collapse.json"),
-        (serde_json::to_string_pretty(&result)? + "\n").as_bytes(),
-    )?;
-    save(
+    write_result(
+        &args.runs.out,
+        "collapse",
+        &result.points,
+        &result,
         &CollapsePlot {
             title: format!(
                 "critical scaling: {} bubbles, {} boundaries, {} dissipation",
@@ -400,7 +391,6 @@ pub fn collapse(args: &CollapseArgs, log: &(dyn Fn(&str) + Sync)) -> Result<Coll
             points: result.points.clone(),
             fit,
         },
-        &args.runs.out.join("collapse"),
     )?;
     Ok(result)
 }
@@ -488,15 +478,11 @@ pub fn oscillation(args: &OscillationArgs, log: &(dyn Fn(&str) + Sync)) -> Resul
         crossing_amplitude: crossing(&points),
         points,
     };
-    write_atomic(
-        &args.runs.out.join("oscillation.csv"),
-        &to_csv(&result.points)?,
-    )?;
-    write_atomic(
-        &args.runs.out.join("oscillation.json"),
-        (serde_json::to_string_pretty(&result)? + "\n").as_bytes(),
-    )?;
-    save(
+    write_result(
+        &args.runs.out,
+        "oscillation",
+        &result.points,
+        &result,
         &ModuliPlot {
             title: format!(
                 "oscillation: φ = {}, {} bubbles, ω = {:e}, {} dissipation",
@@ -517,7 +503,6 @@ pub fn oscillation(args: &OscillationArgs, log: &(dyn Fn(&str) + Sync)) -> Resul
                 .collect(),
             crossing: result.crossing_amplitude,
         },
-        &args.runs.out.join("oscillation"),
     )?;
     Ok(result)
 }
@@ -621,12 +606,11 @@ pub fn creep(args: &CreepArgs, log: &(dyn Fn(&str) + Sync)) -> Result<Creep> {
             .map(|p| p.stress),
         points,
     };
-    write_atomic(&args.runs.out.join("creep.csv"), &to_csv(&result.points)?)?;
-    write_atomic(
-        &args.runs.out.join("creep.json"),
-        (serde_json::to_string_pretty(&result)? + "\n").as_bytes(),
-    )?;
-    save(
+    write_result(
+        &args.runs.out,
+        "creep",
+        &result.points,
+        &result,
         &CreepPlot {
             title: format!(
                 "creep: φ = {}, {} bubbles, plate drag {}",
@@ -634,7 +618,6 @@ pub fn creep(args: &CreepArgs, log: &(dyn Fn(&str) + Sync)) -> Result<Creep> {
             ),
             curves,
         },
-        &args.runs.out.join("creep"),
     )?;
     Ok(result)
 }
@@ -799,12 +782,11 @@ pub fn jamming(args: &JammingArgs, log: &(dyn Fn(&str) + Sync)) -> Result<Jammin
         g_fit,
         points,
     };
-    write_atomic(&args.runs.out.join("jamming.csv"), &to_csv(&result.points)?)?;
-    write_atomic(
-        &args.runs.out.join("jamming.json"),
-        (serde_json::to_string_pretty(&result)? + "\n").as_bytes(),
-    )?;
-    save(
+    write_result(
+        &args.runs.out,
+        "jamming",
+        &result.points,
+        &result,
         &JammingPlot {
             title: format!(
                 "jamming: {} bubbles, {} dissipation, G at γ_0 = {a:e}, ω = {w:e}",
@@ -813,9 +795,26 @@ pub fn jamming(args: &JammingArgs, log: &(dyn Fn(&str) + Sync)) -> Result<Jammin
             points: result.points.clone(),
             fit: result.g_fit,
         },
-        &args.runs.out.join("jamming"),
     )?;
     Ok(result)
+}
+
+/// A command's results in `out`: the table `<stem>.csv`, the whole result `<stem>.json` and
+/// the figure `<stem>.{png,svg}`.
+fn write_result<R: Table>(
+    out: &Path,
+    stem: &str,
+    rows: &[R],
+    result: &impl serde::Serialize,
+    figure: &impl Figure,
+) -> Result<()> {
+    write_atomic(&out.join(format!("{stem}.csv")), &to_csv(rows)?)?;
+    write_atomic(
+        &out.join(format!("{stem}.json")),
+        (serde_json::to_string_pretty(result)? + "\n").as_bytes(),
+    )?;
+    save(figure, &out.join(stem))?;
+    Ok(())
 }
 
 /// The values of option `option`, sorted and without repeats, each `what` (finite, > 0).

@@ -64,3 +64,26 @@ pub fn comparable(dir: &Path, name: &str) -> Vec<u8> {
         _ => bytes,
     }
 }
+
+/// Runs `foam` with `args` (a run into `dir`) aborted by `FOAM_ABORT_AFTER_CHECKPOINT =
+/// abort` ("K,N": N accepted steps after checkpoint K), then resumes `dir` to the end.
+pub fn crash_and_resume(args: &[String], dir: &Path, abort: &str) {
+    let o = Command::new(env!("CARGO_BIN_EXE_foam"))
+        .args(args)
+        .env("FOAM_ABORT_AFTER_CHECKPOINT", abort)
+        .output()
+        .unwrap();
+    assert!(!o.status.success(), "the run was not aborted");
+    ok(&foam(&["run", "-q", "--resume", dir.to_str().unwrap()]));
+}
+
+/// Panics unless every file of `files` is the same in run folders `a` and `b`
+/// ([`comparable`]).
+pub fn same_files(a: &Path, b: &Path, files: &[&str]) {
+    for f in files {
+        assert!(
+            comparable(a, f) == comparable(b, f),
+            "{f} differs after resume"
+        );
+    }
+}
