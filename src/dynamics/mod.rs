@@ -97,7 +97,7 @@ impl Shear {
     #[inline]
     pub fn image_velocity(&self, ya: f64, yb: f64) -> f64 {
         if self.lees_edwards {
-            crate::model::geometry::round_fast((ya - yb) / self.ly) * self.rate * self.ly
+            crate::model::geometry::nearest_row(ya - yb, self.ly) * self.rate * self.ly
         } else {
             0.0
         }

@@ -102,7 +102,7 @@ impl SimBox {
     #[inline(always)]
     pub fn image_row(&self, ya: f64, yb: f64) -> f64 {
         if self.periodic_y() {
-            round_fast((ya - yb) / self.ly)
+            nearest_row(ya - yb, self.ly)
         } else {
             0.0
         }
@@ -138,7 +138,7 @@ impl SimBox {
     pub fn separation(&self, a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
         let (mut dx, mut dy) = (a[0] - b[0], a[1] - b[1]);
         if self.periodic_y() {
-            let n = round_fast(dy / self.ly);
+            let n = nearest_row(dy, self.ly);
             dy -= n * self.ly;
             dx -= n * self.tilt;
         }
@@ -190,6 +190,12 @@ impl SimBox {
             Ok(())
         }
     }
+}
+
+/// The row of images (periods of height `ly`) nearest to a height difference `dy`.
+#[inline(always)]
+pub fn nearest_row(dy: f64, ly: f64) -> f64 {
+    round_fast(dy / ly)
 }
 
 /// Nearest integer (ties to even) for `|x| < 2^51`, by the add-and-subtract trick: on the
