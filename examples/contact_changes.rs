@@ -4,12 +4,16 @@
 //! not shrink as fast as the step, so each costs short steps; and slower shear makes more
 //! of them per strain.
 //!
+//! Many of the changes at low rates are the same pairs opening and closing again: the share
+//! of changes made by pairs that changed at least 10 times in the window is printed too.
+//!
 //! `cargo run --release --example contact_changes -- 1e-3 1e-4 1e-5` (144 bubbles, phi = 1,
 //! the default integrator, strain 0.5 after 0.2).
 
 use foam::io::config::Config;
 use foam::model::packing;
 use foam::simulation::Simulation;
+use std::collections::HashMap;
 
 fn main() -> anyhow::Result<()> {
     let rates: Vec<f64> = std::env::args()
@@ -17,8 +21,8 @@ fn main() -> anyhow::Result<()> {
         .map(|a| a.parse::<f64>())
         .collect::<Result<_, _>>()?;
     let (warmup, strain) = (0.2, 0.5);
-    println!("| rate | contacts made / strain | broken / strain | steps / strain | rejected / strain | RHS / strain | RHS per contact change |");
-    println!("|---|---|---|---|---|---|---|");
+    println!("| rate | contacts made / strain | broken / strain | pairs that changed | changes by pairs changing >= 10 times | steps / strain | rejected / strain | RHS / strain | RHS per contact change |");
+    println!("|---|---|---|---|---|---|---|---|---|");
     for rate in rates {
         let mut cfg = Config::default();
         cfg.shear.rate = rate;
@@ -30,27 +34,30 @@ fn main() -> anyhow::Result<()> {
         let before = sim.counters();
         let mut last = sim.model.inter.overlaps.clone();
         let (mut made, mut broken) = (0usize, 0usize);
+        let mut changes_of: HashMap<(u32, u32), usize> = HashMap::new();
         while sim.state.strain < warmup + strain {
             sim.step(warmup + strain)?;
             // both lists are sorted pairs (i < j)
             let now = &sim.model.inter.overlaps;
-            made += now
-                .iter()
-                .filter(|p| last.binary_search(p).is_err())
-                .count();
-            broken += last
-                .iter()
-                .filter(|p| now.binary_search(p).is_err())
-                .count();
+            let new = now.iter().filter(|p| last.binary_search(p).is_err());
+            let gone = last.iter().filter(|p| now.binary_search(p).is_err());
+            for &p in new.clone().chain(gone.clone()) {
+                *changes_of.entry(p).or_default() += 1;
+            }
+            made += new.count();
+            broken += gone.count();
             last.clone_from(now);
         }
         let c = sim.counters();
         let per = |x: f64| x / strain;
         let rhs = (c.rhs_evaluations - before.rhs_evaluations) as f64;
+        let repeated: usize = changes_of.values().filter(|&&k| k >= 10).sum();
         println!(
-            "| {rate:e} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | {:.1} |",
+            "| {rate:e} | {:.0} | {:.0} | {} | {:.0}% | {:.0} | {:.0} | {:.0} | {:.1} |",
             per(made as f64),
             per(broken as f64),
+            changes_of.len(),
+            100.0 * repeated as f64 / (made + broken) as f64,
             per((c.accepted - before.accepted) as f64),
             per((c.rejected - before.rejected) as f64),
             per(rhs),

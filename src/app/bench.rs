@@ -2,7 +2,7 @@
 //! Figures go to stdout as Markdown tables, for `BENCHMARKS.md`.
 
 use crate::dynamics::integrate::Method;
-use crate::dynamics::{DissipationForm, LocalSolver};
+use crate::dynamics::{DissipationForm, DynamicsError, LocalSolver};
 use crate::io::config::{Boundary, Config};
 use crate::model::{packing, Foam};
 use crate::simulation::{build, Simulation};
@@ -101,39 +101,60 @@ pub fn rhs_ns_per_bubble_on(foam: &Foam, cfg: &Config, seconds: f64) -> Result<R
     // an observed evaluation lists the contacts
     model.eval_observed(&pos, &mut vel)?;
     let contacts = model.inter.contacts();
-    // the fastest of several trials: the machine's noise only ever adds time
-    let mut best = f64::INFINITY;
-    for _ in 0..25 {
-        let mut evals = 0u64;
-        let clock = Instant::now();
-        while clock.elapsed().as_secs_f64() < seconds / 25.0 {
-            for _ in 0..20 {
-                // a tiny move keeps the work honest without rebuilding the list
-                pos[0][0] += 1e-9;
-                model.eval(&pos, &mut vel)?;
-            }
-            evals += 20;
-        }
-        best = best.min(clock.elapsed().as_secs_f64() / evals as f64);
-    }
+    let mut rhs = || {
+        // a tiny move keeps the work honest without rebuilding the list
+        pos[0][0] += 1e-9;
+        model.eval(&pos, &mut vel)
+    };
+    let seconds_per_rhs = fastest(seconds, &mut rhs)?;
+    let bound = model.spectral_bound(&pos, true).is_some();
+    let seconds_per_bound = if bound {
+        Some(fastest(seconds, &mut || {
+            model.spectral_bound(&pos, true);
+            Ok::<(), DynamicsError>(())
+        })?)
+    } else {
+        None
+    };
     let n = foam.len() as f64;
     Ok(RhsBench {
-        ns_per_bubble: best * 1e9 / n,
+        ns_per_bubble: seconds_per_rhs * 1e9 / n,
+        bound_ns_per_bubble: seconds_per_bound.map(|s| s * 1e9 / n),
         candidates_per_bubble: model.nlist.len() as f64 / n,
         contacts_per_bubble: contacts as f64 / n,
     })
 }
 
+/// Seconds per call of `f`: the fastest of 25 trials of `seconds / 25` each, since the
+/// machine's noise only ever adds time.
+fn fastest<E>(seconds: f64, f: &mut impl FnMut() -> Result<(), E>) -> Result<f64, E> {
+    let mut best = f64::INFINITY;
+    for _ in 0..25 {
+        let mut calls = 0u64;
+        let clock = Instant::now();
+        while clock.elapsed().as_secs_f64() < seconds / 25.0 {
+            for _ in 0..20 {
+                f()?;
+            }
+            calls += 20;
+        }
+        best = best.min(clock.elapsed().as_secs_f64() / calls as f64);
+    }
+    Ok(best)
+}
+
 /// Cost of one right-hand-side evaluation and the work behind it.
 pub struct RhsBench {
     pub ns_per_bubble: f64,
+    /// One spectral-radius bound from the interactions of the last evaluation (mean-field).
+    pub bound_ns_per_bubble: Option<f64>,
     pub candidates_per_bubble: f64,
     pub contacts_per_bubble: f64,
 }
 
 pub fn run(args: &BenchArgs) -> Result<()> {
-    println!("| N | phi | boundary | dissipation | threads | ns / bubble / RHS | bubble-RHS / s | candidate pairs / bubble | contacts / bubble |");
-    println!("|---|---|---|---|---|---|---|---|---|");
+    println!("| N | phi | boundary | dissipation | threads | ns / bubble / RHS | bubble-RHS / s | ns / bubble / spectral bound | candidate pairs / bubble | contacts / bubble |");
+    println!("|---|---|---|---|---|---|---|---|---|---|");
     for d in &args.dissipation {
         for (&n, &boundary) in args
             .sizes
@@ -156,9 +177,11 @@ pub fn run(args: &BenchArgs) -> Result<()> {
                         .map_err(|e| anyhow!(e))?;
                     let b = pool.install(|| rhs_ns_per_bubble_on(&foam, &cfg, args.seconds))?;
                     println!(
-                        "| {n} | {phi} | {boundary} | {d} | {t} | {:.1} | {:.3e} | {:.2} | {:.2} |",
+                        "| {n} | {phi} | {boundary} | {d} | {t} | {:.1} | {:.3e} | {} | {:.2} | {:.2} |",
                         b.ns_per_bubble,
                         1e9 / b.ns_per_bubble,
+                        b.bound_ns_per_bubble
+                            .map_or("—".to_string(), |x| format!("{x:.1}")),
                         b.candidates_per_bubble,
                         b.contacts_per_bubble
                     );

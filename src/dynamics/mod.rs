@@ -259,6 +259,9 @@ pub struct Model {
     pub plate_drive: Option<PlateDrive>,
     /// Velocities with the driven plate at rest (scratch of the local form's solve).
     at_rest: Vec<[f64; 2]>,
+    /// Scratch of [`Model::spectral_bound`]: per bubble the diagonal block of the Jacobian
+    /// and the off-diagonal absolute row sums.
+    bound_scratch: Vec<(mean_field::Block, [f64; 2], f64)>,
 }
 
 impl Model {
@@ -291,6 +294,7 @@ impl Model {
             plate_probe: foam.kinds.iter().position(|&k| k == Kind::Top),
             plate_drive: None,
             at_rest: Vec::new(),
+            bound_scratch: Vec::new(),
         }
     }
 
@@ -333,6 +337,42 @@ impl Model {
     /// the contacts at an observed state differ from those at the previous one.
     pub fn structure_version(&self) -> u64 {
         self.nlist.builds() + self.contact_changes
+    }
+
+    /// A bound on the spectral radius of `dv/dr` at `pos` ([`mean_field::spectral_bound`])
+    /// for the mean-field form at an imposed rate; `None` for the local form or a
+    /// force-driven plate. Evaluates the interactions at `pos` unless `evaluated` says the
+    /// last evaluation was there.
+    pub fn spectral_bound(&mut self, pos: &[[f64; 2]], evaluated: bool) -> Option<f64> {
+        let law = self.dissipation.as_mean_field()?;
+        if self.plate_drive.is_some() {
+            return None;
+        }
+        if !evaluated {
+            let mut vel = std::mem::take(&mut self.at_rest);
+            vel.resize(pos.len(), [0.0; 2]);
+            let ok = self.eval(pos, &mut vel).is_ok();
+            self.at_rest = vel;
+            if !ok {
+                return None;
+            }
+        }
+        let jac = mean_field::JacobianInputs {
+            radii: &self.radii,
+            kinds: &self.kinds,
+            bx: &self.bx,
+            force: &self.inter.force,
+            drag: &self.inter.drag,
+            drag_ramp: self.drag_ramp,
+            background_drag: law.background_drag,
+            rate: self.shear.rate,
+        };
+        Some(mean_field::spectral_bound(
+            pos,
+            &self.nlist,
+            &jac,
+            &mut self.bound_scratch,
+        ))
     }
 
     /// What a checkpoint needs to make the next evaluation bit-identical: the positions the

@@ -255,7 +255,7 @@ impl System for Linear {
         self.version
     }
 
-    fn spectral_bound(&mut self, _y: &[V2]) -> Option<f64> {
+    fn spectral_bound(&mut self, _t: f64, _y: &[V2], _evaluated: bool) -> Option<f64> {
         self.bound
     }
 }

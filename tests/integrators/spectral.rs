@@ -171,35 +171,20 @@ fn d_stages_follow_a_stiffness_jump_seen_by_the_system() {
 }
 
 #[test]
-fn d_spectral_bound_caps_the_estimate() {
+fn d_a_system_bound_replaces_the_power_iteration() {
     let (mut sys, mut y) = modal_system();
     let mut it = Rkc::new(10, rkc::Settings::default());
-    sys.bound = Some(5e3);
     fixed_steps(&mut it, &mut sys, &mut y, 1e-3, 2);
+    assert!(it.rho_evaluations() > 0);
     let (sigma, _) = it.raw_spectral_radius();
-    assert_eq!(
-        it.spectral_radius(),
-        Some(safety() * sigma),
-        "a loose bound must not raise ρ"
-    );
-    sys.bound = Some(1.1e3);
+    assert_eq!(it.spectral_radius(), Some(safety() * sigma));
+    let spent = it.rho_evaluations();
+    // A loose bound is used as it is (the system offers one only where it pays), with no
+    // evaluation spent on an estimate.
+    sys.bound = Some(5e3);
     it.refresh(&mut sys, 0.0, &y).unwrap();
     fixed_steps(&mut it, &mut sys, &mut y, 1e-3, 1);
-    assert_eq!(it.spectral_radius(), Some(1.1e3));
-}
-
-#[test]
-fn d_unconverged_iteration_falls_back_to_the_bound() {
-    // Two iterations cannot meet the 1% test from a poor start (F_n at a random point).
-    let (mut sys, mut y) = modal_system();
-    let settings = rkc::Settings {
-        rho_max_iterations: 2,
-        ..Default::default()
-    };
-    let mut it = Rkc::new(10, settings);
-    sys.bound = Some(2e3);
-    fixed_steps(&mut it, &mut sys, &mut y, 1e-3, 1);
-    let (_, converged) = it.raw_spectral_radius();
-    assert!(!converged);
-    assert_eq!(it.spectral_radius(), Some(2e3));
+    assert_eq!(it.spectral_radius(), Some(5e3));
+    assert_eq!(it.last_stages(), stages_for(1e-3, 5e3));
+    assert_eq!(it.rho_evaluations(), spent);
 }

@@ -44,9 +44,10 @@ pub trait System {
         0
     }
 
-    /// A cheap upper bound on the spectral radius of `df/dy` at `y`, if the system knows
-    /// one. RKC never uses a spectral radius above it.
-    fn spectral_bound(&mut self, _y: &[V2]) -> Option<f64> {
+    /// A cheap upper bound on the spectral radius of `df/dy` at `(t, y)`, if the system
+    /// knows one. `evaluated`: the system's last evaluation was `eval_final(t, y)`, so it
+    /// may use what it computed there.
+    fn spectral_bound(&mut self, _t: f64, _y: &[V2], _evaluated: bool) -> Option<f64> {
         None
     }
 }
@@ -75,6 +76,11 @@ impl System for Model {
 
     fn structure_version(&self) -> u64 {
         Model::structure_version(self)
+    }
+
+    fn spectral_bound(&mut self, t: f64, y: &[V2], evaluated: bool) -> Option<f64> {
+        self.at_time(t);
+        Model::spectral_bound(self, y, evaluated)
     }
 }
 
@@ -514,6 +520,34 @@ pub(crate) mod tests {
                 assert!(drift < 1e-11, "{method}: centre moved by {drift}");
             }
         }
+    }
+
+    /// For two free bubbles the spectral bound is exact: the relative mode decays at `2 k`,
+    /// and the Gershgorin row of x holds `k` twice. RKC takes it as its radius and spends
+    /// no evaluation on a power iteration.
+    #[test]
+    fn rkc_takes_the_mean_field_bound_which_is_exact_for_a_free_pair() {
+        let (r1, r2, d0) = (1.0, 0.6, 1.2);
+        let foam = pair(d0, [r1, r2]);
+        let k = 1.0 / (r1 + r2);
+        let mut m = Model::new(&foam, 0.0, 1e-3, 0.3, 1.0, Box::new(MeanField::default()));
+        let bound = m.spectral_bound(&foam.pos, false).unwrap();
+        assert!(
+            (bound - 2.0 * k).abs() < 1e-12,
+            "bound {bound}, 2k = {}",
+            2.0 * k
+        );
+        let mut y = foam.pos.clone();
+        let mut it = rkc::Rkc::new(2, rkc::Settings::default());
+        let mut t = 0.0;
+        for _ in 0..5 {
+            it.step(&mut m, &mut t, &mut y, 0.1, Tolerance::absolute(1e-8))
+                .unwrap();
+        }
+        assert_eq!(it.rho_evaluations(), 0);
+        // along the pair's axis the block is k whatever the overlap
+        let used = it.spectral_radius().unwrap();
+        assert!((used - 2.0 * k).abs() < 1e-12, "radius used {used}");
     }
 
     /// Below the ramp the pair separates in finite time at relative speed `2 k delta_w`.

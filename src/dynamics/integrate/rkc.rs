@@ -40,14 +40,17 @@
 //! Since estimate and local error are both `O(h³)`, `per_time` control gives global errors
 //! about proportional to `per_time`, while `abs` control gives `~ abs^(2/3)`.
 //!
-//! The spectral radius `ρ` of `∂f/∂y` comes from the nonlinear power iteration of RKC's
+//! The spectral radius `ρ` of `∂f/∂y` is the system's `spectral_bound` when it has one (the
+//! mean-field foam: a Gershgorin bound of its Jacobian, one pass over the contacts, no
+//! evaluation of `f`). Otherwise it comes from the nonlinear power iteration of RKC's
 //! `rkcrho`: perturbations `v` of Euclidean norm `sqrt(ε_mach) |y_n|`, iterated as
 //! `v <- (f(y_n + v) - f(y_n))` rescaled, warm-started with the last eigenvector (first time
 //! `F_n`), stopped when `σ = |f(y_n + v) - f(y_n)| / |v|` changes by at most 1% (or after
-//! `rho_max_iterations`). The radius used is `rho_safety * σ` (2.5, measured), but never more than the
-//! system's `spectral_bound` (nor, if the iteration did not converge, anything but that bound
-//! when there is one). It is re-estimated after `refresh`, after every rejection, every
-//! `rho_interval` accepted steps, and when the system's `structure_version` changes.
+//! `rho_max_iterations`); the radius used is then `rho_safety * σ` (2.5, measured), since
+//! the iteration approaches the radius from below. Either is renewed after `refresh`, every
+//! `rho_interval` accepted steps and when the system's `structure_version` changes, the
+//! power iteration's also after every rejection (which may mean it was too low; a bound at
+//! the unchanged `y_n` would come out the same).
 
 use super::control::Control;
 use super::{max_abs, Counters, StepError, System, Tolerance, V2};
@@ -211,6 +214,9 @@ pub struct State {
     pub rho_raw: f64,
     pub rho_valid: bool,
     pub rho_converged: bool,
+    /// `rho` is the system's bound (checkpoints written before there was one: false).
+    #[serde(default)]
+    pub rho_is_bound: bool,
     pub steps_since_rho: u64,
     pub rho_evaluations: u64,
     /// `structure_version()` of the system when `rho` was estimated. A system restored
@@ -240,6 +246,11 @@ pub struct Rkc {
     have_velocity: bool,
     have_eigenvector: bool,
     last_stages: usize,
+    /// The system's last evaluation was `eval_final` at the current point (not saved: a
+    /// system restored from disk has evaluated nothing yet).
+    evaluated_here: bool,
+    /// `rho` is the system's bound rather than a power iteration's estimate.
+    rho_is_bound: bool,
     /// `F_n = f(y_n)`.
     f: Vec<V2>,
     /// `F_{n+1}`, swapped into `f` on acceptance.
@@ -276,6 +287,8 @@ impl Rkc {
             have_velocity: false,
             have_eigenvector: false,
             last_stages: 0,
+            evaluated_here: false,
+            rho_is_bound: false,
             f: zero.clone(),
             f_new: zero.clone(),
             eigenvector: zero.clone(),
@@ -299,6 +312,7 @@ impl Rkc {
         self.counters.rhs_evaluations += 1;
         sys.eval_final(t, y, &mut self.f)?;
         self.have_velocity = true;
+        self.evaluated_here = true;
         Ok(())
     }
 
@@ -360,6 +374,7 @@ impl Rkc {
             rho_raw: self.rho_raw,
             rho_valid: self.rho_valid,
             rho_converged: self.rho_converged,
+            rho_is_bound: self.rho_is_bound,
             steps_since_rho: self.steps_since_rho,
             rho_evaluations: self.rho_evaluations,
             structure_version: self.structure_version,
@@ -404,12 +419,14 @@ impl Rkc {
         self.rho_raw = state.rho_raw;
         self.rho_valid = state.rho_valid;
         self.rho_converged = state.rho_converged;
+        self.rho_is_bound = state.rho_is_bound;
         self.steps_since_rho = state.steps_since_rho;
         self.rho_evaluations = state.rho_evaluations;
         self.structure_version = state.structure_version;
         self.have_velocity = state.have_velocity;
         self.have_eigenvector = state.have_eigenvector;
         self.last_stages = state.last_stages as usize;
+        self.evaluated_here = false;
         self.f.copy_from_slice(&state.velocity);
         self.eigenvector.copy_from_slice(&state.eigenvector);
     }
@@ -441,7 +458,10 @@ impl Rkc {
                     steps: attempts,
                 });
             }
-            if sys.structure_version() != self.structure_version {
+            // A bound is a function of y_n, which a rejection leaves as it was: what the
+            // rejected attempt saw is checked once a step has been accepted.
+            let same_point = rejected_here && self.rho_is_bound;
+            if !same_point && sys.structure_version() != self.structure_version {
                 self.rho_valid = false;
             }
             if !self.rho_valid {
@@ -458,6 +478,7 @@ impl Rkc {
                 clipped = false;
             }
             self.last_stages = s;
+            self.evaluated_here = false;
             let err = match self.attempt(sys, *t, y, h, s) {
                 Ok(()) => Some(self.error_ratio(y, h, &tol)),
                 Err(e) => {
@@ -470,6 +491,7 @@ impl Rkc {
                 Some(err) if err <= 1.0 => {
                     std::mem::swap(y, &mut self.y_jm1);
                     std::mem::swap(&mut self.f, &mut self.f_new);
+                    self.evaluated_here = true;
                     *t += h;
                     self.counters.accepted += 1;
                     self.steps_since_rho += 1;
@@ -490,8 +512,11 @@ impl Rkc {
                 _ => {
                     self.counters.rejected += 1;
                     rejected_here = true;
-                    // A rejection may mean the radius was underestimated (unstable step).
-                    self.rho_valid = false;
+                    // A rejection may mean the power iteration underestimated the radius
+                    // (an unstable step); a bound at the same point stays what it was.
+                    if !self.rho_is_bound {
+                        self.rho_valid = false;
+                    }
                     self.control.reject(h, err, exponent);
                     if self.control.h_next.is_nan() || self.control.h_next < self.settings.h_min {
                         return Err(StepError::StepSizeUnderflow {
@@ -569,8 +594,38 @@ impl Rkc {
         est / tol.of_step(h)
     }
 
-    /// RKC's `rkcrho`: nonlinear power iteration around `y` (where `f` holds `f(y)`).
+    /// The system's bound at `y`, or RKC's `rkcrho`: nonlinear power iteration around `y`
+    /// (where `f` holds `f(y)`).
     fn estimate_rho<S: System>(&mut self, sys: &mut S, t: f64, y: &[V2]) -> Result<(), S::Error> {
+        let bound = sys.spectral_bound(t, y, self.evaluated_here);
+        self.rho_is_bound = bound.is_some();
+        let (rho, sigma, converged) = match bound {
+            Some(bound) => (bound, bound, true),
+            None => {
+                self.evaluated_here = false;
+                let (sigma, converged) = self.power_iteration(sys, t, y)?;
+                (self.settings.rho_safety * sigma, sigma, converged)
+            }
+        };
+        self.rho = rho;
+        self.rho_raw = sigma;
+        self.rho_converged = converged;
+        self.rho_valid = true;
+        self.steps_since_rho = 0;
+        self.counters.spectral_estimates += 1;
+        // The estimate's own evaluations may have bumped the version; they are covered.
+        self.structure_version = sys.structure_version();
+        Ok(())
+    }
+
+    /// `σ` of the power iteration and whether it converged; leaves the direction found in
+    /// `eigenvector`.
+    fn power_iteration<S: System>(
+        &mut self,
+        sys: &mut S,
+        t: f64,
+        y: &[V2],
+    ) -> Result<(f64, bool), S::Error> {
         let yf = y.as_flattened();
         let dir = if self.have_eigenvector {
             self.eigenvector.as_flattened()
@@ -649,22 +704,7 @@ impl Rkc {
             *e = vi - yi;
         }
         self.have_eigenvector = true;
-        let bound = sys.spectral_bound(y);
-        let estimate = self.settings.rho_safety * sigma;
-        self.rho = match bound {
-            Some(b) if converged => estimate.min(b),
-            // An unconverged power iteration is low; a true bound is then the safer guess.
-            Some(b) => b,
-            None => estimate,
-        };
-        self.rho_raw = sigma;
-        self.rho_converged = converged;
-        self.rho_valid = true;
-        self.steps_since_rho = 0;
-        self.counters.spectral_estimates += 1;
-        // The iteration's own evaluations may have bumped the version; they are covered.
-        self.structure_version = sys.structure_version();
-        Ok(())
+        Ok((sigma, converged))
     }
 }
 
