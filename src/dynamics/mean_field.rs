@@ -383,66 +383,62 @@ mod tests {
         j
     }
 
-    const SETTINGS: [(f64, f64); 4] = [(0.3, 0.0), (0.3, 0.05), (0.0, 0.0), (1e-3, 1e-3)];
-
-    #[test]
-    fn the_jacobian_is_the_derivative_of_the_velocities() {
+    /// Runs `check(label, case, (drag_ramp, eps, rate), interactions, J_fd)` on every case
+    /// and setting of the ramp and the background drag.
+    fn each_case(mut check: impl FnMut(&str, &Case, (f64, f64, f64), &Interactions, &[Vec<f64>])) {
+        const SETTINGS: [(f64, f64); 4] = [(0.3, 0.0), (0.3, 0.05), (0.0, 0.0), (1e-3, 1e-3)];
         for (k, c) in cases().iter().enumerate() {
             for (ramp, eps) in SETTINGS {
-                let (rate, law) = (
-                    0.1,
-                    MeanField {
-                        background_drag: eps,
-                    },
-                );
+                let rate = 0.1;
+                let law = MeanField {
+                    background_drag: eps,
+                };
                 let (_, inter) = velocities(c, &c.pos, law, ramp, rate);
-                let exact = dense(c, &inputs(c, &inter, (ramp, eps, rate)));
                 let fd = finite_differences(c, law, ramp, rate);
-                let scale = exact.iter().flatten().fold(0.0f64, |m, x| m.max(x.abs()));
-                let worst = exact
-                    .iter()
-                    .flatten()
-                    .zip(fd.iter().flatten())
-                    .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
-                assert!(
-                    worst <= 1e-6 * scale,
-                    "case {k}, ramp {ramp}, eps {eps}: |J - J_fd| = {worst:e} (scale {scale:e})"
-                );
+                let label = format!("case {k}, ramp {ramp}, eps {eps}");
+                check(&label, c, (ramp, eps, rate), &inter, &fd);
             }
         }
     }
 
     #[test]
+    fn the_jacobian_is_the_derivative_of_the_velocities() {
+        each_case(|label, c, coefficients, inter, fd| {
+            let exact = dense(c, &inputs(c, inter, coefficients));
+            let scale = exact.iter().flatten().fold(0.0f64, |m, x| m.max(x.abs()));
+            let worst = exact
+                .iter()
+                .flatten()
+                .zip(fd.iter().flatten())
+                .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+            assert!(
+                worst <= 1e-6 * scale,
+                "{label}: |J - J_fd| = {worst:e} (scale {scale:e})"
+            );
+        });
+    }
+
+    #[test]
     fn the_bound_is_the_largest_row_sum_of_the_interior_jacobian() {
-        for (k, c) in cases().iter().enumerate() {
-            for (ramp, eps) in SETTINGS {
-                let (rate, law) = (
-                    0.1,
-                    MeanField {
-                        background_drag: eps,
-                    },
-                );
-                let (_, inter) = velocities(c, &c.pos, law, ramp, rate);
-                let fd = finite_differences(c, law, ramp, rate);
-                let interior = |i: usize| c.kinds[i / 2] == Kind::Interior;
-                let row_sums = (0..fd.len()).filter(|&r| interior(r)).map(|r| {
-                    (0..fd.len())
-                        .filter(|&col| interior(col))
-                        .map(|col| fd[r][col].abs())
-                        .sum::<f64>()
-                });
-                let gershgorin = row_sums.fold(0.0f64, f64::max);
-                let bound = spectral_bound(
-                    &c.pos,
-                    &c.list,
-                    &inputs(c, &inter, (ramp, eps, rate)),
-                    &mut Vec::new(),
-                );
-                assert!(
-                    (bound - gershgorin).abs() <= 1e-6 * gershgorin,
-                    "case {k}, ramp {ramp}, eps {eps}: bound {bound} vs {gershgorin}"
-                );
-            }
-        }
+        each_case(|label, c, coefficients, inter, fd| {
+            let interior = |i: usize| c.kinds[i / 2] == Kind::Interior;
+            let row_sums = (0..fd.len()).filter(|&r| interior(r)).map(|r| {
+                (0..fd.len())
+                    .filter(|&col| interior(col))
+                    .map(|col| fd[r][col].abs())
+                    .sum::<f64>()
+            });
+            let gershgorin = row_sums.fold(0.0f64, f64::max);
+            let bound = spectral_bound(
+                &c.pos,
+                &c.list,
+                &inputs(c, inter, coefficients),
+                &mut Vec::new(),
+            );
+            assert!(
+                (bound - gershgorin).abs() <= 1e-6 * gershgorin,
+                "{label}: bound {bound} vs {gershgorin}"
+            );
+        });
     }
 }
