@@ -100,9 +100,9 @@ impl JacobianInputs<'_> {
     /// The blocks `dv_i/dr_j` and `dv_j/dr_i` of the pair `(i, j)` at separation `d =
     /// r_i - r_j` with `sum_r = R_i + R_j` and stiffness `k`, or `None` if it does not
     /// overlap; `inv` is `(1/N~_i, 1/N~_j)` ([`JacobianInputs::inv_drag`], computed once per
-    /// bubble by the caller: divisions dominate the pass). With `v_i = gamma_dot y_i x_hat + F_i / N~_i` (b = 1), `K_ij` the pair's
-    /// Hessian block (`model::hessian::pair_block`), `n_ij = d / |d|`, `w_ij = min(1,
-    /// delta_ij / delta_w)`:
+    /// bubble by the caller). With `v_i = gamma_dot y_i x_hat + F_i / N~_i` (b = 1), `K_ij`
+    /// the pair's Hessian block (`model::hessian::pair_block`), `n_ij = d / |d|` and
+    /// `w_ij = min(1, delta_ij / delta_w)`:
     ///
     /// ```text
     /// dv_i/dr_j = K_ij / N~_i - F_i (x) (n_ij / delta_w) / N~_i^2
