@@ -97,8 +97,9 @@ fn a_failing_stage_is_a_rejection_with_a_shorter_retry() {
                 .step(&mut sys, &mut t, &mut y, 1.0, Tolerance::absolute(1e-3))
                 .unwrap();
             let c = it.counters();
-            // Every rejection makes RKC re-estimate the spectral radius.
-            assert_eq!(c.spectral_estimates, 1 + c.rejected);
+            // The radius is estimated once at this point: the rejections there keep it.
+            assert!(c.rejected > 0);
+            assert_eq!(c.spectral_estimates, 1);
             (h, c)
         } else {
             let mut it = Ros2::new(3, ws);

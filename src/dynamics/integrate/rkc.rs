@@ -48,9 +48,12 @@
 //! `F_n`), stopped when `σ = |f(y_n + v) - f(y_n)| / |v|` changes by at most 1% (or after
 //! `rho_max_iterations`); the radius used is then `rho_safety * σ` (2.5, measured), since
 //! the iteration approaches the radius from below. Either is renewed after `refresh`, every
-//! `rho_interval` accepted steps and when the system's `structure_version` changes, the
-//! power iteration's also after every rejection (which may mean it was too low; a bound at
-//! the unchanged `y_n` would come out the same).
+//! `rho_interval` accepted steps, when the system's `structure_version` changes, and after
+//! a rejection unless it was made at the point the step starts from (as in the RKC code,
+//! which re-estimates after a rejection only if "the Jacobian was not attempted" there: a
+//! bound is a function of `y_n`, and the power iteration would restart from the direction it
+//! found there). Measured on local dissipation (900 bubbles, rate 1e-3), renewing after
+//! every rejection spent 58% of all evaluations on power iterations.
 
 use super::control::Control;
 use super::{max_abs, Counters, StepError, System, Tolerance, V2};
@@ -214,9 +217,10 @@ pub struct State {
     pub rho_raw: f64,
     pub rho_valid: bool,
     pub rho_converged: bool,
-    /// `rho` is the system's bound (checkpoints written before there was one: false).
+    /// `rho` was estimated at the current point (checkpoints written before this field:
+    /// false).
     #[serde(default)]
-    pub rho_is_bound: bool,
+    pub rho_here: bool,
     pub steps_since_rho: u64,
     pub rho_evaluations: u64,
     /// `structure_version()` of the system when `rho` was estimated. A system restored
@@ -249,8 +253,8 @@ pub struct Rkc {
     /// The system's last evaluation was `eval_final` at the current point (not saved: a
     /// system restored from disk has evaluated nothing yet).
     evaluated_here: bool,
-    /// `rho` is the system's bound rather than a power iteration's estimate.
-    rho_is_bound: bool,
+    /// `rho` was estimated at the current point `y_n`.
+    rho_here: bool,
     /// `F_n = f(y_n)`.
     f: Vec<V2>,
     /// `F_{n+1}`, swapped into `f` on acceptance.
@@ -288,7 +292,7 @@ impl Rkc {
             have_eigenvector: false,
             last_stages: 0,
             evaluated_here: false,
-            rho_is_bound: false,
+            rho_here: false,
             f: zero.clone(),
             f_new: zero.clone(),
             eigenvector: zero.clone(),
@@ -374,7 +378,7 @@ impl Rkc {
             rho_raw: self.rho_raw,
             rho_valid: self.rho_valid,
             rho_converged: self.rho_converged,
-            rho_is_bound: self.rho_is_bound,
+            rho_here: self.rho_here,
             steps_since_rho: self.steps_since_rho,
             rho_evaluations: self.rho_evaluations,
             structure_version: self.structure_version,
@@ -419,7 +423,7 @@ impl Rkc {
         self.rho_raw = state.rho_raw;
         self.rho_valid = state.rho_valid;
         self.rho_converged = state.rho_converged;
-        self.rho_is_bound = state.rho_is_bound;
+        self.rho_here = state.rho_here;
         self.steps_since_rho = state.steps_since_rho;
         self.rho_evaluations = state.rho_evaluations;
         self.structure_version = state.structure_version;
@@ -458,9 +462,9 @@ impl Rkc {
                     steps: attempts,
                 });
             }
-            // A bound is a function of y_n, which a rejection leaves as it was: what the
-            // rejected attempt saw is checked once a step has been accepted.
-            let same_point = rejected_here && self.rho_is_bound;
+            // An estimate made at y_n, which a rejection leaves as it was, would come out the
+            // same: what the rejected attempt saw is checked once a step has been accepted.
+            let same_point = rejected_here && self.rho_here;
             if !same_point && sys.structure_version() != self.structure_version {
                 self.rho_valid = false;
             }
@@ -492,6 +496,7 @@ impl Rkc {
                     std::mem::swap(y, &mut self.y_jm1);
                     std::mem::swap(&mut self.f, &mut self.f_new);
                     self.evaluated_here = true;
+                    self.rho_here = false;
                     *t += h;
                     self.counters.accepted += 1;
                     self.steps_since_rho += 1;
@@ -512,9 +517,11 @@ impl Rkc {
                 _ => {
                     self.counters.rejected += 1;
                     rejected_here = true;
-                    // A rejection may mean the power iteration underestimated the radius
-                    // (an unstable step); a bound at the same point stays what it was.
-                    if !self.rho_is_bound {
+                    // A rejection may mean the radius has grown since it was estimated (an
+                    // unstable step); one estimated at this very point would come out the
+                    // same (a bound is a function of y_n, the power iteration restarts from
+                    // the direction it found here).
+                    if !self.rho_here {
                         self.rho_valid = false;
                     }
                     self.control.reject(h, err, exponent);
@@ -598,7 +605,7 @@ impl Rkc {
     /// (where `f` holds `f(y)`).
     fn estimate_rho<S: System>(&mut self, sys: &mut S, t: f64, y: &[V2]) -> Result<(), S::Error> {
         let bound = sys.spectral_bound(t, y, self.evaluated_here);
-        self.rho_is_bound = bound.is_some();
+        self.rho_here = true;
         let (rho, sigma, converged) = match bound {
             Some(bound) => (bound, bound, true),
             None => {
