@@ -171,6 +171,31 @@ fn d_stages_follow_a_stiffness_jump_seen_by_the_system() {
 }
 
 #[test]
+fn d_a_structure_change_updates_the_radius_with_one_iteration() {
+    let (mut sys, mut y) = modal_system();
+    let mut it = Rkc::new(10, rkc::Settings::default());
+    let h = 1e-3;
+    fixed_steps(&mut it, &mut sys, &mut y, h, 3);
+    let (rho, spent) = (it.spectral_radius().unwrap(), it.rho_evaluations());
+    // The structure changes and the stiffness with it: one evaluation raises the radius.
+    sys.scale = 16.0;
+    sys.version += 1;
+    let mut t = 0.0;
+    it.step(&mut sys, &mut t, &mut y, h, Tolerance::FIXED)
+        .unwrap();
+    assert_eq!(it.rho_evaluations(), spent + 1);
+    let raised = it.spectral_radius().unwrap();
+    assert!(raised > 10.0 * rho, "ρ {rho} -> {raised}");
+    // A change that softens the system may not lower it: only a full estimate does.
+    sys.scale = 1.0;
+    sys.version += 1;
+    it.step(&mut sys, &mut t, &mut y, h, Tolerance::FIXED)
+        .unwrap();
+    assert_eq!(it.rho_evaluations(), spent + 2);
+    assert_eq!(it.spectral_radius(), Some(raised));
+}
+
+#[test]
 fn d_a_system_bound_replaces_the_power_iteration() {
     let (mut sys, mut y) = modal_system();
     let mut it = Rkc::new(10, rkc::Settings::default());

@@ -53,7 +53,11 @@
 //! which re-estimates after a rejection only if "the Jacobian was not attempted" there: a
 //! bound is a function of `y_n`, and the power iteration would restart from the direction it
 //! found there). Measured on local dissipation (900 bubbles, rate 1e-3), renewing after
-//! every rejection spent 58% of all evaluations on power iterations.
+//! every rejection spent 58% of all evaluations on power iterations. When only the
+//! structure changed (a contact made or broken), a valid power-iteration radius is updated
+//! rather than redone: one iteration from the last direction, which may raise it but not
+//! lower it, the full estimate staying due on its schedule and after a rejection there
+//! (900 bubbles, local: 23% fewer evaluations, 9-14% less time).
 
 use super::control::Control;
 use super::{max_abs, Counters, StepError, System, Tolerance, V2};
@@ -465,11 +469,14 @@ impl Rkc {
             // An estimate made at y_n, which a rejection leaves as it was, would come out the
             // same: what the rejected attempt saw is checked once a step has been accepted.
             let same_point = rejected_here && self.rho_here;
+            // a valid radius that only the structure made stale is updated, not redone
+            let mut update = false;
             if !same_point && sys.structure_version() != self.structure_version {
+                update = self.rho_valid;
                 self.rho_valid = false;
             }
             if !self.rho_valid {
-                self.estimate_rho(sys, *t, y)
+                self.estimate_rho(sys, *t, y, update)
                     .map_err(|error| StepError::System { t: *t, error })?;
             }
             let mut clipped = h_cap < self.control.h_next;
@@ -602,23 +609,48 @@ impl Rkc {
     }
 
     /// The system's bound at `y`, or RKC's `rkcrho`: nonlinear power iteration around `y`
-    /// (where `f` holds `f(y)`).
-    fn estimate_rho<S: System>(&mut self, sys: &mut S, t: f64, y: &[V2]) -> Result<(), S::Error> {
+    /// (where `f` holds `f(y)`). `update`: the radius was valid until the structure changed;
+    /// without a bound, one iteration from the last direction may then only raise it, and
+    /// the full estimate stays due on its schedule (and after a rejection here).
+    fn estimate_rho<S: System>(
+        &mut self,
+        sys: &mut S,
+        t: f64,
+        y: &[V2],
+        update: bool,
+    ) -> Result<(), S::Error> {
         let bound = sys.spectral_bound(t, y, self.evaluated_here);
-        self.rho_here = true;
+        let update = update && bound.is_none() && self.have_eigenvector;
         let (rho, sigma, converged) = match bound {
             Some(bound) => (bound, bound, true),
             None => {
                 self.evaluated_here = false;
-                let (sigma, converged) = self.power_iteration(sys, t, y)?;
-                (self.settings.rho_safety * sigma, sigma, converged)
+                let iterations = if update {
+                    1
+                } else {
+                    self.settings.rho_max_iterations
+                };
+                let (sigma, converged) = self.power_iteration(sys, t, y, iterations)?;
+                let estimate = self.settings.rho_safety * sigma;
+                if update {
+                    (
+                        self.rho.max(estimate),
+                        self.rho_raw.max(sigma),
+                        self.rho_converged,
+                    )
+                } else {
+                    (estimate, sigma, converged)
+                }
             }
         };
         self.rho = rho;
         self.rho_raw = sigma;
         self.rho_converged = converged;
         self.rho_valid = true;
-        self.steps_since_rho = 0;
+        self.rho_here = !update;
+        if !update {
+            self.steps_since_rho = 0;
+        }
         self.counters.spectral_estimates += 1;
         // The estimate's own evaluations may have bumped the version; they are covered.
         self.structure_version = sys.structure_version();
@@ -632,6 +664,7 @@ impl Rkc {
         sys: &mut S,
         t: f64,
         y: &[V2],
+        iterations: usize,
     ) -> Result<(f64, bool), S::Error> {
         let yf = y.as_flattened();
         let dir = if self.have_eigenvector {
@@ -671,7 +704,7 @@ impl Rkc {
         let small = 1.0 / self.settings.h_max;
         let mut sigma = 0.0f64;
         let mut converged = false;
-        for iter in 1..=self.settings.rho_max_iterations {
+        for iter in 1..=iterations {
             self.counters.rhs_evaluations += 1;
             self.rho_evaluations += 1;
             sys.eval(t, &self.y_jm1, &mut self.y_jm2)?;
