@@ -4,7 +4,7 @@ use super::{Dissipation, DynamicsError, Shear};
 use crate::model::contacts::NeighbourList;
 use crate::model::forces::Interactions;
 use crate::model::geometry::SimBox;
-use crate::model::Kind;
+use crate::model::{hessian, Kind};
 
 /// Mean-field drag (paper eq. 4, SPEC 4, 10): `v_i = gamma_dot y_i x_hat + F_i / (b (N_i +
 /// eps))`, with `N_i` the weighted neighbour count including overlapped plates and `eps`
@@ -120,19 +120,9 @@ impl JacobianInputs<'_> {
         sum_r: f64,
         k: f64,
     ) -> Option<(Block, Block)> {
-        let d2 = d[0] * d[0] + d[1] * d[1];
-        if d2 >= sum_r * sum_r || d2 == 0.0 {
-            return None;
-        }
-        let inv_d = 1.0 / d2.sqrt();
-        let (nx, ny, overlap) = (d[0] * inv_d, d[1] * inv_d, sum_r - d2 * inv_d);
-        let tension = k * overlap * inv_d;
-        let radial = k + tension;
-        let (kxx, kxy, kyy) = (
-            radial * nx * nx - tension,
-            radial * nx * ny,
-            radial * ny * ny - tension,
-        );
+        let [kxx, kxy, kyy] = hessian::pair_block(d[0], d[1], sum_r, k)?;
+        let dist = (d[0] * d[0] + d[1] * d[1]).sqrt();
+        let (nx, ny, overlap) = (d[0] / dist, d[1] / dist, sum_r - dist);
         let ramp = if overlap < self.drag_ramp {
             self.inv_ramp()
         } else {
