@@ -205,7 +205,7 @@ impl LinearlyImplicit for Model {
                 n_drag[i] += drag_weight(depth, self.drag_ramp);
                 h_diag[i][2] += kw;
             }
-            let n = n_drag[i] + law.background_drag;
+            let n = super::mean_field::resistance(n_drag[i], law.floor, law.background_drag);
             let m = if n > 0.0 { n } else { 1.0 };
             w.m[a] = m;
             let s = w.diag_pos[a];

@@ -6,7 +6,9 @@
 //!
 //! With boundary velocities known this is `A v_I = F_I / b + L_IB v_B + W_p V_p`, `A` the
 //! interior block of the weighted overlap-network Laplacian plus the plate weights on its
-//! diagonal (and `eps` from `dynamics.background_drag`, SPEC 10), solved for x and y at
+//! diagonal (with the drag floor `max(0, 1 - sum_j w_ij)` of a shallowly held bubble,
+//! SPEC 4, and `eps` from `dynamics.background_drag`, SPEC 10, each against the affine
+//! flow), solved for x and y at
 //! once, either by a sparse Cholesky factorisation (faer) whose symbolic part is computed
 //! once per neighbour list (its pattern holds every interior candidate pair, explicit zeros
 //! for those not overlapping) and whose numeric factor is reused between observed
@@ -20,7 +22,7 @@
 
 use super::{Dissipation, DynamicsError, Shear};
 use crate::model::contacts::NeighbourList;
-use crate::model::forces::Interactions;
+use crate::model::forces::{drag_floor, Interactions};
 use crate::model::Kind;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::LltError;
@@ -47,6 +49,9 @@ pub struct LocalDrag {
     /// `eps` (`dynamics.background_drag`): a drag `eps b (v_i - v_affine)` on every interior
     /// bubble; with `eps > 0` no component floats.
     pub background_drag: f64,
+    /// `dynamics.drag_floor`: a drag `max(0, 1 - sum_j w_ij) b (v_i - v_affine)` on every
+    /// interior bubble that touches something ([`drag_floor`]; plates count in the sum).
+    pub floor: bool,
     /// Conjugate gradients: relative residual `|b - A v| / |b|` at which the solve stops.
     pub tol: f64,
     /// Iterations of the last solve.
@@ -619,6 +624,7 @@ impl LocalDrag {
         LocalDrag {
             method,
             background_drag: 0.0,
+            floor: true,
             tol,
             last_iterations: 0,
             diag: Vec::new(),
@@ -722,22 +728,29 @@ impl Dissipation for LocalDrag {
                 Kind::Interior => {}
             }
         }
+        let (eps, floor) = (self.background_drag, self.floor);
+        // the drag against the affine flow: the background's and the floor's (the floor's
+        // is 0 at delta_w = 0, and then every value is what it was without it)
+        let against_flow = |n: f64| eps + if floor { drag_floor(n) } else { 0.0 };
         self.diag.clear();
-        let eps = self.background_drag;
-        self.diag.extend(inter.drag.iter().map(|&n| n + eps));
+        self.diag
+            .extend(inter.drag.iter().map(|&n| n + against_flow(n)));
         self.rhs.clear();
         self.rhs
-            .extend(inter.force.iter().zip(kinds).zip(pos).map(|((f, k), p)| {
-                if *k == Kind::Interior {
-                    [f[0] + eps * shear.affine(p[1]), f[1]]
-                } else {
-                    [0.0; 2]
-                }
-            }));
+            .extend(inter.force.iter().zip(kinds).zip(pos).zip(&inter.drag).map(
+                |(((f, k), p), &n)| {
+                    if *k == Kind::Interior {
+                        [f[0] + against_flow(n) * shear.affine(p[1]), f[1]]
+                    } else {
+                        [0.0; 2]
+                    }
+                },
+            ));
         self.parent.clear();
         self.parent.extend(0..n as u32);
         self.anchored.clear();
-        self.anchored.resize(n, false);
+        self.anchored
+            .extend(inter.drag.iter().map(|&n| against_flow(n) > 0.0));
         self.edges.clear();
         for (p, &w) in inter.pair_weights.iter().enumerate() {
             if w <= 0.0 {
@@ -780,10 +793,10 @@ impl Dissipation for LocalDrag {
             self.anchored[i] = true;
         }
         // per component root: anchored?, and sums for the floating ones; the background
-        // drag anchors every bubble
+        // drag anchors every bubble, the floor every bubble it holds
         for i in 0..n {
             let root = find(&mut self.parent, i as u32) as usize;
-            if self.anchored[i] || eps > 0.0 {
+            if self.anchored[i] {
                 self.anchored[root] = true;
             }
         }
@@ -980,10 +993,17 @@ mod tests {
             .collect()
     }
 
-    /// `b sum_j w_ij (v_i - v_j) + sum_p w_p (v_i - V_p) - F_i`, the local equations' residual.
-    fn residual(m: &Model, v: &[[f64; 2]]) -> f64 {
+    /// `b sum_j w_ij (v_i - v_j) + sum_p w_p (v_i - V_p) + c_i (v_i - v_affine) - F_i`, the
+    /// local equations' residual, `c_i` the drag floor (on in these models).
+    fn residual(m: &Model, pos: &[[f64; 2]], v: &[[f64; 2]]) -> f64 {
         let inter = &m.inter;
-        let mut res: Vec<[f64; 2]> = inter.force.iter().map(|f| [-f[0], -f[1]]).collect();
+        let mut res: Vec<[f64; 2]> = (0..v.len())
+            .map(|i| {
+                let (f, c) = (inter.force[i], drag_floor(inter.drag[i]));
+                let a = m.shear.affine(pos[i][1]);
+                [c * (v[i][0] - a) - f[0], c * v[i][1] - f[1]]
+            })
+            .collect();
         for (i, j, w) in contacts(m) {
             for c in 0..2 {
                 res[i][c] += w * (v[i][c] - v[j][c]);
@@ -1023,7 +1043,7 @@ mod tests {
                 m.eval(&pos, &mut v).unwrap();
                 let fmax = m.inter.max_interior_force;
                 assert!(
-                    residual(&m, &v) < 1e-9 * fmax.max(1.0),
+                    residual(&m, &pos, &v) < 1e-9 * fmax.max(1.0),
                     "seed {seed} {method:?}"
                 );
                 solutions.push(v);
@@ -1066,24 +1086,77 @@ mod tests {
             worst = worst.max((delta - delta0 * (-k * t).exp()).abs());
         }
         assert!(worst < 1e-7, "{worst}");
-        // below the ramp: relative speed k delta_w, separation in finite time 0.8 / k
+        // below the ramp, without the floor: relative speed k delta_w, separation in
+        // finite time 0.8 / k; with it each bubble has the drag `1 - w` against the flow
+        // besides the contact's `w`, so `d delta/dt = -2 k delta / (1 + w)`, `w = delta /
+        // delta_w`: `ln(delta / delta_0) + (delta - delta_0) / delta_w = -2 k t`, never 0
         let foam2 = Foam {
             pos: vec![[20.0, 12.0], [20.0 + 2.0 - 0.8e-3, 12.0]],
             radii: vec![1.0, 1.0],
             ..foam
         };
-        let mut m = model(&foam2, 0.0, 1e-3);
-        let mut y = foam2.pos.clone();
-        let mut it = Stepper::new(Method::Bs3, limits(), 1e-9, &mut m, &y);
-        let mut t = 0.0;
-        while t < 1.7 {
-            let cap = 1.7 - t;
-            it.step(&mut m, &mut t, &mut y, cap).unwrap();
+        for floor in [false, true] {
+            let mut drag = LocalDrag::new(LocalSolver::Cholesky, 1e-12);
+            drag.floor = floor;
+            let mut m = Model::new(&foam2, 0.0, 1e-3, 0.3, 1.0, Box::new(drag));
+            let mut y = foam2.pos.clone();
+            let mut it = Stepper::new(Method::Bs3, limits(), 1e-12, &mut m, &y);
+            let mut t = 0.0;
+            while t < 1.7 {
+                let cap = 1.7 - t;
+                it.step(&mut m, &mut t, &mut y, cap).unwrap();
+            }
+            let overlap = 2.0 - (y[1][0] - y[0][0]);
+            if floor {
+                let (d0, dw, k) = (0.8e-3, 1e-3, 0.5);
+                let g = |x: f64| (x / d0).ln() + (x - d0) / dw + 2.0 * k * t;
+                let mut x = d0 * (-2.0 * k * t).exp();
+                for _ in 0..50 {
+                    x -= g(x) / (1.0 / x + 1.0 / dw);
+                }
+                assert!((overlap - x).abs() < 1e-9, "{overlap} vs {x}");
+            } else {
+                assert!(
+                    m.inter.overlaps.is_empty(),
+                    "pair did not separate by t = 1.7 > 1.6"
+                );
+            }
         }
-        assert!(
-            m.inter.overlaps.is_empty(),
-            "pair did not separate by t = 1.7 > 1.6"
-        );
+    }
+
+    /// The floor of SPEC 4 on a bubble pressed shallowly onto a bottom-plate bubble, in
+    /// the shear: `w v + (1 - w)(v - gamma_dot y x_hat) = F`, so `v = F + (1 - w) gamma_dot
+    /// y x_hat`, continuous at touching (`F, w -> 0`: the affine flow); off, `v = F / w`.
+    #[test]
+    fn the_floor_lifts_a_shallow_contact_to_one_against_the_flow() {
+        let (ramp, rate, gap) = (1e-2, 0.05, 4e-3);
+        let foam = Foam {
+            bx: SimBox::new(30.0, 30.0),
+            pos: vec![[10.0, 1.0], [10.0, 3.0 - gap]],
+            radii: vec![1.0, 1.0],
+            kinds: vec![Kind::Bottom, Kind::Interior],
+        };
+        let (w, f) = (gap / ramp, 0.5 * gap);
+        let y = 3.0 - gap;
+        for floor in [true, false] {
+            let mut drag = LocalDrag::new(LocalSolver::Cholesky, 1e-12);
+            drag.floor = floor;
+            let mut m = Model::new(&foam, rate, ramp, 0.3, 1.0, Box::new(drag));
+            let mut v = vec![[0.0; 2]; 2];
+            m.eval(&foam.pos, &mut v).unwrap();
+            let expect = if floor {
+                [(1.0 - w) * rate * y, f]
+            } else {
+                [0.0, f / w]
+            };
+            for c in 0..2 {
+                assert!(
+                    (v[1][c] - expect[c]).abs() < 1e-14,
+                    "floor {floor}: {:?} vs {expect:?}",
+                    v[1]
+                );
+            }
+        }
     }
 
     #[test]

@@ -2,22 +2,42 @@
 
 use super::{Dissipation, DynamicsError, Shear};
 use crate::model::contacts::NeighbourList;
-use crate::model::forces::Interactions;
+use crate::model::forces::{drag_floor, Interactions};
 use crate::model::geometry::SimBox;
 use crate::model::{hessian, Kind};
 
-/// Mean-field drag (paper eq. 4, SPEC 4, 10): `v_i = gamma_dot y_i x_hat + F_i / (b (N_i +
-/// eps))`, with `N_i` the weighted neighbour count including overlapped plates and `eps`
-/// the background drag against the affine flow; a bubble with no contact follows the affine
-/// flow.
+/// Mean-field drag (paper eq. 4, SPEC 4, 10): `v_i = gamma_dot y_i x_hat + F_i / (b (N~_i +
+/// eps))`, with `N_i` the weighted neighbour count including overlapped plates, `N~_i =
+/// max(1, N_i)` with the drag floor (`N_i` without) and `eps` the background drag against the
+/// affine flow; a bubble with no contact follows the affine flow.
 ///
-/// With `eps = 0` (SPEC 4's model) the velocity of a bubble whose only contact is forming
-/// jumps by `k delta_w` at touching (`F / N = k delta / (delta / delta_w)`), whatever the
-/// ramp; with `eps > 0` it is continuous there, `(k delta) / (eps + delta / delta_w) -> 0`.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+/// Without the floor and with `eps = 0` the velocity of a bubble whose contacts are all
+/// shallower than `delta_w` is `k delta_w` (times a unit vector) however shallow they are,
+/// so it jumps by that at touching, whatever the ramp; with the floor it is `F_i / b -> 0`
+/// there, and with `eps > 0` `(k delta) / (eps + delta / delta_w) -> 0`.
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MeanField {
     /// `eps` (`dynamics.background_drag`), in units of the drag of one full contact.
     pub background_drag: f64,
+    /// `dynamics.drag_floor`: `N_i -> max(1, N_i)` ([`drag_floor`]).
+    pub floor: bool,
+}
+
+impl Default for MeanField {
+    /// The model's defaults: no background drag, the drag floor on.
+    fn default() -> MeanField {
+        MeanField {
+            background_drag: 0.0,
+            floor: true,
+        }
+    }
+}
+
+/// `N~_i + eps` for a bubble of weighted neighbour count `n` ([`MeanField`]).
+#[inline(always)]
+pub fn resistance(n: f64, floor: bool, background_drag: f64) -> f64 {
+    let lift = if floor { drag_floor(n) } else { 0.0 };
+    n + lift + background_drag
 }
 
 impl MeanField {
@@ -30,7 +50,7 @@ impl MeanField {
             Kind::Top => [shear.plate_velocity(true), 0.0],
             Kind::Interior => {
                 let a = shear.affine(y);
-                let n = n + self.background_drag;
+                let n = resistance(n, self.floor, self.background_drag);
                 if n > 0.0 {
                     let inv = 1.0 / n;
                     [a + f[0] * inv, f[1] * inv]
@@ -77,6 +97,8 @@ pub struct JacobianInputs<'a> {
     pub drag_ramp: f64,
     /// `eps` (`dynamics.background_drag`).
     pub background_drag: f64,
+    /// `dynamics.drag_floor`.
+    pub floor: bool,
     /// `gamma_dot`.
     pub rate: f64,
 }
@@ -85,15 +107,27 @@ pub struct JacobianInputs<'a> {
 pub type Block = [f64; 4];
 
 impl JacobianInputs<'_> {
-    /// `1 / N~_i`, `N~_i = N_i + eps`; 0 for a plate bubble (its row of `J` is zero) and
-    /// for a bubble without drag (it moves affinely, touching nothing).
+    /// `1 / (N~_i + eps)` ([`resistance`]); 0 for a plate bubble (its row of `J` is zero)
+    /// and for a bubble without drag (it moves affinely, touching nothing).
     #[inline(always)]
     pub fn inv_drag(&self, i: usize) -> f64 {
-        let m = self.drag[i] + self.background_drag;
+        let m = resistance(self.drag[i], self.floor, self.background_drag);
         if m > 0.0 && self.kinds[i] == Kind::Interior {
             1.0 / m
         } else {
             0.0
+        }
+    }
+
+    /// `1 / delta_w` for the ramp terms of row `r`, 0 where they vanish: without a ramp,
+    /// and where the floor holds the drag at one contact (`N_r < 1`: `max(1, N_r)` does
+    /// not move with the weights).
+    #[inline(always)]
+    fn ramp_of_row(&self, r: usize) -> f64 {
+        if self.floor && drag_floor(self.drag[r]) > 0.0 {
+            0.0
+        } else {
+            self.inv_ramp()
         }
     }
 
@@ -108,7 +142,8 @@ impl JacobianInputs<'_> {
     /// dv_i/dr_j = K_ij / N~_i - F_i (x) (n_ij / delta_w) / N~_i^2
     /// ```
     ///
-    /// the second term only inside the ramp (`0 < delta < delta_w`); a plate bubble's row
+    /// the second term only inside the ramp (`0 < delta < delta_w`) and not where the floor
+    /// holds `N~_i = 1` ([`JacobianInputs::ramp_of_row`]); a plate bubble's row
     /// is zero through its `inv` (a branch there costs a fifth of the pass). The pair adds
     /// minus each block to its row's diagonal block.
     #[inline(always)]
@@ -123,13 +158,10 @@ impl JacobianInputs<'_> {
         let [kxx, kxy, kyy] = hessian::pair_block(d[0], d[1], sum_r, k)?;
         let dist = (d[0] * d[0] + d[1] * d[1]).sqrt();
         let (nx, ny, overlap) = (d[0] / dist, d[1] / dist, sum_r - dist);
-        let ramp = if overlap < self.drag_ramp {
-            self.inv_ramp()
-        } else {
-            0.0
-        };
+        let in_ramp = overlap < self.drag_ramp;
         // the row of `r`, with n_rc = sign n_ij
         let row = |r: usize, a: f64, sign: f64| {
+            let ramp = if in_ramp { self.ramp_of_row(r) } else { 0.0 };
             let w = sign * ramp * a * a;
             let (fx, fy) = (self.force[r][0] * w, self.force[r][1] * w);
             [
@@ -170,7 +202,7 @@ impl JacobianInputs<'_> {
             if depth > 0.0 {
                 m[3] -= a / r;
                 if depth < self.drag_ramp {
-                    let g = -sign * self.inv_ramp() * a * a;
+                    let g = -sign * self.ramp_of_row(i) * a * a;
                     m[1] -= self.force[i][0] * g;
                     m[3] -= self.force[i][1] * g;
                 }
@@ -311,7 +343,7 @@ mod tests {
     fn inputs<'a>(
         c: &'a Case,
         inter: &'a Interactions,
-        (drag_ramp, background_drag, rate): (f64, f64, f64),
+        (drag_ramp, background_drag, floor, rate): (f64, f64, bool, f64),
     ) -> JacobianInputs<'a> {
         JacobianInputs {
             radii: &c.radii,
@@ -321,6 +353,7 @@ mod tests {
             drag: &inter.drag,
             drag_ramp,
             background_drag,
+            floor,
             rate,
         }
     }
@@ -373,27 +406,40 @@ mod tests {
         j
     }
 
-    /// Runs `check(label, case, (drag_ramp, eps, rate), interactions, J_fd)` on every case
-    /// and setting of the ramp and the background drag.
-    fn each_case(mut check: impl FnMut(&str, &Case, (f64, f64, f64), &Interactions, &[Vec<f64>])) {
+    /// The coefficients `(drag_ramp, eps, floor, rate)` of a case.
+    type Coefficients = (f64, f64, bool, f64);
+
+    /// Runs `check(label, case, coefficients, interactions, J_fd)` on every case and setting
+    /// of the ramp, the background drag and the floor. A ramp of 0.3 puts most contacts
+    /// inside it, and with the floor many bubbles below one full contact.
+    fn each_case(mut check: impl FnMut(&str, &Case, Coefficients, &Interactions, &[Vec<f64>])) {
         const SETTINGS: [(f64, f64); 4] = [(0.3, 0.0), (0.3, 0.05), (0.0, 0.0), (1e-3, 1e-3)];
         for (k, c) in cases().iter().enumerate() {
             for (ramp, eps) in SETTINGS {
-                let rate = 0.1;
-                let law = MeanField {
-                    background_drag: eps,
-                };
-                let (_, inter) = velocities(c, &c.pos, law, ramp, rate);
-                let fd = finite_differences(c, law, ramp, rate);
-                let label = format!("case {k}, ramp {ramp}, eps {eps}");
-                check(&label, c, (ramp, eps, rate), &inter, &fd);
+                for floor in [false, true] {
+                    let rate = 0.1;
+                    let law = MeanField {
+                        background_drag: eps,
+                        floor,
+                    };
+                    let (_, inter) = velocities(c, &c.pos, law, ramp, rate);
+                    let fd = finite_differences(c, law, ramp, rate);
+                    let label = format!("case {k}, ramp {ramp}, eps {eps}, floor {floor}");
+                    check(&label, c, (ramp, eps, floor, rate), &inter, &fd);
+                }
             }
         }
     }
 
     #[test]
     fn the_jacobian_is_the_derivative_of_the_velocities() {
+        let mut floored_rows = 0;
         each_case(|label, c, coefficients, inter, fd| {
+            if coefficients.2 {
+                floored_rows += (0..c.pos.len())
+                    .filter(|&i| c.kinds[i] == Kind::Interior && drag_floor(inter.drag[i]) > 0.0)
+                    .count();
+            }
             let exact = dense(c, &inputs(c, inter, coefficients));
             let scale = exact.iter().flatten().fold(0.0f64, |m, x| m.max(x.abs()));
             let worst = exact
@@ -406,6 +452,8 @@ mod tests {
                 "{label}: |J - J_fd| = {worst:e} (scale {scale:e})"
             );
         });
+        // the floor's rows (no ramp terms) are among those checked
+        assert!(floored_rows >= 10, "{floored_rows} rows held by the floor");
     }
 
     #[test]

@@ -365,6 +365,7 @@ impl Model {
             drag: &self.inter.drag,
             drag_ramp: self.drag_ramp,
             background_drag: law.background_drag,
+            floor: law.floor,
             rate: self.shear.rate,
         };
         Some(mean_field::spectral_bound(
@@ -635,6 +636,16 @@ pub(crate) fn check_finite(vel: &[[f64; 2]]) -> Result<(), DynamicsError> {
 mod tests {
     use super::*;
 
+    /// Two interior bubbles of radii 1 and 0.5 at `pos` in a 40 x 40 box.
+    fn m_foam(pos: &[[f64; 2]]) -> Foam {
+        Foam {
+            bx: SimBox::new(40.0, 40.0),
+            pos: pos.to_vec(),
+            radii: vec![1.0, 0.5],
+            kinds: vec![Kind::Interior; 2],
+        }
+    }
+
     fn pair(r1: f64, r2: f64, d: f64, drag_ramp: f64) -> (Model, Vec<[f64; 2]>) {
         let foam = Foam {
             bx: SimBox::new(40.0, 40.0),
@@ -685,8 +696,16 @@ mod tests {
         m.eval(&pos, &mut v).unwrap();
         let k = 1.0 / 1.5;
         assert!((v[0][0] + k * 0.3).abs() < 1e-14 && (v[1][0] - k * 0.3).abs() < 1e-14);
-        // below the ramp: relative speed k * delta_w, independent of the overlap
+        // below the ramp: with the floor the drag of one full contact, relative speed
+        // 2 k delta -> 0 at touching; without, k delta_w each, independent of the overlap
         let (mut m, pos) = pair(1.0, 0.5, 1.5 - 4e-4, 1e-3);
+        m.eval(&pos, &mut v).unwrap();
+        assert!((v[1][0] - v[0][0] - 2.0 * k * 4e-4).abs() < 1e-13);
+        let unfloored = MeanField {
+            floor: false,
+            ..MeanField::default()
+        };
+        let mut m = Model::new(&m_foam(&pos), 0.0, 1e-3, 0.3, 1.0, Box::new(unfloored));
         m.eval(&pos, &mut v).unwrap();
         assert!((v[1][0] - v[0][0] - 2.0 * k * 1e-3).abs() < 1e-12);
     }

@@ -95,6 +95,7 @@ pub struct Shear {
 pub struct Dynamics {
     pub dissipation: DissipationForm,
     pub drag_ramp: f64,
+    pub drag_floor: bool,
     pub background_drag: f64,
     pub local_solver: LocalSolver,
     pub solver_tol: f64,
@@ -232,6 +233,7 @@ impl Default for Dynamics {
         Dynamics {
             dissipation: DissipationForm::MeanField,
             drag_ramp: 1e-4,
+            drag_floor: true,
             background_drag: 0.0,
             local_solver: LocalSolver::Cholesky,
             solver_tol: 1e-10,
@@ -347,6 +349,11 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
         "dynamics",
         "drag_ramp",
         "delta_w: contact drag weight min(1, overlap/delta_w); 0 = the paper's literal equations; in [0, 0.5]; default from docs/VALIDATION.md",
+    ),
+    (
+        "dynamics",
+        "drag_floor",
+        "true: an interior bubble's total drag weight never falls below that of one full contact (mean-field N_i -> max(1, N_i); local: an extra drag max(0, 1 - sum_j w_ij) b (v_i - v_affine)), so its velocity is continuous when it touches; false: the ramp alone (a bubble held only by contacts shallower than drag_ramp moves at k drag_ramp whatever their depth); no effect at drag_ramp = 0",
     ),
     (
         "dynamics",

@@ -159,6 +159,22 @@ pub fn drag_weight(overlap: f64, drag_ramp: f64) -> f64 {
     Ramp::new(drag_ramp).weight(overlap)
 }
 
+/// The drag floor of SPEC 4: the extra drag against the affine flow, `max(0, 1 - total)`,
+/// that lifts the total drag weight `total` (contacts and plates) of an interior bubble
+/// that touches something to that of one full contact. Without it a bubble whose every
+/// contact is shallower than `delta_w` has `F_i / N_i = k delta_w` however shallow they are
+/// (a relay: its velocity jumps by `k delta_w / b` at touching); with it the velocity is
+/// continuous there. 0 for a bubble touching nothing (it moves with the flow anyway) and
+/// for `total >= 1`, so at `delta_w = 0` (weights 0 or 1) it changes nothing.
+#[inline(always)]
+pub fn drag_floor(total: f64) -> f64 {
+    if total > 0.0 && total < 1.0 {
+        1.0 - total
+    } else {
+        0.0
+    }
+}
+
 /// The drag ramp with its reciprocal precomputed (no division in the pair loop).
 #[derive(Debug, Clone, Copy)]
 struct Ramp {
@@ -1098,5 +1114,15 @@ pub(crate) mod tests {
         assert_eq!(drag_weight(0.5e-3, 1e-3), 0.5);
         assert_eq!(drag_weight(2e-3, 1e-3), 1.0);
         assert_eq!(drag_weight(1e-9, 0.0), 1.0);
+    }
+
+    #[test]
+    fn the_drag_floor_lifts_shallow_contacts_to_one_full_contact() {
+        assert_eq!(drag_floor(0.25), 0.75);
+        assert_eq!(0.6 + drag_floor(0.6), 1.0);
+        // nothing to lift: no contact, or one full contact or more
+        for total in [0.0, 1.0, 2.5] {
+            assert_eq!(drag_floor(total), 0.0);
+        }
     }
 }

@@ -17,10 +17,12 @@ pub fn model(foam: &Foam, cfg: &Config) -> Model {
     let dissipation: Box<dyn Dissipation + Send> = match cfg.dynamics.dissipation {
         DissipationForm::MeanField => Box::new(MeanField {
             background_drag: cfg.dynamics.background_drag,
+            floor: cfg.dynamics.drag_floor,
         }),
         DissipationForm::Local => {
             let mut d = LocalDrag::new(cfg.dynamics.local_solver, cfg.dynamics.solver_tol);
             d.background_drag = cfg.dynamics.background_drag;
+            d.floor = cfg.dynamics.drag_floor;
             Box::new(d)
         }
     };

@@ -550,23 +550,40 @@ pub(crate) mod tests {
         assert!((used - 2.0 * k).abs() < 1e-12, "radius used {used}");
     }
 
-    /// Below the ramp the pair separates in finite time at relative speed `2 k delta_w`.
+    /// Below the ramp, without the drag floor, the pair separates in finite time at relative
+    /// speed `2 k delta_w`; with it each bubble has the drag of one full contact, so the
+    /// overlap decays as `exp(-2 k t)` and never opens (SPEC 4: no relay at touching).
     #[test]
-    fn pair_below_the_ramp_separates_in_finite_time() {
+    fn pair_below_the_ramp_separates_in_finite_time_without_the_floor() {
         let ramp = 1e-3;
         let foam = pair(2.0 - 0.8 * ramp, [1.0, 1.0]);
         for method in METHODS {
-            let mut m = Model::new(&foam, 0.0, ramp, 0.3, 1.0, Box::new(MeanField::default()));
-            let mut y = foam.pos.clone();
-            let mut it = Stepper::new(method, settings(), 1e-10, &mut m, &y);
-            let mut t = 0.0;
-            // exact separation time 0.8 delta_w / (2 k delta_w) = 0.8
-            while t < 0.85 {
-                let cap = 0.85 - t;
-                it.step(&mut m, &mut t, &mut y, cap).unwrap();
+            for floor in [false, true] {
+                let law = MeanField {
+                    floor,
+                    ..MeanField::default()
+                };
+                let mut m = Model::new(&foam, 0.0, ramp, 0.3, 1.0, Box::new(law));
+                let mut y = foam.pos.clone();
+                let mut it = Stepper::new(method, settings(), 1e-10, &mut m, &y);
+                let mut t = 0.0;
+                // exact separation time without the floor 0.8 delta_w / (2 k delta_w) = 0.8
+                while t < 0.85 {
+                    let cap = 0.85 - t;
+                    it.step(&mut m, &mut t, &mut y, cap).unwrap();
+                }
+                let overlap = 2.0 - (y[1][0] - y[0][0]);
+                if floor {
+                    let exact = 0.8 * ramp * (-0.85f64).exp();
+                    assert!(
+                        (overlap - exact).abs() < 1e-8,
+                        "{method}: {overlap} vs {exact}"
+                    );
+                } else {
+                    assert!(overlap < 0.0, "{method}: still overlapping");
+                    assert!(m.inter.overlaps.is_empty());
+                }
             }
-            assert!(y[1][0] - y[0][0] > 2.0, "{method}: still overlapping");
-            assert!(m.inter.overlaps.is_empty());
         }
     }
 
