@@ -20,7 +20,7 @@
 //! vanishing background drag: the component's mean velocity is the mean affine velocity of
 //! its members, the rest solved exactly.
 
-use super::{Dissipation, DynamicsError, Shear};
+use super::{Dissipation, DynamicsError, Resistance, Shear};
 use crate::model::contacts::NeighbourList;
 use crate::model::forces::{drag_floor, Interactions};
 use crate::model::Kind;
@@ -691,6 +691,14 @@ fn dot(a: &[[f64; 2]], b: &[[f64; 2]]) -> [f64; 2] {
 }
 
 impl Dissipation for LocalDrag {
+    fn resistance(&self) -> Resistance {
+        Resistance {
+            pairwise: true,
+            background_drag: self.background_drag,
+            floor: self.floor,
+        }
+    }
+
     fn needs_pair_weights(&self) -> bool {
         true
     }

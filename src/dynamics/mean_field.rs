@@ -1,6 +1,6 @@
 //! Mean-field dissipation (paper eq. 4, SPEC 4): drag against the affine flow.
 
-use super::{Dissipation, DynamicsError, Shear};
+use super::{Dissipation, DynamicsError, Resistance, Shear};
 use crate::model::contacts::NeighbourList;
 use crate::model::forces::{drag_floor, Interactions};
 use crate::model::geometry::SimBox;
@@ -63,6 +63,14 @@ impl MeanField {
 }
 
 impl Dissipation for MeanField {
+    fn resistance(&self) -> Resistance {
+        Resistance {
+            pairwise: false,
+            background_drag: self.background_drag,
+            floor: self.floor,
+        }
+    }
+
     fn as_mean_field(&self) -> Option<MeanField> {
         Some(*self)
     }

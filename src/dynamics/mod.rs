@@ -20,6 +20,7 @@ use crate::model::{Foam, Kind};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
+pub use implicit::Resistance;
 pub use local::{FactorCounts, LocalDrag, LocalSolver};
 pub use mean_field::MeanField;
 
@@ -170,6 +171,9 @@ pub trait Dissipation {
         false
     }
 
+    /// Its drag matrix, for the linearly implicit integrators ([`implicit`]).
+    fn resistance(&self) -> Resistance;
+
     /// The mean-field law, if this is it: each velocity follows from that bubble's force and
     /// drag count alone, so [`Model`] applies it inside the force pass, while the bubble's
     /// data are still in cache, instead of calling [`Dissipation::velocities`].
@@ -250,8 +254,8 @@ pub struct Model {
     /// hash: with the neighbour-list builds, what [`Model::structure_version`] counts.
     contact_changes: u64,
     contact_hash: u64,
-    /// `M + c H` of the linearly implicit integrator, built on first use.
-    implicit: Option<Box<implicit::ImplicitMeanField>>,
+    /// `M + c K` of the linearly implicit integrators, built on first use.
+    implicit: Option<Box<implicit::ImplicitMatrix>>,
     /// A bubble glued to the top plate: its displacement over `L_y` is the strain imposed
     /// since a neighbour list was built.
     plate_probe: Option<usize>,

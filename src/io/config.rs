@@ -373,12 +373,12 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     (
         "integrator",
         "method",
-        "time integrator: bs3 (Bogacki-Shampine 3(2), explicit) | rkc (Runge-Kutta-Chebyshev, stabilised explicit) | ros2 (Rosenbrock-W, linearly implicit; mean-field only)",
+        "time integrator: bs3 (Bogacki-Shampine 3(2), explicit) | rkc (Runge-Kutta-Chebyshev, stabilised explicit) | ros2 (Rosenbrock-W of order 2, linearly implicit) | ros34pw2 (Rosenbrock-W of order 3, linearly implicit)",
     ),
     (
         "integrator",
         "tol",
-        "absolute part of the local error allowed per step (units <R>), >= 0; when not given, 1e-3 for rkc and ros2, 1e-5 for bs3 (the integrator study in docs/VALIDATION.md)",
+        "absolute part of the local error allowed per step (units <R>), >= 0; when not given, 1e-3 for rkc, ros2 and ros34pw2, 1e-5 for bs3 (the integrator study in docs/VALIDATION.md)",
     ),
     (
         "integrator",
@@ -826,10 +826,10 @@ impl Config {
                 "must be > 0 under shear.protocol = \"stress\" (integrator.tol_strain needs an imposed rate and is not used)",
             )?;
             check(
-                i.method != Method::Ros2,
+                i.method.tableau().is_none(),
                 "integrator.method",
-                "\"ros2\"",
-                "shear.protocol = \"stress\" needs rkc or bs3 (ros2's Jacobian has no moving plate)",
+                format!("\"{}\"", i.method),
+                "shear.protocol = \"stress\" needs rkc or bs3 (the linearly implicit methods have no Jacobian for a moving plate)",
             )?;
         }
         check(
@@ -837,12 +837,6 @@ impl Config {
             "system.boundary",
             "\"lees-edwards\"",
             "shear.protocol = \"stress\" drives the top plate, and Lees–Edwards boundaries have no plates: use system.boundary = \"plates\"",
-        )?;
-        check(
-            !(i.method == Method::Ros2 && d.dissipation == DissipationForm::Local),
-            "integrator.method",
-            "\"ros2\"",
-            "ros2 needs dynamics.dissipation = \"mean-field\" (use rkc or bs3 for local dissipation)",
         )?;
         finite_positive("integrator.h_init", i.h_init)?;
         finite_positive("integrator.h_min", i.h_min)?;

@@ -32,6 +32,19 @@ pub fn pair_block(dx: f64, dy: f64, sum_r: f64, k: f64) -> Option<Block> {
     ])
 }
 
+/// The normal part `k n n^T` of [`pair_block`] (the stiffness along the line of centres,
+/// without the tangential `-(k delta / d)(I - n n^T)`), or `None` if the pair does not
+/// overlap: positive semidefinite whatever the configuration.
+#[inline]
+pub fn normal_block(dx: f64, dy: f64, sum_r: f64, k: f64) -> Option<Block> {
+    let d2 = dx * dx + dy * dy;
+    if d2 >= sum_r * sum_r || d2 == 0.0 {
+        return None;
+    }
+    let inv = k / d2;
+    Some([inv * dx * dx, inv * dx * dy, inv * dy * dy])
+}
+
 /// The wall's `d^2 E_wall / dy^2` for an interior bubble at height `y` of radius `r`.
 #[inline]
 pub fn wall_stiffness(y: f64, r: f64, ly: f64) -> f64 {

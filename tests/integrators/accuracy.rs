@@ -2,7 +2,7 @@
 
 use crate::common::*;
 use foam::dynamics::integrate::rkc::{self, Rkc};
-use foam::dynamics::integrate::ros2::{self, Ros2};
+use foam::dynamics::integrate::rosw::{self, Rosw};
 use foam::dynamics::integrate::Tolerance;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -38,7 +38,7 @@ fn a_scalar_decays_with_rates_up_to_1e4() {
     for tol in [1e-4, 1e-6] {
         let mut r = Rkc::new(8, rkc::Settings::default());
         let (er, sr) = diagonal_error(&mut r, &lambda, tol);
-        let mut w = Ros2::new(8, ros2::Settings::default());
+        let mut w = Rosw::new(rosw::ROS2, 8, rosw::Settings::default());
         let (ew, sw) = diagonal_error(&mut w, &lambda, tol);
         println!(
             "(a) tol {tol:e}: RKC max error {er:.2e} ({:?}, max stages {}), ROS2 max error {ew:.2e} ({:?})",
@@ -89,7 +89,7 @@ fn b_mass_weighted_linear_system_matches_its_eigendecomposition() {
     let tol = 1e-6;
     let mut r = Rkc::new(10, rkc::Settings::default());
     let er = modal_errors(&mut r, &modal, &y0, tol);
-    let mut w = Ros2::new(10, ros2::Settings::default());
+    let mut w = Rosw::new(rosw::ROS2, 10, rosw::Settings::default());
     let ew = modal_errors(&mut w, &modal, &y0, tol);
     println!(
         "(b) RKC max error {er:.2e} {:?}; ROS2 max error {ew:.2e} {:?}",

@@ -2,7 +2,7 @@
 
 use crate::common::*;
 use foam::dynamics::integrate::rkc::{self, Rkc};
-use foam::dynamics::integrate::ros2::{self, Ros2};
+use foam::dynamics::integrate::rosw::{self, Rosw};
 use foam::dynamics::integrate::{Tolerance, V2};
 
 const STEPS: usize = 120;
@@ -103,35 +103,47 @@ fn g_rkc_restores_bit_identically() {
 }
 
 #[test]
-fn g_ros2_restores_bit_identically() {
-    let mut it = Ros2::new(6, ros2::Settings::default());
-    let (path, snaps) = record(&mut it, system(), vec![[0.0; 2]; 6], |i: &Ros2| i.state());
-    let c = it.counters();
-    println!("(g) ROS2 run: {c:?}");
-    assert!(
-        c.rejected > 0 && c.factorizations * 2 < c.accepted,
-        "the run should exercise rejections and reuse"
-    );
-    replay(
-        || Ros2::new(6, ros2::Settings::default()),
-        |i, s| i.restore(s),
-        Switching::reloaded,
-        &path,
-        snaps,
-    );
+fn g_rosw_restores_bit_identically() {
+    for tableau in [rosw::ROS2, rosw::ROS34PW2] {
+        let mut it = Rosw::new(tableau, 6, rosw::Settings::default());
+        let (path, snaps) = record(&mut it, system(), vec![[0.0; 2]; 6], |i: &Rosw| i.state());
+        let c = it.counters();
+        println!("(g) {} run: {c:?}", tableau.name);
+        assert!(
+            c.rejected > 0 && c.factorizations * 2 < c.accepted,
+            "{}: the run should exercise rejections and reuse",
+            tableau.name
+        );
+        replay(
+            || Rosw::new(tableau, 6, rosw::Settings::default()),
+            |i, s| i.restore(s),
+            Switching::reloaded,
+            &path,
+            snaps,
+        );
+    }
+}
+
+/// A state of one method does not restore another.
+#[test]
+fn g_rosw_refuses_another_methods_state() {
+    let ros2 = Rosw::new(rosw::ROS2, 6, rosw::Settings::default());
+    let other = Rosw::new(rosw::ROS34PW2, 6, rosw::Settings::default());
+    let e = other.check_restorable(&ros2.state()).unwrap_err();
+    assert!(e.contains("ros2") && e.contains("ros34pw2"), "{e}");
 }
 
 #[test]
 fn g_ros2_counts_the_refactorisation_after_restore() {
-    let mut it = Ros2::new(6, ros2::Settings::default());
-    let (_, snaps) = record(&mut it, system(), vec![[0.0; 2]; 6], |i: &Ros2| i.state());
+    let mut it = Rosw::new(rosw::ROS2, 6, rosw::Settings::default());
+    let (_, snaps) = record(&mut it, system(), vec![[0.0; 2]; 6], |i: &Rosw| i.state());
     let end = it.counters();
     // Restore at a point where the factorisation is reused, and finish the run.
     let k = 60;
     let (mut t, mut y, st, sys) = snaps[k].clone();
     let mut sys = sys.reloaded();
     assert!(st.factorization_valid);
-    let mut again = Ros2::new(6, ros2::Settings::default());
+    let mut again = Rosw::new(rosw::ROS2, 6, rosw::Settings::default());
     again.restore(&st);
     for _ in k..STEPS {
         let c = cap(t);
@@ -157,13 +169,13 @@ fn g_ros2_restores_a_reused_jacobian_of_a_nonlinear_system() {
         drive: 3.0,
     };
     let sys = FdW::new(ring, 7, 1.0, false);
-    let mut it = Ros2::new(7, ros2::Settings::default());
-    let (path, snaps) = record(&mut it, sys, Ring::initial(6), |i: &Ros2| i.state());
+    let mut it = Rosw::new(rosw::ROS2, 7, rosw::Settings::default());
+    let (path, snaps) = record(&mut it, sys, Ring::initial(6), |i: &Rosw| i.state());
     let c = it.counters();
     println!("(g) ROS2 on the ring: {c:?}");
     assert!(c.factorizations * 2 < c.accepted);
     replay(
-        || Ros2::new(7, ros2::Settings::default()),
+        || Rosw::new(rosw::ROS2, 7, rosw::Settings::default()),
         |i, s| i.restore(s),
         FdW::reloaded,
         &path,

@@ -2,7 +2,7 @@
 //! integrators (RK4 fixed step, Bogacki–Shampine 3(2) adaptive) and a common stepping loop.
 
 use foam::dynamics::integrate::rkc::Rkc;
-use foam::dynamics::integrate::ros2::Ros2;
+use foam::dynamics::integrate::rosw::Rosw;
 use foam::dynamics::integrate::{Counters, LinearlyImplicit, StepError, System, Tolerance, V2};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -261,7 +261,7 @@ impl System for Linear {
 }
 
 impl LinearlyImplicit for Linear {
-    fn prepare(&mut self, y: &[V2], c: f64) -> Result<(), Fail> {
+    fn prepare(&mut self, _t: f64, y: &[V2], _ahead: &[V2], c: f64) -> Result<(), Fail> {
         let (d, n) = (self.dim, self.lu.n);
         let k = c * self.scale * self.jac_scale;
         self.lu.a.fill(0.0);
@@ -397,7 +397,7 @@ impl<S: System<Error = Fail>> System for FdW<S> {
 }
 
 impl<S: System<Error = Fail>> LinearlyImplicit for FdW<S> {
-    fn prepare(&mut self, y: &[V2], c: f64) -> Result<(), Fail> {
+    fn prepare(&mut self, _t: f64, y: &[V2], _ahead: &[V2], c: f64) -> Result<(), Fail> {
         let d = self.lu.n;
         self.yp.copy_from_slice(y);
         for k in 0..d {
@@ -487,7 +487,7 @@ impl System for Switching {
 }
 
 impl LinearlyImplicit for Switching {
-    fn prepare(&mut self, y: &[V2], c: f64) -> Result<(), Fail> {
+    fn prepare(&mut self, _t: f64, y: &[V2], _ahead: &[V2], c: f64) -> Result<(), Fail> {
         let d = self.lambda.len();
         let regime = y.as_flattened()[d] > self.at;
         for k in 0..d {
@@ -656,7 +656,7 @@ impl<S: System<Error = Fail>> Stepper<S> for Rkc {
     }
 }
 
-impl<S: LinearlyImplicit<Error = Fail>> Stepper<S> for Ros2 {
+impl<S: LinearlyImplicit<Error = Fail>> Stepper<S> for Rosw {
     fn step_(
         &mut self,
         sys: &mut S,

@@ -3,7 +3,7 @@
 
 use crate::common::*;
 use foam::dynamics::integrate::rkc::{self, Rkc};
-use foam::dynamics::integrate::ros2::{self, Ros2};
+use foam::dynamics::integrate::rosw::{self, Rosw};
 use foam::dynamics::integrate::{Tolerance, V2};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -40,11 +40,11 @@ fn h_rkc_is_far_cheaper_than_an_explicit_third_order_method() {
     let mut r = Rkc::new(11, rkc::Settings::default());
     let yr = run(&mut r, &mut forced());
     let bs = bs3(&mut forced(), &start(), T, TOL, 1e-4);
-    let mut w = Ros2::new(11, ros2::Settings::default());
+    let mut w = Rosw::new(rosw::ROS2, 11, rosw::Settings::default());
     let yw = run(&mut w, &mut forced());
     let mut sys = forced();
     sys.clock_column = true;
-    let mut w2 = Ros2::new(11, ros2::Settings::default());
+    let mut w2 = Rosw::new(rosw::ROS2, 11, rosw::Settings::default());
     let yw2 = run(&mut w2, &mut sys);
     let (er, eb, ew, ew2) = (
         max_diff(&yr, &exact),
@@ -85,11 +85,21 @@ fn h_rkc_is_far_cheaper_than_an_explicit_third_order_method() {
 fn ros2_reuses_factorizations() {
     let mut sys = forced();
     sys.clock_column = true;
-    let mut with_band = Ros2::new(11, ros2::Settings::default());
-    run(&mut with_band, &mut sys.clone());
-    let mut without = Ros2::new(
+    // a narrow band: on this smooth problem the default [1, 2] (chosen on the foam, where a
+    // factorisation costs ten steps' evaluations) trades more steps for fewer factorisations
+    let mut with_band = Rosw::new(
+        rosw::ROS2,
         11,
-        ros2::Settings {
+        rosw::Settings {
+            reuse_band: (1.0, 1.2),
+            ..Default::default()
+        },
+    );
+    run(&mut with_band, &mut sys.clone());
+    let mut without = Rosw::new(
+        rosw::ROS2,
+        11,
+        rosw::Settings {
             reuse_band: (1.0, 1.0),
             ..Default::default()
         },

@@ -2,7 +2,7 @@
 
 use crate::common::*;
 use foam::dynamics::integrate::rkc::{self, Rkc};
-use foam::dynamics::integrate::ros2::{self, Ros2};
+use foam::dynamics::integrate::rosw::{self, Rosw};
 use foam::dynamics::integrate::{LinearlyImplicit, StepError, System, Tolerance, V2};
 
 /// `y' = 1` in every coordinate; evaluation fails beyond `limit` (an "unphysical" state),
@@ -25,7 +25,7 @@ impl System for Wall {
 }
 
 impl LinearlyImplicit for Wall {
-    fn prepare(&mut self, _y: &[V2], c: f64) -> Result<(), Fail> {
+    fn prepare(&mut self, _t: f64, _y: &[V2], _ahead: &[V2], c: f64) -> Result<(), Fail> {
         if c > self.c_max {
             Err("cannot factorise")
         } else {
@@ -37,13 +37,13 @@ impl LinearlyImplicit for Wall {
     }
 }
 
-fn settings() -> (rkc::Settings, ros2::Settings) {
+fn settings() -> (rkc::Settings, rosw::Settings) {
     let r = rkc::Settings {
         h_init: 1e-2,
         h_min: 1e-4,
         ..Default::default()
     };
-    let w = ros2::Settings {
+    let w = rosw::Settings {
         h_init: 1e-2,
         h_min: 1e-4,
         ..Default::default()
@@ -68,7 +68,8 @@ fn underflow_carries_the_last_system_error() {
         "{e:?}"
     );
     assert_eq!((t, &y), (0.0, &y0), "a failed step must leave (t, y) alone");
-    let e = Ros2::new(3, ws).step(&mut sys, &mut t, &mut y, 1.0, Tolerance::absolute(1e-3));
+    let e =
+        Rosw::new(rosw::ROS2, 3, ws).step(&mut sys, &mut t, &mut y, 1.0, Tolerance::absolute(1e-3));
     assert!(
         matches!(
             e,
@@ -102,7 +103,7 @@ fn a_failing_stage_is_a_rejection_with_a_shorter_retry() {
             assert_eq!(c.spectral_estimates, 1);
             (h, c)
         } else {
-            let mut it = Ros2::new(3, ws);
+            let mut it = Rosw::new(rosw::ROS2, 3, ws);
             (
                 it.step(&mut sys, &mut t, &mut y, 1.0, Tolerance::absolute(1e-3))
                     .unwrap(),
@@ -121,12 +122,12 @@ fn ros2_retries_when_prepare_fails() {
         c_max: 1e-3,
     };
     let (_, ws) = settings();
-    let mut it = Ros2::new(3, ws);
+    let mut it = Rosw::new(rosw::ROS2, 3, ws);
     let (mut t, mut y) = (0.0, vec![[0.0, 0.0]; 3]);
     let h = it
         .step(&mut sys, &mut t, &mut y, 1.0, Tolerance::absolute(1e-3))
         .unwrap();
-    assert!(ros2::GAMMA * h <= 1e-3 && it.counters().rejected >= 1);
+    assert!(rosw::ROS2.gamma[0][0] * h <= 1e-3 && it.counters().rejected >= 1);
 }
 
 #[test]
@@ -139,7 +140,7 @@ fn too_many_steps_and_failure_at_the_accepted_point() {
     rs.max_steps = 3;
     ws.max_steps = 3;
     let mut r = Rkc::new(1, rs);
-    let mut w = Ros2::new(1, ws);
+    let mut w = Rosw::new(rosw::ROS2, 1, ws);
     let (mut t1, mut y1, mut t2, mut y2) = (0.0, vec![[0.0; 2]], 0.0, vec![[0.0; 2]]);
     for _ in 0..3 {
         r.step(&mut sys, &mut t1, &mut y1, 1e-3, Tolerance::absolute(1e-3))
@@ -171,7 +172,13 @@ fn too_many_steps_and_failure_at_the_accepted_point() {
         ),
         "{e:?}"
     );
-    let e = Ros2::new(1, ws).step(&mut sys, &mut t1, &mut y, 1.0, Tolerance::absolute(1e-3));
+    let e = Rosw::new(rosw::ROS2, 1, ws).step(
+        &mut sys,
+        &mut t1,
+        &mut y,
+        1.0,
+        Tolerance::absolute(1e-3),
+    );
     assert!(
         matches!(
             e,
@@ -215,7 +222,7 @@ fn clipped_steps_do_not_count_against_the_proposal() {
         Ring::initial(6),
     );
     clipping_keeps_the_proposal(
-        Ros2::new(7, ros2::Settings::default()),
+        Rosw::new(rosw::ROS2, 7, rosw::Settings::default()),
         FdW::new(ring(), 7, 1.0, false),
         Ring::initial(6),
     );

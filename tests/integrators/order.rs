@@ -2,7 +2,7 @@
 
 use crate::common::*;
 use foam::dynamics::integrate::rkc::{self, Rkc};
-use foam::dynamics::integrate::ros2::{self, Ros2};
+use foam::dynamics::integrate::rosw::{self, Rosw};
 
 const N: usize = 6;
 const T: f64 = 2.0;
@@ -56,18 +56,24 @@ fn errors<I: Stepper<S>, S>(make: impl Fn() -> (I, S), steps: &[usize]) -> Vec<f
 }
 
 fn check_order(label: &str, steps: &[usize], errs: &[f64]) {
+    check_order_of(label, steps, errs, 2.0)
+}
+
+/// [`check_order`] for a method of order `order`.
+fn check_order_of(label: &str, steps: &[usize], errs: &[f64], order: f64) {
     let hs: Vec<f64> = steps.iter().map(|&m| T / m as f64).collect();
     let local: Vec<f64> = errs.windows(2).map(|w| (w[0] / w[1]).log2()).collect();
     // The coarsest steps may be pre-asymptotic (ROS2's error has large (γ h J)^k terms):
-    // fit the finest four, and require order 2 between the last halvings.
+    // fit the finest four, and require the order between the last halvings.
     let k = errs.len() - 4;
     let p = slope(&hs[k..], &errs[k..]);
     let e: Vec<String> = errs.iter().map(|e| format!("{e:.2e}")).collect();
     println!("{label}: errors {e:?}, successive orders {local:.2?}, fitted {p:.3}");
-    assert!((1.8..=2.2).contains(&p), "{label}: fitted order {p}");
+    let band = (order - 0.2)..=(order + 0.2);
+    assert!(band.contains(&p), "{label}: fitted order {p}");
     for q in &local[local.len() - 2..] {
         assert!(
-            (1.8..=2.2).contains(q),
+            band.contains(q),
             "{label}: order {q} between successive halvings"
         );
     }
@@ -100,7 +106,7 @@ fn c_ros2_is_second_order() {
     let make = |fresh| {
         move || {
             (
-                Ros2::new(N + 1, ros2::Settings::default()),
+                Rosw::new(rosw::ROS2, N + 1, rosw::Settings::default()),
                 FdW::new(ring(), N + 1, 1.0, fresh),
             )
         }
@@ -123,7 +129,7 @@ fn e_ros2_stays_second_order_with_a_wrong_w() {
     for scale in [0.5, 2.0] {
         let make = move || {
             (
-                Ros2::new(N + 1, ros2::Settings::default()),
+                Rosw::new(rosw::ROS2, N + 1, rosw::Settings::default()),
                 FdW::new(ring(), N + 1, scale, true),
             )
         };
@@ -137,9 +143,58 @@ fn e_ros2_stays_second_order_with_a_wrong_w() {
     let steps = [20, 40, 80, 160, 320];
     let make = || {
         (
-            Ros2::new(N + 1, ros2::Settings::default()),
+            Rosw::new(rosw::ROS2, N + 1, rosw::Settings::default()),
             FdW::new(ring(), N + 1, 0.0, false),
         )
     };
     check_order("(e) ROS2, W = I", &steps, &errors(make, &steps));
+}
+
+#[test]
+fn c_ros34pw2_is_third_order() {
+    let steps = [20, 40, 80, 160, 320, 640];
+    let make = |fresh| {
+        move || {
+            (
+                Rosw::new(rosw::ROS34PW2, N + 1, rosw::Settings::default()),
+                FdW::new(ring(), N + 1, 1.0, fresh),
+            )
+        }
+    };
+    for (fresh, label) in [(false, "J frozen at y0"), (true, "J every step")] {
+        check_order_of(
+            &format!("(c) ROS34PW2, {label}"),
+            &steps,
+            &errors(make(fresh), &steps),
+            3.0,
+        );
+    }
+}
+
+/// The order of a W-method holds for any `W`: a Jacobian scaled by a half or two, and
+/// none at all (explicit, inside its stability limit).
+#[test]
+fn e_ros34pw2_stays_third_order_with_a_wrong_w() {
+    let steps = [20, 40, 80, 160, 320, 640];
+    for scale in [0.5, 2.0] {
+        let make = move || {
+            (
+                Rosw::new(rosw::ROS34PW2, N + 1, rosw::Settings::default()),
+                FdW::new(ring(), N + 1, scale, true),
+            )
+        };
+        check_order_of(
+            &format!("(e) ROS34PW2, J scaled by {scale}"),
+            &steps,
+            &errors(make, &steps),
+            3.0,
+        );
+    }
+    let make = || {
+        (
+            Rosw::new(rosw::ROS34PW2, N + 1, rosw::Settings::default()),
+            FdW::new(ring(), N + 1, 0.0, false),
+        )
+    };
+    check_order_of("(e) ROS34PW2, W = I", &steps, &errors(make, &steps), 3.0);
 }

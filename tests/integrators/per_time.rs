@@ -2,7 +2,7 @@
 
 use crate::common::*;
 use foam::dynamics::integrate::rkc::{self, Rkc};
-use foam::dynamics::integrate::ros2::{self, Ros2};
+use foam::dynamics::integrate::rosw::{self, Rosw};
 use foam::dynamics::integrate::{Tolerance, V2};
 
 const N: usize = 6;
@@ -117,7 +117,7 @@ fn f_per_time_bounds_the_ros2_error() {
     let exact = reference();
     let ros2 = || {
         (
-            Ros2::new(N + 1, ros2::Settings::default()),
+            Rosw::new(rosw::ROS2, N + 1, rosw::Settings::default()),
             FdW::new(ring(), N + 1, 1.0, true),
         )
     };

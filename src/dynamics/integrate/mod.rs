@@ -1,6 +1,6 @@
 //! Time integration of `dr/dt = v(r)` (SPEC 6, 10): the [`Integrator`] trait and its methods,
 //! Bogacki–Shampine 3(2) ([`bs3`]), Runge–Kutta–Chebyshev ([`rkc`]) and the Rosenbrock-W
-//! method ROS2 ([`ros2`]).
+//! methods ROS2 and ROS34PW2 ([`rosw`]).
 //!
 //! Every method is adaptive, with local error control in the max norm over all coordinates
 //! against a [`Tolerance`] that may grow with the step (error per unit step), and counts its
@@ -11,7 +11,7 @@
 pub mod bs3;
 mod control;
 pub mod rkc;
-pub mod ros2;
+pub mod rosw;
 
 use super::{DynamicsError, Model};
 use serde::{Deserialize, Serialize};
@@ -52,11 +52,20 @@ pub trait System {
     }
 }
 
-/// A system that can solve with `W = I - c J`, `J` an approximation of the Jacobian at `y`
-/// (for Rosenbrock-W methods).
+/// A system that can solve with `W = I - c J`, `J` an approximation of the Jacobian at
+/// `(t, y)` (for Rosenbrock-W methods).
 pub trait LinearlyImplicit: System {
-    /// Prepare `W = I - c J` at `y` (factorise). Called when `y`'s Jacobian or `c` changed.
-    fn prepare(&mut self, y: &[V2], c: f64) -> Result<(), Self::Error>;
+    /// Prepare `W = I - c J` at `(t, y)` (factorise). Called when `y`'s Jacobian or `c`
+    /// changed. `ahead` is the displacement the step is expected to make: a system whose
+    /// Jacobian switches on where the state goes (a contact that forms) may take that part
+    /// of it in already, where a W-method's `J` is free to differ from the true one.
+    fn prepare(&mut self, t: f64, y: &[V2], ahead: &[V2], c: f64) -> Result<(), Self::Error>;
+
+    /// A number that changes when a factorisation made before cannot serve as `W` any
+    /// more; by default the structure version (a switch of the Jacobian refactorises).
+    fn jacobian_version(&self) -> u64 {
+        self.structure_version()
+    }
     /// `b <- W^{-1} b`.
     fn solve(&mut self, b: &mut [V2]) -> Result<(), Self::Error>;
 }
@@ -172,7 +181,7 @@ impl fmt::Display for IntegrationError {
 
 impl std::error::Error for IntegrationError {}
 
-/// Why a step of the generic integrators ([`rkc`], [`ros2`]) gave up. In every case `t`
+/// Why a step of the generic integrators ([`rkc`], [`rosw`]) gave up. In every case `t`
 /// and `y` are still the last accepted point.
 #[derive(Clone, Debug, PartialEq)]
 pub enum StepError<E> {
@@ -230,8 +239,11 @@ pub enum Method {
     /// Runge–Kutta–Chebyshev, second order, explicit with a stability interval ~0.65 s^2.
     #[default]
     Rkc,
-    /// Rosenbrock-W, second order, linearly implicit with the sparse Hessian.
+    /// Rosenbrock-W, second order (two stages), linearly implicit with `M + c K`.
     Ros2,
+    /// Rosenbrock-W, third order (four stages, Rang & Angermann), linearly implicit with
+    /// `M + c K`.
+    Ros34pw2,
 }
 
 impl Method {
@@ -242,7 +254,16 @@ impl Method {
     pub fn default_tol(self) -> f64 {
         match self {
             Method::Bs3 => 1e-5,
-            Method::Rkc | Method::Ros2 => 1e-3,
+            Method::Rkc | Method::Ros2 | Method::Ros34pw2 => 1e-3,
+        }
+    }
+
+    /// The Rosenbrock-W tableau of a linearly implicit method.
+    pub fn tableau(self) -> Option<rosw::Tableau> {
+        match self {
+            Method::Bs3 | Method::Rkc => None,
+            Method::Ros2 => Some(rosw::ROS2),
+            Method::Ros34pw2 => Some(rosw::ROS34PW2),
         }
     }
 }
@@ -254,7 +275,10 @@ impl std::str::FromStr for Method {
             "bs3" => Ok(Method::Bs3),
             "rkc" => Ok(Method::Rkc),
             "ros2" => Ok(Method::Ros2),
-            _ => Err(format!("unknown integrator `{s}` (bs3, rkc or ros2)")),
+            "ros34pw2" => Ok(Method::Ros34pw2),
+            _ => Err(format!(
+                "unknown integrator `{s}` (bs3, rkc, ros2 or ros34pw2)"
+            )),
         }
     }
 }
@@ -265,6 +289,7 @@ impl fmt::Display for Method {
             Method::Bs3 => "bs3",
             Method::Rkc => "rkc",
             Method::Ros2 => "ros2",
+            Method::Ros34pw2 => "ros34pw2",
         })
     }
 }
@@ -347,7 +372,7 @@ impl Integrator for rkc::Rkc {
     }
 }
 
-impl Integrator for ros2::Ros2 {
+impl Integrator for rosw::Rosw {
     fn step(
         &mut self,
         model: &mut Model,
@@ -356,15 +381,15 @@ impl Integrator for ros2::Ros2 {
         h_cap: f64,
         tol: Tolerance,
     ) -> Result<f64, IntegrationError> {
-        ros2::Ros2::step(self, model, t, y, h_cap, tol).map_err(IntegrationError::from)
+        rosw::Rosw::step(self, model, t, y, h_cap, tol).map_err(IntegrationError::from)
     }
 
     fn refresh(&mut self, model: &mut Model, t: f64, y: &[V2]) -> Result<(), IntegrationError> {
-        ros2::Ros2::refresh(self, model, t, y).map_err(IntegrationError::Dynamics)
+        rosw::Rosw::refresh(self, model, t, y).map_err(IntegrationError::Dynamics)
     }
 
     fn velocity(&self) -> &[V2] {
-        ros2::Ros2::velocity(self)
+        rosw::Rosw::velocity(self)
     }
 
     fn shorten(&mut self, h: f64) {
@@ -373,7 +398,7 @@ impl Integrator for ros2::Ros2 {
     }
 
     fn counters(&self) -> Counters {
-        ros2::Ros2::counters(self)
+        rosw::Rosw::counters(self)
     }
 
     fn save(&self) -> serde_json::Value {
@@ -381,10 +406,10 @@ impl Integrator for ros2::Ros2 {
     }
 
     fn restore(&mut self, state: serde_json::Value) -> Result<(), String> {
-        let s: ros2::State =
-            serde_json::from_value(state).map_err(|e| format!("ros2 state: {e}"))?;
+        let s: rosw::State =
+            serde_json::from_value(state).map_err(|e| format!("{self} state: {e}"))?;
         self.check_restorable(&s)?;
-        ros2::Ros2::restore(self, &s);
+        rosw::Rosw::restore(self, &s);
         Ok(())
     }
 }
@@ -404,14 +429,15 @@ pub fn new(method: Method, settings: Settings, n: usize) -> Box<dyn Integrator> 
                 ..rkc::Settings::default()
             },
         )),
-        Method::Ros2 => Box::new(ros2::Ros2::new(
+        Method::Ros2 | Method::Ros34pw2 => Box::new(rosw::Rosw::new(
+            method.tableau().expect("a Rosenbrock-W method"),
             n,
-            ros2::Settings {
+            rosw::Settings {
                 h_init: settings.h_init,
                 h_min: settings.h_min,
                 h_max: settings.h_max,
                 max_steps: settings.max_steps,
-                ..ros2::Settings::default()
+                ..rosw::Settings::default()
             },
         )),
     }
@@ -481,7 +507,7 @@ pub(crate) mod tests {
     use crate::model::geometry::SimBox;
     use crate::model::{Foam, Kind};
 
-    const METHODS: [Method; 3] = [Method::Bs3, Method::Rkc, Method::Ros2];
+    const METHODS: [Method; 4] = [Method::Bs3, Method::Rkc, Method::Ros2, Method::Ros34pw2];
 
     fn pair(d0: f64, r: [f64; 2]) -> Foam {
         Foam {
