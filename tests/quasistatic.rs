@@ -99,12 +99,13 @@ fn aqs_follows_the_slow_rate_elastic_branch() {
     );
 }
 
-fn aqs_args(out: &Path) -> Vec<String> {
+fn aqs_args(out: &Path, method: &str) -> Vec<String> {
     run_args(
         out,
         &[
             "system.n_bubbles=64",
             "shear.protocol=aqs",
+            &format!("shear.aqs_method={method}"),
             "shear.aqs_step=1e-3",
             "shear.strain=0.3",
             "shear.transient=0.05",
@@ -114,51 +115,124 @@ fn aqs_args(out: &Path) -> Vec<String> {
     )
 }
 
+/// A column of a CSV file as numbers.
+fn column(path: &Path, name: &str) -> Vec<f64> {
+    let mut rows = csv::Reader::from_path(path).unwrap();
+    let k = rows
+        .headers()
+        .unwrap()
+        .iter()
+        .position(|h| h == name)
+        .unwrap();
+    rows.records()
+        .map(|r| r.unwrap()[k].parse().unwrap())
+        .collect()
+}
+
 #[test]
 fn aqs_relaxes_every_step_and_resumes_exactly() {
-    let d = tempfile::tempdir().unwrap();
-    let (a, b) = (d.path().join("a"), d.path().join("b"));
-    let o = foam(&aqs_args(&a));
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let mut rows = csv::Reader::from_path(a.join("aqs.csv")).unwrap();
-    let headers = rows.headers().unwrap().clone();
-    let col = |name: &str| headers.iter().position(|h| h == name).unwrap();
-    let (force, relax) = (col("max_force"), col("relax_time"));
-    let mut n = 0;
-    for r in rows.records() {
-        let r = r.unwrap();
-        assert!(r[force].parse::<f64>().unwrap() < 1e-6, "{r:?}");
-        assert!(r[relax].parse::<f64>().unwrap() >= 0.0, "{r:?}");
-        n += 1;
-    }
-    assert_eq!(
-        n, 350,
-        "one row per strain step (transient 0.05 + strain 0.3)"
-    );
+    for method in ["dynamics", "continuation"] {
+        let d = tempfile::tempdir().unwrap();
+        let (a, b) = (d.path().join("a"), d.path().join("b"));
+        let o = foam(&aqs_args(&a, method));
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let forces = column(&a.join("aqs.csv"), "max_force");
+        // the continuation lets a rattler (outside the rigid network) keep up to ten
+        // times the tolerance
+        let limit = if method == "dynamics" { 1e-6 } else { 1e-5 };
+        assert!(forces.iter().all(|&f| f < limit), "{method}: {forces:?}");
+        assert!(column(&a.join("aqs.csv"), "relax_time")
+            .iter()
+            .all(|&t| t >= 0.0));
+        // one row per strain step (transient 0.05 + strain 0.3); the continuation adds
+        // the last stable state before each instability it located
+        if method == "dynamics" {
+            assert_eq!(forces.len(), 350);
+        } else {
+            assert!(forces.len() > 350, "{}", forces.len());
+        }
 
-    let o = Command::new(env!("CARGO_BIN_EXE_foam"))
-        .args(aqs_args(&b))
-        .env("FOAM_ABORT_AFTER_CHECKPOINT", "2,20")
-        .output()
-        .unwrap();
-    assert!(!o.status.success(), "the run was not aborted");
-    let o = foam(&["run", "-q", "--resume", b.to_str().unwrap()]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    for file in [
-        "final.csv",
-        "timeseries.csv",
-        "drops.csv",
-        "t1.csv",
-        "aqs.csv",
-        "events.csv",
-        "trajectory.gsd",
-        "summary.json",
-    ] {
-        assert!(
-            read(&a, file) == read(&b, file),
-            "{file} differs after resume"
-        );
+        let o = Command::new(env!("CARGO_BIN_EXE_foam"))
+            .args(aqs_args(&b, method))
+            .env("FOAM_ABORT_AFTER_CHECKPOINT", "2,20")
+            .output()
+            .unwrap();
+        assert!(!o.status.success(), "the run was not aborted");
+        let o = foam(&["run", "-q", "--resume", b.to_str().unwrap()]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        for file in [
+            "final.csv",
+            "timeseries.csv",
+            "drops.csv",
+            "t1.csv",
+            "aqs.csv",
+            "events.csv",
+            "trajectory.gsd",
+            "summary.json",
+        ] {
+            assert!(
+                read(&a, file) == read(&b, file),
+                "{method}: {file} differs after resume"
+            );
+        }
     }
+}
+
+/// SPEC 10: the continuation sees the minima and events of dynamics-only AQS. 64 bubbles,
+/// seed 1, strain 0 to 0.03 in steps of 1e-5, one event near 0.02498: the dynamics
+/// records the last state before it within a step, the continuation within its resolution
+/// (1e-6); the minima before and after it are the same.
+#[test]
+fn continuation_finds_the_minima_and_events_of_dynamics_aqs() {
+    let d = tempfile::tempdir().unwrap();
+    let run = |method: &str| {
+        let out = d.path().join(method);
+        let o = foam(&run_args(
+            &out,
+            &[
+                "system.n_bubbles=64",
+                "shear.protocol=aqs",
+                &format!("shear.aqs_method={method}"),
+                "shear.aqs_step=1e-5",
+                "shear.strain=0.03",
+                "shear.transient=0",
+                "output.trajectory_interval=0",
+            ],
+        ));
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        out
+    };
+    let (dynamics, continuation) = (run("dynamics"), run("continuation"));
+    let drops = |dir: &Path| {
+        let start = column(&dir.join("drops.csv"), "start_strain");
+        let de = column(&dir.join("drops.csv"), "delta_e");
+        start.into_iter().zip(de).collect::<Vec<_>>()
+    };
+    let (a, b) = (drops(&dynamics), drops(&continuation));
+    assert_eq!(a.len(), 1, "{a:?}");
+    assert_eq!(b.len(), 1, "{b:?}");
+    let ((sa, ea), (sb, eb)) = (a[0], b[0]);
+    assert!(sb >= sa - 1e-6 && sb <= sa + 1e-5 + 1e-6, "{sa} {sb}");
+    // the dynamics' drop starts up to a step earlier and ends up to a step later, on
+    // branches of slope dE/dgamma ~ 0.4
+    assert!((ea - eb).abs() < 2.0 * 0.4 * 1e-5 + 1e-6 * ea, "{ea} {eb}");
+    // the same minima: on the common strains, before the event and at the end
+    let series = |dir: &Path| {
+        let s = column(&dir.join("aqs.csv"), "strain");
+        let e = column(&dir.join("aqs.csv"), "energy");
+        s.into_iter().zip(e).collect::<Vec<_>>()
+    };
+    let (sa_rows, sb_rows) = (series(&dynamics), series(&continuation));
+    let mut common = 0;
+    for &(s, e) in &sa_rows {
+        if let Some(&(_, f)) = sb_rows.iter().find(|(t, _)| (t - s).abs() < 1e-12) {
+            assert!((e - f).abs() < 1e-8 * e.abs(), "strain {s}: E {e} and {f}");
+            common += 1;
+        }
+    }
+    assert!(common > 2000, "{common} common strains");
+    assert!((sa_rows.last().unwrap().0 - 0.03).abs() < 1e-12);
+    assert!((sb_rows.last().unwrap().0 - 0.03).abs() < 1e-12);
 }
 
 /// Regression (2026-12-17): with seed 2 and `aqs_step = 4e-4` the relaxation of the step

@@ -250,3 +250,75 @@ fn a_wet_foam_with_its_own_t1_list_resumes_exactly() {
         assert!(read(&a, f) == read(&b, f), "{f} differs after resume");
     }
 }
+
+/// SIGTERM to `foam run` with `sets` once `ready` exists in the run folder (or at once):
+/// the exit code, stderr and the folder.
+fn terminated_when(sets: &[&str], ready: Option<&str>) -> (Option<i32>, String, tempfile::TempDir) {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("run");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_foam"))
+        .args(run_args(&out, sets))
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let started = std::time::Instant::now();
+    if let Some(file) = ready {
+        while !out.join(file).is_file() {
+            assert!(
+                started.elapsed().as_secs() < 120,
+                "no {file} after 2 minutes"
+            );
+            assert!(child.try_wait().unwrap().is_none(), "the run ended early");
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+    }
+    // past the handler's installation, and into the computation
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "the run ended before the signal"
+    );
+    // SAFETY: kill(2) on the child's pid, which is still ours (not waited for yet)
+    assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGTERM) }, 0);
+    let o = child.wait_with_output().unwrap();
+    (
+        o.status.code(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+        d,
+    )
+}
+
+/// Issue 23: SIGTERM is honoured inside an AQS relaxation (one step of strain 0.3 at force
+/// tolerance 1e-12, some seconds long) and inside the packing (40,000 bubbles, tens of
+/// seconds): the run stops with exit code 3 before the step (the packing) ends.
+#[test]
+fn sigterm_stops_a_relaxation_and_the_packing() {
+    let (code, err, d) = terminated_when(
+        &[
+            "system.n_bubbles=400",
+            "shear.protocol=aqs",
+            "shear.aqs_method=dynamics",
+            "shear.aqs_step=0.3",
+            "shear.aqs_force_tol=1e-12",
+            "shear.strain=0.3",
+            "shear.transient=0",
+            "output.trajectory_interval=0",
+        ],
+        Some("start.csv"),
+    );
+    assert_eq!(code, Some(3), "{err}");
+    // between steps it would have written a checkpoint and said so
+    assert!(err.contains("before the run's first checkpoint"), "{err}");
+    let run = d.path().join("run");
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(run.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["status"], "interrupted");
+
+    let (code, err, d) = terminated_when(&["system.n_bubbles=40000"], None);
+    assert_eq!(code, Some(3), "{err}");
+    assert!(err.contains("before the run's first checkpoint"), "{err}");
+    assert!(
+        !d.path().join("run/start.csv").exists(),
+        "the packing ended"
+    );
+}

@@ -685,7 +685,7 @@ fn sweep_command(a: SweepArgs) -> Result<()> {
     if crate::app::interrupt::requested() {
         return Err(crate::app::interrupt::Interrupted {
             dir: sweep.dir.clone(),
-            strain: None,
+            at: crate::app::interrupt::Stopped::Sweep,
         }
         .into());
     }

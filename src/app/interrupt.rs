@@ -2,20 +2,20 @@
 //! losing everything since the last one.
 //!
 //! [`install`] (called by `foam run` and `foam sweep`) turns the first SIGTERM or SIGINT
-//! into a flag that the run loop reads after every accepted step ([`requested`]); the run
-//! then writes its checkpoint, flushes its outputs, writes `summary.json` with status
-//! `interrupted` and ends with [`Interrupted`], which the binary turns into exit code
-//! [`EXIT_CODE`]. A second SIGINT ends the process at once, as without a handler.
+//! into the flag of [`crate::model::cancel`], which the run loop reads after every accepted
+//! step ([`requested`]); the run then writes its checkpoint, flushes its outputs, writes
+//! `summary.json` with status `interrupted` and ends with [`Interrupted`], which the binary
+//! turns into exit code [`EXIT_CODE`]. The packing and AQS relaxations poll the flag too:
+//! a step stopped inside is dropped, and the run resumes from its last checkpoint. A
+//! second SIGINT ends the process at once, as without a handler.
 
+use crate::model::cancel;
 use anyhow::Result;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
 
 /// The exit code of a command stopped by SIGTERM or SIGINT after checkpointing: the run is
 /// resumable (`foam run --resume DIR`, or the same `foam sweep` again).
 pub const EXIT_CODE: u8 = 3;
-
-static REQUESTED: AtomicBool = AtomicBool::new(false);
 
 /// Catches SIGTERM and SIGINT for the rest of the process. A second SIGINT (Ctrl-C twice)
 /// kills it; further SIGTERMs do not, since Slurm's `scancel` may signal both the batch
@@ -23,37 +23,58 @@ static REQUESTED: AtomicBool = AtomicBool::new(false);
 pub fn install() -> Result<()> {
     use signal_hook::consts::{SIGINT, SIGTERM};
     // the default action runs only once the flag is set: on a second SIGINT
-    signal_hook::flag::register_conditional_default(SIGINT, &REQUESTED)?;
+    signal_hook::flag::register_conditional_default(SIGINT, cancel::flag())?;
     for sig in [SIGTERM, SIGINT] {
-        signal_hook::flag::register(sig, &REQUESTED)?;
+        signal_hook::flag::register(sig, cancel::flag())?;
     }
     Ok(())
 }
 
 /// Whether a signal asked the process to stop.
 pub fn requested() -> bool {
-    REQUESTED.load(Ordering::SeqCst)
+    cancel::requested()
 }
 
-/// A run (or a sweep) stopped by a signal after writing its checkpoint(s).
+/// A run (or a sweep) stopped by a signal.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Interrupted {
     /// The run folder, or the sweep's folder.
     pub dir: PathBuf,
-    /// The strain of the run's checkpoint (`None` for a sweep).
-    pub strain: Option<f64>,
+    pub at: Stopped,
+}
+
+/// Where a run stopped.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Stopped {
+    /// Between steps, after writing a checkpoint at this strain.
+    Checkpointed(f64),
+    /// Inside a step (the packing, an AQS relaxation), which is dropped: the run resumes
+    /// from its last checkpoint, at this strain, if it wrote one.
+    InsideStep(Option<f64>),
+    /// A sweep: its running points wrote checkpoints.
+    Sweep,
 }
 
 impl std::fmt::Display for Interrupted {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let dir = self.dir.display();
-        match self.strain {
-            Some(strain) => write!(
+        match self.at {
+            Stopped::Checkpointed(strain) => write!(
                 f,
                 "{dir}: interrupted by a signal at strain {strain}; checkpoint written, \
                  continue with `foam run --resume {dir}`"
             ),
-            None => write!(
+            Stopped::InsideStep(Some(strain)) => write!(
+                f,
+                "{dir}: interrupted by a signal inside a step; the run continues from its \
+                 checkpoint at strain {strain} with `foam run --resume {dir}`"
+            ),
+            Stopped::InsideStep(None) => write!(
+                f,
+                "{dir}: interrupted by a signal before the run's first checkpoint; start it \
+                 again with --force"
+            ),
+            Stopped::Sweep => write!(
                 f,
                 "{dir}: sweep interrupted by a signal; the running points wrote checkpoints, \
                  the same sweep again continues them"

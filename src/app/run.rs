@@ -2,7 +2,7 @@
 //! resume. On a failure mid-run the files written so far stay, with `summary.json` saying
 //! `failed` and why, and `final.csv` the last accepted state.
 
-use crate::app::interrupt::{self, Interrupted};
+use crate::app::interrupt::{self, Interrupted, Stopped};
 use crate::io::checkpoint;
 use crate::io::config::Config;
 use crate::io::files::{foam_csv, read_foam_csv, write_atomic};
@@ -12,7 +12,7 @@ use crate::io::tables::Table;
 use crate::io::tables::{to_csv, DropRow, EventRow, T1Row};
 use crate::measure::stats::event_rate;
 use crate::model::{packing, Foam, Kind};
-use crate::protocol::ProtocolKind;
+use crate::protocol::{ProtocolError, ProtocolKind};
 use crate::simulation::outputs::{aqs_row, timeseries_row, CsvOutput, Trajectory};
 use crate::simulation::{Output, Saved, Simulation, StepView, Trigger};
 use anyhow::{anyhow, bail, Context, Result};
@@ -101,7 +101,16 @@ fn fresh(
             let (f, eq) = packing::generate(&cfg.packing_spec(), &mut |it, e, fm| {
                 progress.packing(it, e, fm)
             })
-            .map_err(|e| anyhow!(e))?;
+            .map_err(|e| {
+                if interrupt::requested() {
+                    anyhow!(Interrupted {
+                        dir: out_dir.to_path_buf(),
+                        at: Stopped::InsideStep(None),
+                    })
+                } else {
+                    anyhow!(e)
+                }
+            })?;
             (f, eq.iterations)
         }
     };
@@ -328,8 +337,22 @@ fn shear(
     let mut next_checkpoint = next_after(sim.state.strain);
     let mut next_checkpoint_time = next_time(sim.state.t);
     let mut abort = AbortHook::from_env();
+    // a fresh run has no checkpoint until its first; a resumed one starts at its own
+    let mut last_checkpoint = out_dir
+        .join(checkpoint::FILE)
+        .is_file()
+        .then_some(sim.state.strain);
     while !sim.done(total) {
-        sim.step(total)?;
+        if let Err(e) = sim.step(total) {
+            return Err(match e.downcast_ref::<ProtocolError>() {
+                Some(ProtocolError::Interrupted { .. }) => Interrupted {
+                    dir: out_dir.to_path_buf(),
+                    at: Stopped::InsideStep(last_checkpoint),
+                }
+                .into(),
+                _ => e,
+            });
+        }
         abort.step();
         progress.shear(sim.state.strain, total);
         if sim.done(total) {
@@ -348,10 +371,11 @@ fn shear(
                 simulation: sim.save()?,
             };
             checkpoint::write(&out_dir.join(checkpoint::FILE), &c)?;
+            last_checkpoint = Some(sim.state.strain);
             if stop {
                 return Err(Interrupted {
                     dir: out_dir.to_path_buf(),
-                    strain: Some(sim.state.strain),
+                    at: Stopped::Checkpointed(sim.state.strain),
                 }
                 .into());
             }

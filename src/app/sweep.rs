@@ -366,7 +366,7 @@ pub fn run_to_end(
     if crate::app::interrupt::requested() {
         return Err(crate::app::interrupt::Interrupted {
             dir: out.to_path_buf(),
-            strain: None,
+            at: crate::app::interrupt::Stopped::Sweep,
         }
         .into());
     }

@@ -60,6 +60,21 @@ pub struct Resistance {
     pub floor: bool,
 }
 
+/// What stands beside `c H` in an [`ImplicitMatrix`]: the drag matrix of a dissipation form
+/// (the integrators' `W`), or a diagonal shift per bubble (Newton's method on `E`).
+#[derive(Debug, Clone, Copy)]
+pub enum Mass<'a> {
+    Drag(Resistance),
+    /// `shift[i]` on bubble i's diagonal; a `loose` bubble's diagonal block instead has
+    /// each eigenvalue below `shift[i]` raised to it; a pair open by less than `near` enters with its
+    /// normal stiffness (a contact at the kink of the energy, see `protocol::continuation`).
+    Shift {
+        shift: &'a [f64],
+        loose: &'a [bool],
+        near: f64,
+    },
+}
+
 /// `M + c H` (or `M + c K`) over the interior bubbles: pattern, symbolic and numeric
 /// factor, `M` and the boundary couplings of the last `prepare`.
 pub struct ImplicitMatrix {
@@ -202,15 +217,28 @@ impl ImplicitMatrix {
     fn assemble(
         &mut self,
         y: &[V2],
-        ahead: &[V2],
+        ahead: Option<&[V2]>,
         radii: &[f64],
         bx: &crate::model::geometry::SimBox,
         list: &NeighbourList,
         drag_ramp: f64,
-        law: Resistance,
+        mass: Mass,
         c: f64,
         tangential: bool,
     ) {
+        let near = match mass {
+            Mass::Shift { near, .. } => near,
+            Mass::Drag(_) => 0.0,
+        };
+        let law = match mass {
+            Mass::Drag(law) => law,
+            // no drag: the shift alone on the diagonal
+            Mass::Shift { .. } => Resistance {
+                pairwise: false,
+                background_drag: 0.0,
+                floor: false,
+            },
+        };
         self.ready = false;
         self.c = c;
         self.values.iter_mut().for_each(|v| *v = 0.0);
@@ -237,9 +265,16 @@ impl ImplicitMatrix {
                     let overlap = sum_r - (d[0] * d[0] + d[1] * d[1]).sqrt();
                     (b, drag_weight(overlap, drag_ramp))
                 }
+                None if near > 0.0 => match normal_block(d[0], d[1], sum_r + near, k) {
+                    Some(b) => (b, 0.0),
+                    None => continue,
+                },
                 None => {
                     // a contact the step is expected to make: its stiffness in T already
                     // (no drag yet)
+                    let Some(ahead) = ahead else {
+                        continue;
+                    };
                     let (ai, aj) = (ahead[iu], ahead[ju]);
                     let at = |p: V2, a: V2| [p[0] + a[0], p[1] + a[1]];
                     let e = bx.separation(at(y[iu], ai), at(y[ju], aj));
@@ -300,27 +335,34 @@ impl ImplicitMatrix {
             let n = self.weight[i];
             let lift = if law.floor { drag_floor(n) } else { 0.0 };
             self.outside[i] += lift + law.background_drag;
-            self.m_diag[a as usize] = n + lift + law.background_drag;
+            self.m_diag[a as usize] = match mass {
+                Mass::Drag(_) => n + lift + law.background_drag,
+                Mass::Shift { shift, .. } => shift[i],
+            };
         }
-        if law.pairwise {
-            self.anchored.clear();
-            self.anchored.resize(m, false);
-            for (i, &a) in self.rank.iter().enumerate() {
-                if a != u32::MAX && self.outside[i] > 0.0 {
+        match mass {
+            Mass::Shift { .. } => {}
+            Mass::Drag(law) if law.pairwise => {
+                self.anchored.clear();
+                self.anchored.resize(m, false);
+                for (i, &a) in self.rank.iter().enumerate() {
+                    if a != u32::MAX && self.outside[i] > 0.0 {
+                        let root = find(&mut self.parent, a) as usize;
+                        self.anchored[root] = true;
+                    }
+                }
+                for a in 0..m as u32 {
                     let root = find(&mut self.parent, a) as usize;
-                    self.anchored[root] = true;
+                    if !self.anchored[root] {
+                        self.m_diag[a as usize] += 1.0;
+                    }
                 }
             }
-            for a in 0..m as u32 {
-                let root = find(&mut self.parent, a) as usize;
-                if !self.anchored[root] {
-                    self.m_diag[a as usize] += 1.0;
+            Mass::Drag(_) => {
+                // a bubble touching nothing: T's row is zero whatever M is
+                for d in self.m_diag.iter_mut().filter(|d| **d <= 0.0) {
+                    *d = 1.0;
                 }
-            }
-        } else {
-            // a bubble touching nothing: T's row is zero whatever M is
-            for d in self.m_diag.iter_mut().filter(|d| **d <= 0.0) {
-                *d = 1.0;
             }
         }
         for (i, &a) in self.rank.iter().enumerate() {
@@ -329,10 +371,70 @@ impl ImplicitMatrix {
             }
             let (a, kd) = (a as usize, self.k_diag[i]);
             let s = self.diag_pos[a];
-            self.values[s[0]] = self.m_diag[a] + c * kd[0];
-            self.values[s[1]] = c * kd[1];
-            self.values[s[2]] = self.m_diag[a] + c * kd[2];
+            let block = match mass {
+                Mass::Shift { loose, .. } if loose[i] => {
+                    lifted([c * kd[0], c * kd[1], c * kd[2]], self.m_diag[a])
+                }
+                _ => [
+                    self.m_diag[a] + c * kd[0],
+                    c * kd[1],
+                    self.m_diag[a] + c * kd[2],
+                ],
+            };
+            self.values[s[0]] = block[0];
+            self.values[s[1]] = block[1];
+            self.values[s[2]] = block[2];
         }
+    }
+
+    /// With `mass`, `W^-1 b`: `b_I <- (M + c H)^-1 (M_II b_I + c B_IB b_B)`, `b_B` kept; else
+    /// `b_I <- (M + c H)^-1 b_I` and `b_B <- 0`.
+    fn solve_in_place(&mut self, b: &mut [V2], mass: bool) -> Result<(), DynamicsError> {
+        for (i, &a) in self.rank.iter().enumerate() {
+            if a != u32::MAX {
+                let a = a as usize;
+                let m = if mass { self.m_diag[a] } else { 1.0 };
+                self.rhs[(2 * a, 0)] = m * b[i][0];
+                self.rhs[(2 * a + 1, 0)] = m * b[i][1];
+            }
+        }
+        if mass {
+            for &(i, j, wt) in &self.m_pairs {
+                let (i, j) = (i as usize, j as usize);
+                let (a, c) = (self.rank[i] as usize, self.rank[j] as usize);
+                self.rhs[(2 * a, 0)] -= wt * b[j][0];
+                self.rhs[(2 * a + 1, 0)] -= wt * b[j][1];
+                self.rhs[(2 * c, 0)] -= wt * b[i][0];
+                self.rhs[(2 * c + 1, 0)] -= wt * b[i][1];
+            }
+            // H_IB = -block: the known boundary rows move to the right-hand side as
+            // +c block b_B
+            for &(a, q, blk) in &self.coupling {
+                let (a, bq) = (a as usize, b[q as usize]);
+                self.rhs[(2 * a, 0)] += self.c * (blk[0] * bq[0] + blk[1] * bq[1]);
+                self.rhs[(2 * a + 1, 0)] += self.c * (blk[1] * bq[0] + blk[2] * bq[1]);
+            }
+        }
+        LltRef::new(&self.symbolic, &self.factor).solve_in_place_with_conj(
+            Conj::No,
+            self.rhs.as_mut(),
+            Par::Seq,
+            MemStack::new(&mut self.solve_scratch),
+        );
+        for (i, &a) in self.rank.iter().enumerate() {
+            if a != u32::MAX {
+                let a = a as usize;
+                b[i] = [self.rhs[(2 * a, 0)], self.rhs[(2 * a + 1, 0)]];
+            } else if !mass {
+                b[i] = [0.0; 2];
+            }
+        }
+        if b.iter().any(|v| !(v[0].is_finite() && v[1].is_finite())) {
+            return Err(DynamicsError::Solver(
+                "the solve with M + cH is not finite".into(),
+            ));
+        }
+        Ok(())
     }
 
     fn factorise(&mut self) -> Result<(), DynamicsError> {
@@ -353,6 +455,30 @@ impl ImplicitMatrix {
     }
 }
 
+/// The symmetric block `[xx, xy, yy]` with every eigenvalue below `floor` raised to it.
+fn lifted([xx, xy, yy]: Block, floor: f64) -> Block {
+    let mid = 0.5 * (xx + yy);
+    let radius = (0.25 * (xx - yy) * (xx - yy) + xy * xy).sqrt();
+    let (low, high) = (mid - radius, mid + radius);
+    // the eigenvector of `low`
+    let (vx, vy) = if xy != 0.0 {
+        let (vx, vy) = (xy, low - xx);
+        let norm = (vx * vx + vy * vy).sqrt();
+        (vx / norm, vy / norm)
+    } else if xx <= yy {
+        (1.0, 0.0)
+    } else {
+        (0.0, 1.0)
+    };
+    // B = high (I - v v^T) + low v v^T, each eigenvalue raised
+    let (l, h) = (low.max(floor), high.max(floor));
+    [
+        h + (l - h) * vx * vx,
+        (l - h) * vx * vy,
+        h + (l - h) * vy * vy,
+    ]
+}
+
 #[derive(Clone, Copy)]
 enum Tag {
     Diag(usize, usize),
@@ -366,6 +492,65 @@ fn find(parent: &mut [u32], mut a: u32) -> u32 {
         a = up;
     }
     a
+}
+
+/// The matrix in `slot`, made anew when the neighbour list was rebuilt since.
+fn current<'a>(
+    slot: &'a mut Option<Box<ImplicitMatrix>>,
+    kinds: &[Kind],
+    list: &NeighbourList,
+) -> Result<&'a mut ImplicitMatrix, DynamicsError> {
+    if slot.as_ref().is_none_or(|s| s.list_build != list.builds()) {
+        *slot = Some(Box::new(ImplicitMatrix::new(kinds, list)?));
+    }
+    Ok(slot.as_mut().expect("made above"))
+}
+
+impl Model {
+    /// Factorises `A = H + diag(shift)` over the interior bubbles at `pos`, with `H` the
+    /// Hessian of `E + E_wall` and the plate bubbles held (the images where the clock puts
+    /// them at time 0), each `loose` bubble's block lifted (see [`Mass::Shift`]):
+    /// `Ok(false)` if `A` is not positive definite. Newton's method on the
+    /// energy and the stability of a minimum (SPEC 10) rest on it. Its factor is kept apart
+    /// from the integrators' `W`.
+    pub fn factor_hessian(
+        &mut self,
+        pos: &[V2],
+        shift: &[f64],
+        loose: &[bool],
+        near: f64,
+    ) -> Result<bool, DynamicsError> {
+        self.at_time(0.0);
+        let moved = self.shear_since(pos, self.nlist.reference());
+        self.nlist.update_sheared(pos, &self.radii, &self.bx, moved);
+        let w = current(&mut self.hessian, &self.kinds, &self.nlist)?;
+        w.assemble(
+            pos,
+            None,
+            &self.radii,
+            &self.bx,
+            &self.nlist,
+            self.drag_ramp,
+            Mass::Shift { shift, loose, near },
+            1.0,
+            true,
+        );
+        Ok(w.factorise().is_ok())
+    }
+
+    /// `b <- A^-1 b` on the interior rows with the factor of the last
+    /// [`Model::factor_hessian`]; the rows of plate bubbles are set to 0 (held).
+    pub fn solve_hessian(&mut self, b: &mut [V2]) -> Result<(), DynamicsError> {
+        let w = match self.hessian.as_mut() {
+            Some(w) if w.ready => w,
+            _ => {
+                return Err(DynamicsError::Solver(
+                    "Hessian solve before its factorisation".into(),
+                ))
+            }
+        };
+        w.solve_in_place(b, false)
+    }
 }
 
 impl LinearlyImplicit for Model {
@@ -386,23 +571,16 @@ impl LinearlyImplicit for Model {
         let law = self.dissipation.resistance();
         let shift = self.shear_since(y, self.nlist.reference());
         self.nlist.update_sheared(y, &self.radii, &self.bx, shift);
-        let stale = self
-            .implicit
-            .as_ref()
-            .is_none_or(|s| s.list_build != self.nlist.builds());
-        if stale {
-            self.implicit = Some(Box::new(ImplicitMatrix::new(&self.kinds, &self.nlist)?));
-        }
-        let w = self.implicit.as_mut().expect("built above");
+        let w = current(&mut self.implicit, &self.kinds, &self.nlist)?;
         for tangential in [true, false] {
             w.assemble(
                 y,
-                ahead,
+                Some(ahead),
                 &self.radii,
                 &self.bx,
                 &self.nlist,
                 self.drag_ramp,
-                law,
+                Mass::Drag(law),
                 c,
                 tangential,
             );
@@ -419,46 +597,7 @@ impl LinearlyImplicit for Model {
             Some(w) if w.ready => w,
             _ => return Err(DynamicsError::Solver("solve before prepare".into())),
         };
-        // M_II b_I
-        for (i, &a) in w.rank.iter().enumerate() {
-            if a != u32::MAX {
-                let a = a as usize;
-                w.rhs[(2 * a, 0)] = w.m_diag[a] * b[i][0];
-                w.rhs[(2 * a + 1, 0)] = w.m_diag[a] * b[i][1];
-            }
-        }
-        for &(i, j, wt) in &w.m_pairs {
-            let (i, j) = (i as usize, j as usize);
-            let (a, c) = (w.rank[i] as usize, w.rank[j] as usize);
-            w.rhs[(2 * a, 0)] -= wt * b[j][0];
-            w.rhs[(2 * a + 1, 0)] -= wt * b[j][1];
-            w.rhs[(2 * c, 0)] -= wt * b[i][0];
-            w.rhs[(2 * c + 1, 0)] -= wt * b[i][1];
-        }
-        // H_IB = -block: the known boundary rows move to the right-hand side as +c block b_B
-        for &(a, q, blk) in &w.coupling {
-            let (a, bq) = (a as usize, b[q as usize]);
-            w.rhs[(2 * a, 0)] += w.c * (blk[0] * bq[0] + blk[1] * bq[1]);
-            w.rhs[(2 * a + 1, 0)] += w.c * (blk[1] * bq[0] + blk[2] * bq[1]);
-        }
-        LltRef::new(&w.symbolic, &w.factor).solve_in_place_with_conj(
-            Conj::No,
-            w.rhs.as_mut(),
-            Par::Seq,
-            MemStack::new(&mut w.solve_scratch),
-        );
-        for (i, &a) in w.rank.iter().enumerate() {
-            if a != u32::MAX {
-                let a = a as usize;
-                b[i] = [w.rhs[(2 * a, 0)], w.rhs[(2 * a + 1, 0)]];
-            }
-        }
-        if b.iter().any(|v| !(v[0].is_finite() && v[1].is_finite())) {
-            return Err(DynamicsError::Solver(
-                "the solve with M + cK is not finite".into(),
-            ));
-        }
-        Ok(())
+        w.solve_in_place(b, true)
     }
 }
 

@@ -254,8 +254,11 @@ pub struct Model {
     /// hash: with the neighbour-list builds, what [`Model::structure_version`] counts.
     contact_changes: u64,
     contact_hash: u64,
-    /// `M + c K` of the linearly implicit integrators, built on first use.
+    /// `M + c H` of the linearly implicit integrators, built on first use.
     implicit: Option<Box<implicit::ImplicitMatrix>>,
+    /// `H + D` of Newton's method on the energy (quasistatic continuation), apart from
+    /// the integrators' `W`.
+    hessian: Option<Box<implicit::ImplicitMatrix>>,
     /// A bubble glued to the top plate: its displacement over `L_y` is the strain imposed
     /// since a neighbour list was built.
     plate_probe: Option<usize>,
@@ -295,6 +298,7 @@ impl Model {
             contact_changes: 0,
             contact_hash: 0,
             implicit: None,
+            hessian: None,
             plate_probe: foam.kinds.iter().position(|&k| k == Kind::Top),
             plate_drive: None,
             at_rest: Vec::new(),
@@ -497,23 +501,10 @@ impl Model {
                 check_finite(vel)?;
             }
         } else {
-            let shift = self.shear_since(pos, self.nlist.reference());
-            self.nlist.update_sheared(pos, &self.radii, &self.bx, shift);
-            forces::compute(
-                pos,
-                &self.radii,
-                kinds,
-                &self.bx,
-                &self.nlist,
-                self.drag_ramp,
-                want,
-                &mut self.inter,
-            );
+            self.interactions(pos, want);
         }
         if observed {
-            if self.inter.max_overlap_ratio > MAX_OVERLAP_RATIO {
-                return Err(DynamicsError::RunawayOverlap(self.inter.max_overlap_ratio));
-            }
+            self.check_overlap()?;
             let h = contact_hash(&self.inter.overlaps);
             if h != self.contact_hash {
                 self.contact_hash = h;
@@ -535,6 +526,43 @@ impl Model {
             (Some(_), None) => {}
         }
         Ok(())
+    }
+
+    /// The interactions at `pos` into [`Model::inter`], the neighbour list refreshed first.
+    fn interactions(&mut self, pos: &[[f64; 2]], want: Want) {
+        let shift = self.shear_since(pos, self.nlist.reference());
+        self.nlist.update_sheared(pos, &self.radii, &self.bx, shift);
+        forces::compute(
+            pos,
+            &self.radii,
+            &self.kinds,
+            &self.bx,
+            &self.nlist,
+            self.drag_ramp,
+            want,
+            &mut self.inter,
+        );
+    }
+
+    fn check_overlap(&self) -> Result<(), DynamicsError> {
+        if self.inter.max_overlap_ratio > MAX_OVERLAP_RATIO {
+            return Err(DynamicsError::RunawayOverlap(self.inter.max_overlap_ratio));
+        }
+        Ok(())
+    }
+
+    /// Forces, energies and contacts at `pos` without velocities (no drag solve), at the
+    /// images' place for the clock's time 0: what a minimiser of `E + E_wall` needs.
+    pub fn forces_at(&mut self, pos: &[[f64; 2]]) -> Result<(), DynamicsError> {
+        if let Some(i) = pos
+            .iter()
+            .position(|p| !(p[0].is_finite() && p[1].is_finite()))
+        {
+            return Err(DynamicsError::NonFinite(format!("position of bubble {i}")));
+        }
+        self.at_time(0.0);
+        self.interactions(pos, Want::OBSERVED);
+        self.check_overlap()
     }
 
     /// The mean-field velocities with a force-driven plate, from those of the force pass

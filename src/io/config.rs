@@ -8,6 +8,7 @@
 use crate::dynamics::integrate::Method;
 use crate::dynamics::{DissipationForm, LocalSolver};
 use crate::model::packing::{PackingSpec, RadiusDistribution};
+use crate::protocol::aqs::AqsMethod;
 use crate::protocol::ProtocolKind;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use std::fmt;
@@ -78,6 +79,10 @@ pub struct Shear {
     pub aqs_force_tol: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub aqs_max_relax: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub aqs_resolution: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub aqs_method: Option<AqsMethod>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub amplitude: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -219,6 +224,8 @@ impl Default for Shear {
             aqs_step: None,
             aqs_force_tol: None,
             aqs_max_relax: None,
+            aqs_resolution: None,
+            aqs_method: None,
             amplitude: None,
             frequency: None,
             stress: None,
@@ -440,6 +447,9 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     ),
 ];
 
+/// `shear.aqs_method`'s comment in `foam config`.
+pub const AQS_METHOD_DOC: &str = "continuation (Newton along stable branches of minima, each instability located to aqs_resolution and relaxed with the model's dynamics) | dynamics (affine steps of aqs_step, each relaxed with the model's dynamics)";
+
 /// The keys of `[shear]` that belong to one protocol: `(key, protocol, default, comment)`.
 /// A key of another protocol than the chosen one is refused; the chosen one's keys get
 /// their defaults.
@@ -454,13 +464,19 @@ pub const PROTOCOL_KEYS: &[(&str, ProtocolKind, f64, &str)] = &[
         "aqs_force_tol",
         ProtocolKind::Aqs,
         1e-6,
-        "a step is relaxed when the largest interior force is below this (units F0), > 0",
+        "a step is relaxed when the largest interior force is below this (units F0), >= 1e-12",
     ),
     (
         "aqs_max_relax",
         ProtocolKind::Aqs,
         1e7,
         "limit on the relaxation time of one step (units tau_d), > 0",
+    ),
+    (
+        "aqs_resolution",
+        ProtocolKind::Aqs,
+        1e-6,
+        "aqs_method = continuation: strain within which an instability is located, in (0, aqs_step]",
     ),
     (
         "amplitude",
@@ -500,6 +516,7 @@ impl Shear {
             "aqs_step" => &mut self.aqs_step,
             "aqs_force_tol" => &mut self.aqs_force_tol,
             "aqs_max_relax" => &mut self.aqs_max_relax,
+            "aqs_resolution" => &mut self.aqs_resolution,
             "amplitude" => &mut self.amplitude,
             "frequency" => &mut self.frequency,
             "stress" => &mut self.stress,
@@ -511,6 +528,16 @@ impl Shear {
 
     /// Refuses keys of other protocols and fills in the chosen protocol's defaults.
     fn resolve_protocol_keys(&mut self) -> Result<(), ConfigError> {
+        match (self.protocol == ProtocolKind::Aqs, self.aqs_method) {
+            (false, Some(_)) => {
+                return Err(ConfigError(format!(
+                    "shear.aqs_method belongs to shear.protocol = \"aqs\", not \"{}\"",
+                    self.protocol
+                )))
+            }
+            (true, None) => self.aqs_method = Some(AqsMethod::default()),
+            _ => {}
+        }
         for &(key, owner, default, _) in PROTOCOL_KEYS {
             let protocol = self.protocol;
             let v = self.protocol_key(key);
@@ -538,6 +565,14 @@ impl Shear {
 
     pub fn aqs_max_relax(&self) -> f64 {
         self.aqs_max_relax.unwrap_or(1e7)
+    }
+
+    pub fn aqs_resolution(&self) -> f64 {
+        self.aqs_resolution.unwrap_or(1e-6)
+    }
+
+    pub fn aqs_method(&self) -> AqsMethod {
+        self.aqs_method.unwrap_or_default()
     }
 
     /// The shear rate the protocol imposes (units 1/tau_d): `rate`, the peak rate
@@ -593,6 +628,10 @@ pub fn commented_default() -> String {
         }
         out.push_str(&format!("{key} = {value}  # {doc}\n"));
         if *sec == "shear" && *key == "transient" {
+            out.push_str(&format!(
+                "# aqs_method = \"{}\"  # protocol = \"aqs\" only: {AQS_METHOD_DOC}\n",
+                AqsMethod::default()
+            ));
             for (k, owner, default, doc) in PROTOCOL_KEYS {
                 out.push_str(&format!(
                     "# {k} = {default:e}  # protocol = \"{owner}\" only: {doc}\n"
@@ -623,6 +662,10 @@ fn finite_positive(key: &str, v: f64) -> Result<(), ConfigError> {
         "must be a finite number > 0",
     )
 }
+
+/// The smallest `shear.aqs_force_tol`: measured on 64 bubbles, both AQS methods relax to
+/// 1e-12, and the dynamics does not reach 1e-13 in minutes.
+pub const MIN_AQS_FORCE_TOL: f64 = 1e-12;
 
 /// `dynamics.background_drag` under `shear.protocol = "aqs"` when not given. Without it a
 /// bubble whose contacts all lie inside the drag ramp has a mobility `~ delta_w / overlap`,
@@ -765,6 +808,7 @@ impl Config {
             ("shear.aqs_step", sh.aqs_step),
             ("shear.aqs_force_tol", sh.aqs_force_tol),
             ("shear.aqs_max_relax", sh.aqs_max_relax),
+            ("shear.aqs_resolution", sh.aqs_resolution),
             ("shear.amplitude", sh.amplitude),
             ("shear.frequency", sh.frequency),
             ("shear.stress", sh.stress),
@@ -774,6 +818,27 @@ impl Config {
             if let Some(v) = v {
                 finite_positive(key, v)?;
             }
+        }
+        if let Some(r) = sh.aqs_resolution {
+            let step = sh.aqs_step();
+            check(
+                r <= step,
+                "shear.aqs_resolution",
+                r,
+                &format!("must be <= shear.aqs_step = {step}"),
+            )?;
+        }
+        if let Some(f) = sh.aqs_force_tol {
+            check(
+                f >= MIN_AQS_FORCE_TOL,
+                "shear.aqs_force_tol",
+                f,
+                &format!(
+                    "must be >= {MIN_AQS_FORCE_TOL}: below it the round-off of the forces \
+                     (~1e-16 of each contact force, summed over the contacts and bubbles) \
+                     and of the energy keeps a relaxation from ever ending"
+                ),
+            )?;
         }
         check(
             sh.transient.is_finite() && sh.transient >= 0.0,

@@ -5,6 +5,7 @@
 //! ([`packing`]). Uses no other layer of the crate: everything here is plain functions over
 //! plain data (slices of positions and radii), with no I/O.
 
+pub mod cancel;
 pub mod contacts;
 pub mod forces;
 pub mod geometry;

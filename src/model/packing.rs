@@ -2,6 +2,7 @@
 //! with repulsive plates, then the boundary bubbles (under Lees–Edwards: periodic in both
 //! directions, no plates, every bubble interior).
 
+use super::cancel;
 use super::contacts::{spatial_order, NeighbourList};
 use super::forces::{self, Interactions, Want};
 use super::geometry::{Boundary, SimBox};
@@ -133,6 +134,8 @@ pub fn equilibrate(
     // bubbles are renumbered in spatial order now and then, so neighbours sit close in
     // memory (a random packing starts in random order); the packing's order is arbitrary
     const REORDER_EVERY: u64 = 500;
+    // a stop asked for is seen within this many iterations (milliseconds at 10^4 bubbles)
+    const CANCEL_EVERY: u64 = 16;
     let mut skins = AdaptiveSkin::new(skin);
     let mut nl = NeighbourList::new(skin, 1.0);
     let mut inter = Interactions::default();
@@ -173,6 +176,9 @@ pub fn equilibrate(
     let mut max_force = inter.max_interior_force;
     let mut it = 0;
     while it < max_iterations && max_force >= force_tol {
+        if it % CANCEL_EVERY == 0 && cancel::requested() {
+            break;
+        }
         it += 1;
         let power: f64 = vel
             .iter()
@@ -335,6 +341,12 @@ pub fn generate(
         spec.skin,
         on_iter,
     );
+    if !eq.converged && cancel::requested() {
+        return Err(format!(
+            "the packing was interrupted after {} iterations",
+            eq.iterations
+        ));
+    }
     if !eq.converged {
         return Err(format!(
             "equilibration did not reach packing.force_tol = {} within packing.max_iterations = {} (largest force {:.3e}); raise max_iterations or force_tol",

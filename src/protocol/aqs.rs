@@ -1,28 +1,75 @@
-//! Athermal quasistatic shear (SPEC 10): affine strain steps, each followed by relaxation
-//! at fixed strain with the model's own overdamped dynamics until the largest interior force
-//! is below a tolerance. This is the `gamma_dot -> 0` limit of constant-rate shear: the
-//! states observed are the relaxed ones, and the relaxation time of a step (units tau_d) is
-//! the zero-rate duration of whatever happened in it.
+//! Athermal quasistatic shear (SPEC 10): the `gamma_dot -> 0` limit of constant-rate shear,
+//! observed on a sequence of minima of `E + E_wall`, with the relaxation time of each event
+//! (units tau_d) as its zero-rate duration. Two methods reach the same minima
+//! (`shear.aqs_method`):
+//!
+//! * `dynamics`: affine strain steps of `aqs_step`, each followed by relaxation at fixed
+//!   strain with the model's own overdamped dynamics until the largest interior force is
+//!   below `aqs_force_tol`.
+//! * `continuation` (the default): the stable branch of minima is followed by Newton's
+//!   method on the energy in steps of at most `aqs_step` ([`super::continuation`]); where it
+//!   ends (a saddle-node or another loss of stability) the instability is located in strain
+//!   to `aqs_resolution`, the last stable state is recorded, and the state just past it is
+//!   relaxed with the model's own dynamics, as the first method relaxes every step, until
+//!   Newton can finish in the new basin. Only there does the dissipation form matter.
 
+use super::continuation::{shear_affine, Branch, BranchState, Followed};
 use super::{Advance, Protocol, ProtocolError, ProtocolKind, Relaxation, State};
-use crate::dynamics::integrate::{Integrator, Tolerance};
+use crate::dynamics::integrate::{IntegrationError, Integrator, Tolerance};
 use crate::dynamics::{Clock, Model};
-use crate::model::Kind;
+use crate::model::cancel;
+use serde::{Deserialize, Serialize};
+use std::fmt;
+
+/// `shear.aqs_method`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum AqsMethod {
+    /// Newton along stable branches, the dynamics only through instabilities.
+    #[default]
+    Continuation,
+    /// Affine steps, each relaxed with the dynamics.
+    Dynamics,
+}
+
+impl fmt::Display for AqsMethod {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            AqsMethod::Continuation => "continuation",
+            AqsMethod::Dynamics => "dynamics",
+        })
+    }
+}
 
 /// Quasistatic shear in steps of `step`.
 pub struct Aqs {
-    /// Strain of each affine step.
+    /// Strain of each affine step (dynamics), the longest step along a branch
+    /// (continuation).
     pub step: f64,
     /// A state is relaxed when the largest interior force is below this (units F0).
     pub force_tol: f64,
-    /// Limit on one step's relaxation time (units tau_d).
+    /// Limit on one relaxation's time (units tau_d).
     pub max_relax: f64,
     /// Error allowed per integration step of the relaxation.
     pub tol: Tolerance,
-    /// Positions before the last integration step and before the one before it (scratch,
-    /// sized on first use).
+    pub method: AqsMethod,
+    /// The branch follower (continuation).
+    pub branch: Branch,
+    /// An instability located just before this strain: the next advance relaxes there.
+    pub pending: Option<f64>,
+    /// Positions before the last integration step and before the one before it, and the
+    /// minimum a step of the continuation started from (scratch, sized on first use).
     pub before: Vec<[f64; 2]>,
     pub before_last: Vec<[f64; 2]>,
+    pub origin: Vec<[f64; 2]>,
+}
+
+/// What a checkpoint keeps of the continuation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+struct Saved {
+    pending: Option<f64>,
+    branch: BranchState,
+    certified: Option<f64>,
 }
 
 /// The largest coordinate difference between two configurations.
@@ -55,52 +102,39 @@ const STILL: f64 = 1e-10;
 /// is undone.
 const ENERGY_ROUNDOFF: f64 = 1e-12;
 
+/// During the continuation's relaxation of an event, Newton is tried in the new basin
+/// once the largest force is below this (units F0) and then every [`NEWTON_EVERY`]
+/// integration steps: the dynamics decides where the event goes, not how the last
+/// exponential tail of its relaxation ends.
+const NEWTON_BELOW: f64 = 1e-3;
+const NEWTON_EVERY: u64 = 8;
+
 fn total_energy(model: &Model) -> f64 {
     model.inter.energy + model.inter.wall_energy
 }
 
-impl Protocol for Aqs {
-    fn kind(&self) -> ProtocolKind {
-        ProtocolKind::Aqs
-    }
-
-    /// Relaxation runs at the state's strain: the Lees–Edwards images stay where it puts them.
-    fn prepare(&self, state: &State, model: &mut Model) {
-        model.clock = Clock {
-            t0: 0.0,
-            strain0: state.strain,
-        };
-    }
-
-    fn advance(
+impl Aqs {
+    /// Relaxes `state` at its strain with the model's dynamics until the largest interior
+    /// force is below the tolerance (or, with `newton`, until Newton's method certifies a
+    /// minimum from where the dynamics got to).
+    fn relax(
         &mut self,
         state: &mut State,
         model: &mut Model,
         integrator: &mut dyn Integrator,
-        limit: f64,
-    ) -> Result<Advance, ProtocolError> {
-        debug_assert_eq!(model.shear.rate, 0.0, "relaxation at fixed strain");
-        let d = self.step.min(limit - state.strain);
-        let landed = d == limit - state.strain;
-        // the affine step: interior bubbles with the flow, the top plate by d L_y (or the
-        // Lees–Edwards images)
-        let ly = model.bx.ly;
-        for (p, k) in state.pos.iter_mut().zip(&model.kinds) {
-            match k {
-                Kind::Interior => p[0] += d * p[1],
-                Kind::Top => p[0] += d * ly,
-                Kind::Bottom => {}
-            }
-        }
-        state.strain = if landed { limit } else { state.strain + d };
-        self.prepare(state, model);
+        newton: bool,
+    ) -> Result<Relaxation, ProtocolError> {
         let strain = state.strain;
         let fail = |source| ProtocolError::Integration { strain, source };
         let before = integrator.counters();
         integrator.refresh(model, 0.0, &state.pos).map_err(fail)?;
         let mut time = 0.0;
         let mut steps = 0u64;
+        let mut extra_evaluations = 0u64;
         while model.inter.max_interior_force >= self.force_tol {
+            if cancel::requested() {
+                return Err(ProtocolError::Interrupted { strain });
+            }
             if time >= self.max_relax {
                 return Err(ProtocolError::NotRelaxed {
                     strain,
@@ -108,6 +142,23 @@ impl Protocol for Aqs {
                     max_force: model.inter.max_interior_force,
                     force_tol: self.force_tol,
                 });
+            }
+            if newton
+                && model.inter.max_interior_force < NEWTON_BELOW
+                && steps.is_multiple_of(NEWTON_EVERY)
+            {
+                self.before.clone_from(&state.pos);
+                let w = self.branch.work;
+                let certified = self
+                    .branch
+                    .newton(model, &mut state.pos, false)
+                    .map_err(|e| fail(IntegrationError::Dynamics(e)))?;
+                extra_evaluations += self.branch.work.force_evaluations - w.force_evaluations;
+                if certified {
+                    break;
+                }
+                state.pos.clone_from(&self.before);
+                integrator.refresh(model, time, &state.pos).map_err(fail)?;
             }
             let cap = self.max_relax - time;
             let (e0, t0) = (total_energy(model), time);
@@ -133,17 +184,219 @@ impl Protocol for Aqs {
             }
         }
         state.t += time;
-        state.steps += 1;
         let after = integrator.counters();
-        Ok(Advance {
-            h: time,
-            landed,
-            relaxation: Some(Relaxation {
-                time,
-                steps,
-                rhs_evaluations: after.rhs_evaluations - before.rhs_evaluations,
-                max_force: model.inter.max_interior_force,
-            }),
+        Ok(Relaxation {
+            time,
+            steps,
+            rhs_evaluations: after.rhs_evaluations - before.rhs_evaluations + extra_evaluations,
+            max_force: model.inter.max_interior_force,
         })
+    }
+
+    /// An affine step to `target` and its relaxation (the dynamics method).
+    fn affine_step(
+        &mut self,
+        state: &mut State,
+        model: &mut Model,
+        integrator: &mut dyn Integrator,
+        target: f64,
+    ) -> Result<Relaxation, ProtocolError> {
+        shear_affine(&mut state.pos, model, target - state.strain);
+        state.strain = target;
+        self.prepare(state, model);
+        self.relax(state, model, integrator, false)
+    }
+
+    /// The continuation: follows the branch to `target`; or records the last stable state
+    /// before an instability it located, whose relaxation from just past it the next
+    /// advance makes (or this one, when there is no state between).
+    fn continue_branch(
+        &mut self,
+        state: &mut State,
+        model: &mut Model,
+        integrator: &mut dyn Integrator,
+        target: f64,
+    ) -> Result<Relaxation, ProtocolError> {
+        let fail = |strain, e| ProtocolError::Integration {
+            strain,
+            source: IntegrationError::Dynamics(e),
+        };
+        let (start, work) = (state.strain, self.branch.work);
+        let mut time = (0.0, 0u64, 0u64);
+        let mut unrelaxed = false;
+        let past = match self.pending.take() {
+            Some(past) => past,
+            None => loop {
+                let followed = self
+                    .branch
+                    .follow(model, &mut state.pos, state.strain, target)
+                    .map_err(|e| fail(state.strain, e))?;
+                match followed {
+                    Followed::Reached => {
+                        state.strain = target;
+                        return self.certified(state, model, integrator, work, time);
+                    }
+                    Followed::Unrelaxed if unrelaxed => {
+                        // the dynamics relaxed a state that Newton does not certify (a
+                        // floppy mode, a contact at zero overlap): this step as the
+                        // dynamics method takes it (measured, seed 2, strain 0.035: the
+                        // two otherwise handed the state back and forth for ever)
+                        self.branch.forget();
+                        let mut r = self.affine_step(state, model, integrator, target)?;
+                        let w = self.branch.work;
+                        r.time += time.0;
+                        r.steps += time.1 + w.newton_iterations - work.newton_iterations;
+                        r.rhs_evaluations += time.2 + w.force_evaluations - work.force_evaluations;
+                        return Ok(r);
+                    }
+                    Followed::Unrelaxed => {
+                        unrelaxed = true;
+                        let r = self.relax(state, model, integrator, true)?;
+                        time = (
+                            time.0 + r.time,
+                            time.1 + r.steps,
+                            time.2 + r.rhs_evaluations,
+                        );
+                    }
+                    Followed::Stuck { strain, tried } => {
+                        // what the dynamics makes of the step: if the foam stays on the
+                        // branch, Newton met a kink; if not, the instability is located
+                        self.origin.clone_from(&state.pos);
+                        let clock = model.clock;
+                        shear_affine(&mut state.pos, model, tried - strain);
+                        state.strain = tried;
+                        self.prepare(state, model);
+                        let r = self.relax(state, model, integrator, true)?;
+                        time = (
+                            time.0 + r.time,
+                            time.1 + r.steps,
+                            time.2 + r.rhs_evaluations,
+                        );
+                        if self
+                            .branch
+                            .continues(&self.origin, &state.pos, tried - strain)
+                        {
+                            self.branch.forget();
+                            if tried >= target {
+                                return self.certified(state, model, integrator, work, time);
+                            }
+                            continue;
+                        }
+                        state.t -= r.time;
+                        time.0 -= r.time;
+                        state.pos.clone_from(&self.origin);
+                        model.clock = clock;
+                        let (lo, hi) = self
+                            .branch
+                            .locate(model, &mut state.pos, strain, tried)
+                            .map_err(|e| fail(strain, e))?;
+                        state.strain = lo;
+                        self.prepare(state, model);
+                        if lo > start {
+                            self.pending = Some(hi);
+                            return self.certified(state, model, integrator, work, time);
+                        }
+                        break hi;
+                    }
+                }
+            },
+        };
+        // just past an instability: the dynamics relaxes the event, Newton finishes it
+        let at = past.min(target).max(state.strain);
+        shear_affine(&mut state.pos, model, at - state.strain);
+        state.strain = at;
+        self.prepare(state, model);
+        self.branch.forget();
+        let mut relaxed = self.relax(state, model, integrator, true)?;
+        integrator
+            .refresh(model, 0.0, &state.pos)
+            .map_err(|source| ProtocolError::Integration { strain: at, source })?;
+        relaxed.time += time.0;
+        relaxed.steps += time.1;
+        relaxed.rhs_evaluations += time.2;
+        Ok(relaxed)
+    }
+
+    /// The record of a certified minimum (or one the dynamics relaxed to on the branch):
+    /// its velocities (zero, to the force tolerance) and observed interactions, and the
+    /// work since `work` besides the relaxation `time` (time, steps, evaluations).
+    fn certified(
+        &mut self,
+        state: &mut State,
+        model: &mut Model,
+        integrator: &mut dyn Integrator,
+        work: super::continuation::Work,
+        time: (f64, u64, u64),
+    ) -> Result<Relaxation, ProtocolError> {
+        let strain = state.strain;
+        integrator
+            .refresh(model, 0.0, &state.pos)
+            .map_err(|source| ProtocolError::Integration { strain, source })?;
+        let w = self.branch.work;
+        Ok(Relaxation {
+            time: time.0,
+            steps: w.newton_iterations - work.newton_iterations + time.1,
+            rhs_evaluations: w.force_evaluations - work.force_evaluations + time.2 + 1,
+            max_force: model.inter.max_interior_force,
+        })
+    }
+}
+
+impl Protocol for Aqs {
+    fn kind(&self) -> ProtocolKind {
+        ProtocolKind::Aqs
+    }
+
+    /// Relaxation runs at the state's strain: the Lees–Edwards images stay where it puts them.
+    fn prepare(&self, state: &State, model: &mut Model) {
+        model.clock = Clock {
+            t0: 0.0,
+            strain0: state.strain,
+        };
+    }
+
+    fn advance(
+        &mut self,
+        state: &mut State,
+        model: &mut Model,
+        integrator: &mut dyn Integrator,
+        limit: f64,
+    ) -> Result<Advance, ProtocolError> {
+        debug_assert_eq!(model.shear.rate, 0.0, "relaxation at fixed strain");
+        self.prepare(state, model);
+        let target = (state.strain + self.step).min(limit);
+        let relaxation = match self.method {
+            AqsMethod::Dynamics => self.affine_step(state, model, integrator, target)?,
+            AqsMethod::Continuation => self.continue_branch(state, model, integrator, target)?,
+        };
+        state.steps += 1;
+        Ok(Advance {
+            h: relaxation.time,
+            landed: state.strain == limit,
+            relaxation: Some(relaxation),
+        })
+    }
+
+    fn save(&self) -> serde_json::Value {
+        match self.method {
+            AqsMethod::Dynamics => serde_json::Value::Null,
+            AqsMethod::Continuation => serde_json::to_value(Saved {
+                pending: self.pending,
+                branch: self.branch.state.clone(),
+                certified: self.branch.certified(),
+            })
+            .expect("the continuation state serialises"),
+        }
+    }
+
+    fn restore(&mut self, state: serde_json::Value) -> Result<(), String> {
+        if self.method == AqsMethod::Dynamics || state.is_null() {
+            return Ok(());
+        }
+        let s: Saved =
+            serde_json::from_value(state).map_err(|e| format!("continuation state: {e}"))?;
+        self.pending = s.pending;
+        self.branch.resume(s.branch, s.certified);
+        Ok(())
     }
 }

@@ -7,6 +7,7 @@
 //! Uses the dynamics and model layers.
 
 pub mod aqs;
+pub mod continuation;
 pub mod oscillatory;
 pub mod rate;
 pub mod stress;
@@ -92,6 +93,8 @@ pub enum ProtocolError {
         max_force: f64,
         force_tol: f64,
     },
+    /// A stop was asked for ([`crate::model::cancel`]) inside the step to this strain.
+    Interrupted { strain: f64 },
 }
 
 impl fmt::Display for ProtocolError {
@@ -111,6 +114,9 @@ impl fmt::Display for ProtocolError {
                  (shear.aqs_max_relax) the largest force is {max_force:.3e} > shear.aqs_force_tol \
                  = {force_tol:e}"
             ),
+            ProtocolError::Interrupted { strain } => {
+                write!(f, "the step to strain {strain:.6} was interrupted")
+            }
         }
     }
 }

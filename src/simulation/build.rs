@@ -5,6 +5,7 @@ use crate::dynamics::{Dissipation, DissipationForm, LocalDrag, MeanField, Model}
 use crate::io::config::Config;
 use crate::model::Foam;
 use crate::protocol::aqs::Aqs;
+use crate::protocol::continuation::Branch;
 use crate::protocol::oscillatory::Oscillatory;
 use crate::protocol::rate::Rate;
 use crate::protocol::stress::Stress;
@@ -77,8 +78,12 @@ pub fn protocol(cfg: &Config, foam_lx: f64) -> Box<dyn Protocol> {
             tol: Tolerance::absolute(
                 cfg.integrator.tol + cfg.integrator.tol_strain * sh.aqs_step(),
             ),
+            method: sh.aqs_method(),
+            branch: Branch::new(sh.aqs_resolution(), sh.aqs_force_tol()),
+            pending: None,
             before: Vec::new(),
             before_last: Vec::new(),
+            origin: Vec::new(),
         }),
         ProtocolKind::Oscillatory => Box::new(Oscillatory {
             amplitude: sh.amplitude(),
