@@ -65,12 +65,12 @@ pub struct Resistance {
 #[derive(Debug, Clone, Copy)]
 pub enum Mass<'a> {
     Drag(Resistance),
-    /// `shift[i]` on bubble i's diagonal; a `loose` bubble's diagonal block instead has
-    /// each eigenvalue below `shift[i]` raised to it; a pair open by less than `near` enters with its
+    /// `shift[i]` on bubble i's diagonal; a bubble not `rigid` (off the rigid network) has
+    /// instead each eigenvalue of its diagonal block below `shift[i]` raised to it; a pair open by less than `near` enters with its
     /// normal stiffness (a contact at the kink of the energy, see `protocol::continuation`).
     Shift {
         shift: &'a [f64],
-        loose: &'a [bool],
+        rigid: &'a [bool],
         near: f64,
     },
 }
@@ -226,18 +226,17 @@ impl ImplicitMatrix {
         c: f64,
         tangential: bool,
     ) {
-        let near = match mass {
-            Mass::Shift { near, .. } => near,
-            Mass::Drag(_) => 0.0,
-        };
-        let law = match mass {
-            Mass::Drag(law) => law,
+        let (law, near) = match mass {
+            Mass::Drag(law) => (law, 0.0),
             // no drag: the shift alone on the diagonal
-            Mass::Shift { .. } => Resistance {
-                pairwise: false,
-                background_drag: 0.0,
-                floor: false,
-            },
+            Mass::Shift { near, .. } => (
+                Resistance {
+                    pairwise: false,
+                    background_drag: 0.0,
+                    floor: false,
+                },
+                near,
+            ),
         };
         self.ready = false;
         self.c = c;
@@ -372,7 +371,7 @@ impl ImplicitMatrix {
             let (a, kd) = (a as usize, self.k_diag[i]);
             let s = self.diag_pos[a];
             let block = match mass {
-                Mass::Shift { loose, .. } if loose[i] => {
+                Mass::Shift { rigid, .. } if !rigid[i] => {
                     lifted([c * kd[0], c * kd[1], c * kd[2]], self.m_diag[a])
                 }
                 _ => [
@@ -509,7 +508,7 @@ fn current<'a>(
 impl Model {
     /// Factorises `A = H + diag(shift)` over the interior bubbles at `pos`, with `H` the
     /// Hessian of `E + E_wall` and the plate bubbles held (the images where the clock puts
-    /// them at time 0), each `loose` bubble's block lifted (see [`Mass::Shift`]):
+    /// them at time 0), each bubble off the `rigid` network with its block lifted (see [`Mass::Shift`]):
     /// `Ok(false)` if `A` is not positive definite. Newton's method on the
     /// energy and the stability of a minimum (SPEC 10) rest on it. Its factor is kept apart
     /// from the integrators' `W`.
@@ -517,7 +516,7 @@ impl Model {
         &mut self,
         pos: &[V2],
         shift: &[f64],
-        loose: &[bool],
+        rigid: &[bool],
         near: f64,
     ) -> Result<bool, DynamicsError> {
         self.at_time(0.0);
@@ -531,7 +530,7 @@ impl Model {
             &self.bx,
             &self.nlist,
             self.drag_ramp,
-            Mass::Shift { shift, loose, near },
+            Mass::Shift { shift, rigid, near },
             1.0,
             true,
         );

@@ -13,7 +13,7 @@
 //!   relaxed with the model's own dynamics, as the first method relaxes every step, until
 //!   Newton can finish in the new basin. Only there does the dissipation form matter.
 
-use super::continuation::{shear_affine, Branch, BranchState, Followed};
+use super::continuation::{energy, shear_affine, Branch, BranchState, Followed};
 use super::{Advance, Protocol, ProtocolError, ProtocolKind, Relaxation, State};
 use crate::dynamics::integrate::{IntegrationError, Integrator, Tolerance};
 use crate::dynamics::{Clock, Model};
@@ -109,10 +109,6 @@ const ENERGY_ROUNDOFF: f64 = 1e-12;
 const NEWTON_BELOW: f64 = 1e-3;
 const NEWTON_EVERY: u64 = 8;
 
-fn total_energy(model: &Model) -> f64 {
-    model.inter.energy + model.inter.wall_energy
-}
-
 impl Aqs {
     /// Relaxes `state` at its strain with the model's dynamics until the largest interior
     /// force is below the tolerance (or, with `newton`, until Newton's method certifies a
@@ -161,7 +157,7 @@ impl Aqs {
                 integrator.refresh(model, time, &state.pos).map_err(fail)?;
             }
             let cap = self.max_relax - time;
-            let (e0, t0) = (total_energy(model), time);
+            let (e0, t0) = (energy(model), time);
             std::mem::swap(&mut self.before_last, &mut self.before);
             self.before.clone_from(&state.pos);
             let h = integrator
@@ -174,7 +170,7 @@ impl Aqs {
             // estimate does not see (measured: bubbles hopping between two points for
             // 10^5 tau_d with |F| = 6e-5). A step that raises the energy is undone and the
             // next one halved, which breaks the orbit.
-            if total_energy(model) > e0 + ENERGY_ROUNDOFF * e0.abs() {
+            if energy(model) > e0 + ENERGY_ROUNDOFF * e0.abs() {
                 state.pos.clone_from(&self.before);
                 time = t0;
                 integrator.refresh(model, time, &state.pos).map_err(fail)?;

@@ -12,10 +12,10 @@
 //! 3-core of the contact graph, walls and plate bubbles counted as neighbours). The other
 //! interior bubbles, the rattlers, whose contacts at a minimum are at zero overlap and
 //! whose Hessian blocks are singular or (a compressed contact's tangential part) slightly
-//! negative, are cut loose from the network in `A` (their off-diagonal blocks dropped) and
-//! their own blocks lifted to be positive definite ([`RATTLER_SHIFT`] above their most
-//! negative eigenvalue): Newton moves them with their own blocks, the network with its
-//! Hessian, and the two converge together. So a factorisation of `A` succeeds at a minimum
+//! negative, keep their couplings to the network in `A` but have their own diagonal blocks
+//! lifted to be positive definite (every eigenvalue below [`RATTLER_SHIFT`] raised to it):
+//! Newton moves them mostly by their own blocks, the network by its Hessian, and the two
+//! converge together. So a factorisation of `A` succeeds at a minimum
 //! of the rigid network, and fails where `H` of that network is not positive definite.
 //!
 //! A step is *certified* (it stayed on the branch) when Newton converges to the force
@@ -125,10 +125,10 @@ pub struct Branch {
     adjacent: Vec<u32>,
     queue: Vec<u32>,
     core: Vec<bool>,
-    loose: Vec<bool>,
 }
 
-fn energy(model: &Model) -> f64 {
+/// `E + E_wall` of the model's last evaluation.
+pub fn energy(model: &Model) -> f64 {
     model.inter.energy + model.inter.wall_energy
 }
 
@@ -249,8 +249,6 @@ impl Branch {
                 RATTLER_SHIFT
             }
         }));
-        self.loose.clear();
-        self.loose.extend(self.core.iter().map(|c| !c));
     }
 
     /// Factorises `A = H + D + mu I` at `y` (the last evaluation was there); `false` if it
@@ -261,7 +259,7 @@ impl Branch {
             self.shift.iter_mut().for_each(|s| *s += mu);
         }
         self.work.factorisations += 1;
-        model.factor_hessian(y, &self.shift, &self.loose, NEAR_GAP)
+        model.factor_hessian(y, &self.shift, &self.core, NEAR_GAP)
     }
 
     /// The interactions at `y`; `false` where `y` is no foam (a runaway overlap, a
@@ -530,11 +528,7 @@ impl Branch {
         strain: f64,
         failed: f64,
     ) -> Result<(f64, f64), DynamicsError> {
-        if !self.newton(model, y, false)? {
-            return Err(DynamicsError::Solver(
-                "a certified minimum did not certify again".into(),
-            ));
-        }
+        self.recertify(model, y)?;
         let (mut lo, mut hi) = (strain, failed);
         while hi - lo > self.resolution {
             let d = 0.5 * (hi - lo);
@@ -546,14 +540,21 @@ impl Branch {
             } else {
                 hi = lo + d;
                 // the factor is of the failed point: make it that of the minimum again
-                if !self.newton(model, y, false)? {
-                    return Err(DynamicsError::Solver(
-                        "a certified minimum did not certify again".into(),
-                    ));
-                }
+                self.recertify(model, y)?;
             }
         }
         Ok((lo, hi))
+    }
+
+    /// Certifies the minimum `y` once more, which loads its factor again.
+    fn recertify(&mut self, model: &mut Model, y: &mut [V2]) -> Result<(), DynamicsError> {
+        if self.newton(model, y, false)? {
+            Ok(())
+        } else {
+            Err(DynamicsError::Solver(
+                "a certified minimum did not certify again".into(),
+            ))
+        }
     }
 
     /// Whether `y` at a strain `d` past the minimum `origin` (whose tangent is known) is
