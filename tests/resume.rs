@@ -46,11 +46,11 @@ fn killed_and_resumed_run_equals_an_uninterrupted_one() {
         "a finished run keeps no checkpoint"
     );
 
-    // crash 200 accepted steps after the second checkpoint: the trajectory holds frames
+    // crash 50 accepted steps after the second checkpoint: the trajectory holds frames
     // past the checkpoint that the resume must cut
     let o = Command::new(env!("CARGO_BIN_EXE_foam"))
         .args(args(&b))
-        .env("FOAM_ABORT_AFTER_CHECKPOINT", "2,200")
+        .env("FOAM_ABORT_AFTER_CHECKPOINT", "2,50")
         .output()
         .unwrap();
     assert!(!o.status.success(), "the run was not aborted");

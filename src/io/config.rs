@@ -256,7 +256,7 @@ impl Default for Integrator {
             tol_strain: 0.0,
             h_init: 1e-2,
             h_min: 1e-12,
-            h_max: 1e3,
+            h_max: 1e7,
             max_steps: 100_000_000,
             skin: 0.3,
         }
@@ -380,7 +380,7 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     (
         "integrator",
         "method",
-        "time integrator: bs3 (Bogacki-Shampine 3(2), explicit) | rkc (Runge-Kutta-Chebyshev, stabilised explicit) | ros2 (Rosenbrock-W of order 2, linearly implicit) | ros34pw2 (Rosenbrock-W of order 3, linearly implicit)",
+        "time integrator: bs3 (Bogacki-Shampine 3(2), explicit) | rkc (Runge-Kutta-Chebyshev, stabilised explicit) | ros2 (Rosenbrock-W of order 2, linearly implicit) | ros34pw2 (Rosenbrock-W of order 3, linearly implicit); when not given, ros34pw2 for dynamics.dissipation = local under shear.protocol = rate, rkc otherwise (the cost study in BENCHMARKS.md)",
     ),
     (
         "integrator",
@@ -401,7 +401,7 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     (
         "integrator",
         "h_max",
-        "largest step size (units tau_d), >= h_min",
+        "largest step size (units tau_d), >= h_min; the default lets the steps of slow shear grow with 1/rate (at rate 1e-7 a cap of 1e3 made 10^4 steps per strain)",
     ),
     (
         "integrator",
@@ -611,10 +611,22 @@ impl Shear {
     }
 }
 
+/// Keys whose default depends on other keys (resolved in [`Config::from_toml_str`]): the
+/// dump comments them out, so that a dump edited to another protocol, form or method
+/// behaves as `--set` does.
+const DEPENDENT_DEFAULTS: &[(&str, &str)] = &[
+    ("dynamics", "background_drag"),
+    ("integrator", "method"),
+    ("integrator", "tol"),
+];
+
 /// The default configuration as a TOML file with a comment on every key.
 pub fn commented_default() -> String {
     let table = toml::Table::try_from(Config::default()).expect("default config serialises");
-    let mut out = String::from("# foam run configuration: every key with its default.\n");
+    let mut out = String::from(
+        "# foam run configuration: every key with its default. A commented-out key takes a\n\
+         # default that depends on other keys (its comment gives the rule): uncomment it to fix it.\n",
+    );
     let mut section = "";
     for (sec, key, doc) in KEY_DOCS {
         let value = if sec.is_empty() {
@@ -626,7 +638,12 @@ pub fn commented_default() -> String {
             out.push_str(&format!("\n[{sec}]\n"));
             section = sec;
         }
-        out.push_str(&format!("{key} = {value}  # {doc}\n"));
+        let hash = if DEPENDENT_DEFAULTS.contains(&(*sec, *key)) {
+            "# "
+        } else {
+            ""
+        };
+        out.push_str(&format!("{hash}{key} = {value}  # {doc}\n"));
         if *sec == "shear" && *key == "transient" {
             out.push_str(&format!(
                 "# aqs_method = \"{}\"  # protocol = \"aqs\" only: {AQS_METHOD_DOC}\n",
@@ -675,6 +692,21 @@ pub const MIN_AQS_FORCE_TOL: f64 = 1e-12;
 /// steps. The drag changes relaxation paths, not the minima.
 pub const AQS_BACKGROUND_DRAG: f64 = 1e-3;
 
+/// `integrator.method` when not given. Under local dissipation at a constant rate ROS34PW2
+/// costs 1.2-2x less than RKC per unit strain (144 and 900 bubbles, rates 1e-3 to 1e-7,
+/// BENCHMARKS.md): each stage is one SPD solve, which one explicit evaluation costs anyway,
+/// and its steps are not bounded by the spectral radius. Under mean-field dissipation RKC's
+/// evaluations are cheap enough to win at 900 bubbles at every rate. AQS relaxations stall
+/// under ROS34PW2 (the prediction of contacts ahead holds a bubble), the stress protocol's
+/// moving plate has no W-matrix, and oscillatory shear is non-autonomous, which a W-method
+/// without a time derivative handles at reduced order: RKC for all three.
+pub fn default_method(form: DissipationForm, protocol: ProtocolKind) -> Method {
+    match (form, protocol) {
+        (DissipationForm::Local, ProtocolKind::Rate) => Method::Ros34pw2,
+        _ => Method::Rkc,
+    }
+}
+
 impl Config {
     /// Parses a TOML document, applies `overrides` (`section.key=value`, the value in TOML
     /// syntax, or a bare string), and validates.
@@ -691,7 +723,8 @@ impl Config {
                 .and_then(|t| t.as_table())
                 .is_some_and(|t| t.contains_key(key))
         };
-        let (given_tol, given_drag) = (
+        let (given_method, given_tol, given_drag) = (
+            given("integrator", "method"),
             given("integrator", "tol"),
             given("dynamics", "background_drag"),
         );
@@ -705,6 +738,9 @@ impl Config {
                 format!("{path}: {msg}")
             })
         })?;
+        if !given_method {
+            cfg.integrator.method = default_method(cfg.dynamics.dissipation, cfg.shear.protocol);
+        }
         if !given_tol {
             cfg.integrator.tol = cfg.integrator.method.default_tol();
         }
@@ -1045,6 +1081,39 @@ mod tests {
         assert!(e.0.contains("rat"), "{e}");
         let e = Config::from_toml_str("", &["system.phi=0".into()]).unwrap_err();
         assert!(e.0.contains("system.phi") && e.0.contains("(0, 2]"), "{e}");
+    }
+
+    #[test]
+    fn an_edited_dump_behaves_as_set() {
+        // The newcomer's trap: a dump that froze dependent defaults kept background_drag 0
+        // and tol 1e-3 after an edit to protocol = "aqs" and method = "bs3".
+        let edited = commented_default()
+            .replace("protocol = \"rate\"", "protocol = \"aqs\"")
+            .replace("# method = \"rkc\"", "method = \"bs3\"");
+        let set = ["shear.protocol=aqs".into(), "integrator.method=bs3".into()];
+        assert_eq!(
+            Config::from_toml_str(&edited, &[]).unwrap(),
+            Config::from_toml_str("", &set).unwrap()
+        );
+        let local = commented_default().replace("\"mean-field\"", "\"local\"");
+        let c = Config::from_toml_str(&local, &[]).unwrap();
+        assert_eq!(c.integrator.method, Method::Ros34pw2);
+    }
+
+    #[test]
+    fn the_method_follows_form_and_protocol_unless_given() {
+        let method = |set: &[&str]| {
+            let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
+            Config::from_toml_str("", &set).unwrap().integrator.method
+        };
+        assert_eq!(method(&[]), Method::Rkc);
+        assert_eq!(method(&["dynamics.dissipation=local"]), Method::Ros34pw2);
+        for protocol in ["aqs", "oscillatory", "stress"] {
+            let p = format!("shear.protocol={protocol}");
+            assert_eq!(method(&["dynamics.dissipation=local", &p]), Method::Rkc);
+        }
+        let given = ["dynamics.dissipation=local", "integrator.method=rkc"];
+        assert_eq!(method(&given), Method::Rkc);
     }
 
     #[test]
