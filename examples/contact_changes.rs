@@ -7,7 +7,7 @@
 //! Many of the changes at low rates are the same pairs opening and closing again: the share
 //! of changes made by pairs that changed at least 10 times in the window is printed too, and
 //! the share where one of the two bubbles touches nothing else (a floating bubble, whose
-//! velocity jumps by `k delta_w` at touching when `dynamics.background_drag = 0`, SPEC 4).
+//! velocity jumps by `k delta_w` at touching when `dynamics.background_drag = 0`, MODEL.md §4).
 //!
 //! `cargo run --release --example contact_changes -- 1e-3 1e-4 1e-5` (144 bubbles, phi = 1,
 //! the default integrator, strain 0.5 after 0.2); `tol=1e-4` among the arguments sets

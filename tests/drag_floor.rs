@@ -1,4 +1,4 @@
-//! The drag floor (SPEC 4) in whole sheared runs: at `drag_ramp = 0` it changes nothing, bit
+//! The drag floor (MODEL.md §4) in whole sheared runs: at `drag_ramp = 0` it changes nothing, bit
 //! for bit, in both dissipation forms; with a ramp it does change the motion.
 
 use foam::dynamics::DissipationForm;

@@ -1,35 +1,20 @@
-//! `trajectory.gsd` read back by the `gsd` Python package (installed by `.ci/run`):
-//! positions, diameters, types, box, frame count and log scalars against the run's own
-//! CSV files, and a run killed with SIGKILL still leaves a readable trajectory.
+//! `trajectory.gsd` read back by the real Python readers: the `gsd` package (positions,
+//! diameters, types, box, frame count and log scalars against the run's own CSV files; a
+//! run killed with SIGKILL still leaves a readable trajectory) and freud (a periodic
+//! neighbour query of a run between plates finds every contact and no pair across the
+//! plates).
 //!
-//! Without Python's `gsd` these tests skip with a message on stderr, unless
-//! `FOAM_REQUIRE_PYTHON_GSD=1` (set by `.ci/run`) makes them mandatory.
+//! They need python3 with gsd, numpy and freud, so they are `#[ignore]`d: `cargo test`
+//! reports them as ignored where those are missing, and `.ci/run`, which installs them,
+//! runs them with `cargo test --release --test gsd_python -- --ignored`.
 
 use std::process::{Command, Stdio};
-
-/// Whether the Python reader is there; panics if it is required but missing.
-fn reader_available(test: &str) -> bool {
-    let ok = Command::new("python3")
-        .args(["-c", "import gsd.hoomd, numpy"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !ok {
-        if std::env::var_os("FOAM_REQUIRE_PYTHON_GSD").is_some_and(|v| v == "1") {
-            panic!("{test}: FOAM_REQUIRE_PYTHON_GSD=1 but python3 cannot import gsd and numpy");
-        }
-        eprintln!(
-            "SKIPPED {test}: python3 cannot import gsd and numpy (pip install gsd numpy; \
-             FOAM_REQUIRE_PYTHON_GSD=1 makes this a failure)"
-        );
-    }
-    ok
-}
 
 fn python(args: &[&str]) -> std::process::Output {
     Command::new("python3")
         .args(args)
         .output()
-        .expect("python3 on the PATH (pip install gsd numpy)")
+        .expect("python3 on the PATH (pip install gsd numpy freud-analysis)")
 }
 
 /// Runs `tests/python/check_gsd.py` on `gsd` against `expected` (written into `scratch`).
@@ -57,17 +42,15 @@ fn frame_json(foam: &foam::model::Foam, strain: f64) -> serde_json::Value {
         "position": foam.pos.iter().map(|p| vec![foam.bx.wrap_x(p[0]) - 0.5 * lx, p[1] - 0.5 * ly, 0.0]).collect::<Vec<_>>(),
         "diameter": foam.radii.iter().map(|r| 2.0 * r).collect::<Vec<_>>(),
         "typeid": foam.kinds.iter().map(|k| foam::simulation::outputs::typeid(*k)).collect::<Vec<_>>(),
-        "box": [lx, ly, 0.0, 0.0, 0.0, 0.0],
-        "log": { "foam/strain": strain },
+        "box": [lx, ly + foam::simulation::outputs::plate_padding(&foam.radii), 0.0, 0.0, 0.0, 0.0],
+        "log": { "foam/strain": strain, "foam/plate_gap": ly },
         "particle_log_sums": { "foam/energy": "foam/energy" },
     })
 }
 
 #[test]
+#[ignore = "needs python3 with gsd, numpy and freud (pip install gsd numpy freud-analysis); run with --ignored"]
 fn trajectory_round_trips_through_the_python_gsd_reader() {
-    if !reader_available("trajectory_round_trips_through_the_python_gsd_reader") {
-        return;
-    }
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
     let status = Command::new(env!("CARGO_BIN_EXE_foam"))
@@ -93,11 +76,9 @@ fn trajectory_round_trips_through_the_python_gsd_reader() {
 /// Lees–Edwards: the box has HOOMD's tilt factor `xy` (the images' offset over `L_y`),
 /// and each position is its image inside the tilted box, as HOOMD keeps particles.
 #[test]
+#[ignore = "needs python3 with gsd, numpy and freud (pip install gsd numpy freud-analysis); run with --ignored"]
 fn a_lees_edwards_trajectory_has_the_tilted_box() {
     use foam::simulation::outputs::{hoomd_image, hoomd_tilt};
-    if !reader_available("a_lees_edwards_trajectory_has_the_tilted_box") {
-        return;
-    }
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
     let status = Command::new(env!("CARGO_BIN_EXE_foam"))
@@ -137,10 +118,8 @@ fn a_lees_edwards_trajectory_has_the_tilted_box() {
 }
 
 #[test]
+#[ignore = "needs python3 with gsd, numpy and freud (pip install gsd numpy freud-analysis); run with --ignored"]
 fn a_killed_run_leaves_a_readable_trajectory() {
-    if !reader_available("a_killed_run_leaves_a_readable_trajectory") {
-        return;
-    }
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
     let traj = out.join("trajectory.gsd");
@@ -175,6 +154,32 @@ fn a_killed_run_leaves_a_readable_trajectory() {
                   assert all(b > a for a, b in zip(s, s[1:])), s\n\
                   print(len(t))\n";
     let o = python(&["-c", script, traj.to_str().unwrap()]);
+    assert!(
+        o.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+/// Between plates a periodic reader must see the plates as walls: freud's neighbour query
+/// (periodic in both directions, as GSD boxes are) of every frame finds exactly the
+/// overlapping pairs the run counted (`foam/contacts`) and none whose minimum image crosses
+/// the plates.
+#[test]
+#[ignore = "needs python3 with gsd, numpy and freud (pip install gsd numpy freud-analysis); run with --ignored"]
+fn freud_finds_the_contacts_and_no_pair_across_the_plates() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let status = Command::new(env!("CARGO_BIN_EXE_foam"))
+        .args(["run", "-q", "--out", out.to_str().unwrap()])
+        .args(["--set", "shear.strain=0.2", "--set", "shear.transient=0.0"])
+        .args(["--set", "output.trajectory_interval=0.05"])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let checker = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/python/check_freud.py");
+    let o = python(&[checker, out.join("trajectory.gsd").to_str().unwrap()]);
     assert!(
         o.status.success(),
         "{}{}",

@@ -178,7 +178,7 @@ fn aqs_relaxes_every_step_and_resumes_exactly() {
     }
 }
 
-/// SPEC 10: the continuation sees the minima and events of dynamics-only AQS. 64 bubbles,
+/// MODEL.md §10: the continuation sees the minima and events of dynamics-only AQS. 64 bubbles,
 /// seed 1, strain 0 to 0.03 in steps of 1e-5, one event near 0.02498: the dynamics
 /// records the last state before it within a step, the continuation within its resolution
 /// (1e-6); the minima before and after it are the same.

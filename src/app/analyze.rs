@@ -1,7 +1,7 @@
 //! `foam analyze RUN_DIR...`: pools the events of independent runs with the same parameters
-//! into the distributions and rates of SPEC 7, and writes them as tables.
+//! into the distributions and rates of MODEL.md §7, and writes them as tables.
 //!
-//! Each run folder must hold `summary.json`, `drops.csv` and `t1.csv` (SPEC 9). Only counted
+//! Each run folder must hold `summary.json`, `drops.csv` and `t1.csv` (MODEL.md §9). Only counted
 //! events enter the statistics. Distributions pool the counted events of all runs (each drop
 //! normalised by its own run's `E_b`, as in the paper's Fig. 7); rates and `E_b` are reported
 //! per run and as mean and spread across runs.

@@ -1,5 +1,5 @@
 //! `foam reproduce`: the sweeps behind the paper's Figs. 1-10, their analysis, the figures
-//! and a Markdown report with the paper's numbers (SPEC 8) beside ours.
+//! and a Markdown report with the paper's numbers (MODEL.md §8) beside ours.
 //!
 //! Every sweep is written as a sweep file (`<out>/<figure>/<name>.toml`) and run with
 //! [`crate::app::sweep`], so any part can be re-run, resumed or sent to a cluster on its own.
@@ -433,9 +433,9 @@ fn report(mode: Mode, done: &[Done], seconds: f64) -> String {
     }
     let _ = writeln!(
         r,
-        "## Paper (SPEC 8) and measured\n\n\
-         Literal: the paper's detector, drops of the total energy (SPEC 7). Intensive: \
-         rearrangements, clusters of T1s in space and time (SPEC 10, `events.csv`), per bubble \
+        "## Paper (MODEL.md §8) and measured\n\n\
+         Literal: the paper's detector, drops of the total energy (MODEL.md §7). Intensive: \
+         rearrangements, clusters of T1s in space and time (MODEL.md §10, `events.csv`), per bubble \
          per unit strain. A verdict `-` means the measure has no counterpart of that claim.\n\n\
          | claim | paper | literal | holds | intensive | holds |\n|---|---|---|---|---|---|"
     );

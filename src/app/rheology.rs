@@ -1,4 +1,4 @@
-//! `foam rheology`: measurements of the foam as a material (issue 13, SPEC 10).
+//! `foam rheology`: measurements of the foam as a material (issue 13, MODEL.md §10).
 //!
 //! `flow-curve` shears the same foam at a list of rates (a sweep file in `<out>/`, run with
 //! [`crate::app::sweep`], so it resumes, skips finished points and can go to a cluster),

@@ -1,4 +1,4 @@
-//! `foam run`: one simulation written to a run folder (SPEC 9), with checkpoints and exact
+//! `foam run`: one simulation written to a run folder (MODEL.md §9), with checkpoints and exact
 //! resume. On a failure mid-run the files written so far stay, with `summary.json` saying
 //! `failed` and why, and `final.csv` the last accepted state.
 

@@ -1,4 +1,4 @@
-//! The linear algebra of the linearly implicit integrators (Rosenbrock-W, SPEC 6), for both
+//! The linear algebra of the linearly implicit integrators (Rosenbrock-W, MODEL.md §6), for both
 //! drag forms: solves with `W = I - c T`, `T` standing in for the Jacobian `-M^-1 H` of the
 //! equations of motion `M (v - v_flow) = F`.
 //!
@@ -510,7 +510,7 @@ impl Model {
     /// Hessian of `E + E_wall` and the plate bubbles held (the images where the clock puts
     /// them at time 0), each bubble off the `rigid` network with its block lifted (see [`Mass::Shift`]):
     /// `Ok(false)` if `A` is not positive definite. Newton's method on the
-    /// energy and the stability of a minimum (SPEC 10) rest on it. Its factor is kept apart
+    /// energy and the stability of a minimum (MODEL.md §10) rest on it. Its factor is kept apart
     /// from the integrators' `W`.
     pub fn factor_hessian(
         &mut self,

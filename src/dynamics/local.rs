@@ -1,13 +1,13 @@
-//! Local dissipation (paper eqs. 3, 5; SPEC 4): for every interior bubble i,
+//! Local dissipation (paper eqs. 3, 5; MODEL.md §4): for every interior bubble i,
 //! `b sum_j w_ij (v_i - v_j) + b sum_plates w_p (v_i - V_p) = F_i`.
-//! Under Lees–Edwards (SPEC 10) `v_j` is the velocity of the image of j that i touches,
+//! Under Lees–Edwards (MODEL.md §10) `v_j` is the velocity of the image of j that i touches,
 //! `v_j + n_ij gamma_dot L_y x_hat` for the image `n_ij` rows up; there are no plates, so
 //! the whole network floats and its mean velocity is the mean affine velocity.
 //!
 //! With boundary velocities known this is `A v_I = F_I / b + L_IB v_B + W_p V_p`, `A` the
 //! interior block of the weighted overlap-network Laplacian plus the plate weights on its
 //! diagonal (with the drag floor `max(0, 1 - sum_j w_ij)` of a shallowly held bubble,
-//! SPEC 4, and `eps` from `dynamics.background_drag`, SPEC 10, each against the affine
+//! MODEL.md §4, and `eps` from `dynamics.background_drag`, MODEL.md §10, each against the affine
 //! flow), solved for x and y at
 //! once, either by a sparse Cholesky factorisation (faer) whose symbolic part is computed
 //! once per neighbour list (its pattern holds every interior candidate pair, explicit zeros
@@ -1132,7 +1132,7 @@ mod tests {
         }
     }
 
-    /// The floor of SPEC 4 on a bubble pressed shallowly onto a bottom-plate bubble, in
+    /// The floor of MODEL.md §4 on a bubble pressed shallowly onto a bottom-plate bubble, in
     /// the shear: `w v + (1 - w)(v - gamma_dot y x_hat) = F`, so `v = F + (1 - w) gamma_dot
     /// y x_hat`, continuous at touching (`F, w -> 0`: the affine flow); off, `v = F / w`.
     #[test]

@@ -1,4 +1,4 @@
-//! Mean-field dissipation (paper eq. 4, SPEC 4): drag against the affine flow.
+//! Mean-field dissipation (paper eq. 4, MODEL.md §4): drag against the affine flow.
 
 use super::{Dissipation, DynamicsError, Resistance, Shear};
 use crate::model::contacts::NeighbourList;
@@ -6,7 +6,7 @@ use crate::model::forces::{drag_floor, Interactions};
 use crate::model::geometry::SimBox;
 use crate::model::{hessian, Kind};
 
-/// Mean-field drag (paper eq. 4, SPEC 4, 10): `v_i = gamma_dot y_i x_hat + F_i / (b (N~_i +
+/// Mean-field drag (paper eq. 4, MODEL.md §4, 10): `v_i = gamma_dot y_i x_hat + F_i / (b (N~_i +
 /// eps))`, with `N_i` the weighted neighbour count including overlapped plates, `N~_i =
 /// max(1, N_i)` with the drag floor (`N_i` without) and `eps` the background drag against the
 /// affine flow; a bubble with no contact follows the affine flow.

@@ -1,4 +1,4 @@
-//! Dynamics: how a foam moves. Overdamped equations of motion (SPEC 4), velocities from
+//! Dynamics: how a foam moves. Overdamped equations of motion (MODEL.md §4), velocities from
 //! forces, and the integrators that advance them in time ([`integrate`]).
 //!
 //! [`Model`] is the right-hand side `dr/dt = v(t, r)` the integrators advance: it refreshes
@@ -24,7 +24,7 @@ pub use implicit::Resistance;
 pub use local::{FactorCounts, LocalDrag, LocalSolver};
 pub use mean_field::MeanField;
 
-/// Form of the viscous drag (SPEC 4).
+/// Form of the viscous drag (MODEL.md §4).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum DissipationForm {
@@ -113,7 +113,7 @@ impl Shear {
     }
 }
 
-/// A top plate driven by a force instead of a rate (stress-controlled shear, SPEC 10): an
+/// A top plate driven by a force instead of a rate (stress-controlled shear, MODEL.md §10): an
 /// overdamped rigid body whose velocity balances the applied force, the foam's forces on
 /// its bubbles and its own drag, `drag V = force + sum_{i in top} F_i,x` (plus, under local
 /// drag, the drag of its contacts: [`Model::driven_local`]). The imposed flow is the

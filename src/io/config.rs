@@ -1,4 +1,4 @@
-//! Run configuration: one TOML file describes a run (SPEC 1-6, 9).
+//! Run configuration: one TOML file describes a run (MODEL.md §1-6, 9).
 //!
 //! Every key has a default ([`Config::default`]); `foam config` prints the whole file with a
 //! comment per key ([`commented_default`]). Unknown keys are rejected by serde
@@ -55,7 +55,7 @@ pub struct System {
     pub boundary: Boundary,
 }
 
-/// `system.boundary` (SPEC 10): plates (the paper's) or lees-edwards.
+/// `system.boundary` (MODEL.md §10): plates (the paper's) or lees-edwards.
 pub use crate::model::geometry::Boundary;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -128,7 +128,7 @@ pub struct Output {
     pub checkpoint_interval: f64,
 }
 
-/// T1 proximity coefficient `a` of SPEC 7: a number `>= 1` or `auto` (= 1/phi).
+/// T1 proximity coefficient `a` of MODEL.md §7: a number `>= 1` or `auto` (= 1/phi).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Proximity {
     Auto,
@@ -365,7 +365,7 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     (
         "dynamics",
         "background_drag",
-        "eps: an extra drag eps b (v_i - v_affine) on every bubble (SPEC 10); 0 = the paper's model; in [0, 1]; when not given, 0 under shear.protocol = rate and 1e-3 under aqs (relaxations stall without it)",
+        "eps: an extra drag eps b (v_i - v_affine) on every bubble (MODEL.md §10); 0 = the paper's model; in [0, 1]; when not given, 0 under shear.protocol = rate and 1e-3 under aqs (relaxations stall without it)",
     ),
     (
         "dynamics",
@@ -770,7 +770,7 @@ impl Config {
         toml::to_string(self).expect("config serialises")
     }
 
-    /// The packing this configuration asks for (SPEC 2, 5).
+    /// The packing this configuration asks for (MODEL.md §2, 5).
     pub fn packing_spec(&self) -> PackingSpec {
         let s = &self.system;
         PackingSpec {

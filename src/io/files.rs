@@ -1,4 +1,4 @@
-//! Files of a run folder (SPEC 9): atomic writes and the configuration CSVs.
+//! Files of a run folder (MODEL.md §9): atomic writes and the configuration CSVs.
 
 use super::tables::{parse_table, to_csv, BubbleRow};
 use crate::model::geometry::{Boundary, SimBox};

@@ -1,4 +1,4 @@
-//! The files of `foam rheology` (SPEC 10): `flow_curve.{csv,json}`,
+//! The files of `foam rheology` (MODEL.md §10): `flow_curve.{csv,json}`,
 //! `oscillation.{csv,json}`, `jamming.{csv,json}`, `creep.{csv,json}` and
 //! `collapse.{csv,json}`.
 
@@ -30,7 +30,7 @@ pub struct FlowCurve {
     pub seeds: u32,
     /// The Herschel–Bulkley fit; `null` when it failed (fewer than 4 rates with stress).
     pub fit: Option<HerschelBulkley>,
-    /// The same numbers at the top level, as SPEC 10 names them.
+    /// The same numbers at the top level, as MODEL.md §10 names them.
     pub yield_stress: Option<f64>,
     pub consistency: Option<f64>,
     pub exponent: Option<f64>,

@@ -1,4 +1,4 @@
-//! `summary.json`: what a run was and what it measured (SPEC 9, 10). One type, read by
+//! `summary.json`: what a run was and what it measured (MODEL.md §9, 10). One type, read by
 //! `foam analyze`, `plot`, `sweep` and `reproduce`, written by `foam run`.
 //!
 //! Fields added after the first release carry `#[serde(default)]`, so runs written by older
@@ -74,7 +74,7 @@ pub struct Summary {
     pub rate_t1: f64,
     pub proximity: f64,
     /// Rearrangements (events.csv): all, counted, and per bubble per unit strain, the
-    /// intensive rate (SPEC 10).
+    /// intensive rate (MODEL.md §10).
     #[serde(default)]
     pub events_total: usize,
     #[serde(default)]
@@ -85,7 +85,7 @@ pub struct Summary {
     /// neighbours changes over a strain `lag`, at lags 1e-3 2^j (the background of a drop's N).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub turnover: Vec<(f64, f64)>,
-    /// Fraction of the measured strain spent inside drops of the total energy (SPEC 10).
+    /// Fraction of the measured strain spent inside drops of the total energy (MODEL.md §10).
     #[serde(default)]
     pub fraction_in_drops: f64,
     /// Mean shear stress `sigma_xy` over the measured strain (virial, units F0 / <R>), and

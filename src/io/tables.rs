@@ -1,4 +1,4 @@
-//! The CSV tables of a run folder (SPEC 9) as typed rows, read and written with the `csv`
+//! The CSV tables of a run folder (MODEL.md §9) as typed rows, read and written with the `csv`
 //! crate: one struct per table, its columns named by its fields.
 //!
 //! Numbers are written in shortest round-trip form, so a value read back is bit-identical.
@@ -223,7 +223,7 @@ impl Table for AqsRow {
     ];
 }
 
-/// `drops.csv`: every energy drop of SPEC 7.
+/// `drops.csv`: every energy drop of MODEL.md §7.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DropRow {
     pub start_strain: f64,
@@ -283,7 +283,7 @@ impl DropRow {
     }
 }
 
-/// `t1.csv`: every T1 event of SPEC 7.
+/// `t1.csv`: every T1 event of MODEL.md §7.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct T1Row {
     pub i: u32,
@@ -327,7 +327,7 @@ impl From<&T1> for T1Row {
     }
 }
 
-/// `events.csv`: one rearrangement (a cluster of T1s in space and time, SPEC 10).
+/// `events.csv`: one rearrangement (a cluster of T1s in space and time, MODEL.md §10).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EventRow {
     pub start_strain: f64,

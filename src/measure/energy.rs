@@ -4,7 +4,7 @@ use serde::{Deserialize, Serialize};
 
 /// The average of a quantity `q(x)` over `x >= from` (x the protocol's progress: strain, or
 /// time), by the trapezoid rule over the observed states. `E_b` is this average of `E`
-/// over `N_bub` (SPEC 7); for a constant rate, strain and time averages are the same.
+/// over `N_bub` (MODEL.md §7); for a constant rate, strain and time averages are the same.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct TrapezoidMean {
     pub from: f64,

@@ -1,5 +1,5 @@
-//! Online event detectors of SPEC 7: energy drops (with the number `N` of bubbles that
-//! change overlapping neighbours) and T1 events, and their CSV files (SPEC 9).
+//! Online event detectors of MODEL.md §7: energy drops (with the number `N` of bubbles that
+//! change overlapping neighbours) and T1 events, and their CSV files (MODEL.md §9).
 //!
 //! The detectors are fed every accepted integration step as a [`Frame`]. Their memory is
 //! bounded by the system size (a few copies of a pair list) plus the events found, never by
@@ -187,7 +187,7 @@ fn is_sorted_pairs(pairs: &[Pair]) -> bool {
     pairs.windows(2).all(|w| w[0] < w[1]) && pairs.iter().all(|&(i, j)| i < j)
 }
 
-/// One energy drop (SPEC 7).
+/// One energy drop (MODEL.md §7).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Drop {
     /// Strain of the local maximum where the drop starts.
@@ -253,13 +253,13 @@ enum Trend {
     Flat,
     Rising,
     /// Falling; `in_drop` is false for a decrease with no rise before it in the measured part,
-    /// which SPEC 7 does not count as a drop.
+    /// which MODEL.md §7 does not count as a drop.
     Falling {
         in_drop: bool,
     },
 }
 
-/// Finds energy drops online (SPEC 7).
+/// Finds energy drops online (MODEL.md §7).
 ///
 /// A drop starts at a local maximum that `E` reached by rising and ends at the next local
 /// minimum; `Delta E = E_start - E_end`, its duration is the strain between them. Equal
@@ -384,7 +384,7 @@ fn valid_pairs(pairs: &[Pair], n: usize) -> Result<(), String> {
     }
 }
 
-/// One T1 event (SPEC 7): neighbours `i`, `j` separated, then `k`, `l` (common neighbours of
+/// One T1 event (MODEL.md §7): neighbours `i`, `j` separated, then `k`, `l` (common neighbours of
 /// `i` and `j` when they separated) became neighbours.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct T1 {
@@ -428,7 +428,7 @@ struct Pending {
     candidates: Vec<Pair>,
 }
 
-/// Finds T1 events online (SPEC 7).
+/// Finds T1 events online (MODEL.md §7).
 ///
 /// A T1 begins when a neighbour pair `(i, j)` separates while bubbles `k` and `l` are each
 /// neighbours of both `i` and `j` in the frame before; it ends at the first frame in which

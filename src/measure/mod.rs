@@ -1,6 +1,6 @@
 //! Measurement: what is measured on the sequence of accepted states, as plain data.
 //!
-//! The event detectors of SPEC 7 and the neighbour turnover behind them ([`events`]), averages ([`energy`]), the statistics of
+//! The event detectors of MODEL.md §7 and the neighbour turnover behind them ([`events`]), averages ([`energy`]), the statistics of
 //! `foam analyze` ([`stats`]) and fits of flow laws ([`rheology`]). Detectors see a [`events::Frame`] (strain, energy, pair
 //! lists), never the simulation itself, so they are tested on constructed trajectories.
 //! Uses the model layer only for the box geometry (minimum image, primary cell).
@@ -16,7 +16,7 @@ use events::{DropDetector, Frame, T1Detector, Turnover};
 use rearrangements::{RearrangementDetector, Snapshot};
 use serde::{Deserialize, Serialize};
 
-/// The measurements every run makes on every accepted state (SPEC 7): `E_b` and the drop
+/// The measurements every run makes on every accepted state (MODEL.md §7): `E_b` and the drop
 /// and T1 detectors. Saved whole in checkpoints.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Measurements {

@@ -1,9 +1,9 @@
-//! Spatially resolved rearrangements (SPEC 10): T1 events clustered in space and time.
+//! Spatially resolved rearrangements (MODEL.md §10): T1 events clustered in space and time.
 //!
 //! The total energy hides local releases (the paper's own caveat, its section III): when
 //! several rearrangements run at once in a large system their drops merge into one
 //! undulation of `E`, and the literal drop rate falls like `1/N_bub`. A rearrangement is
-//! local: here it is a burst of T1 events (SPEC 7) in space and time. The moment of a T1 is
+//! local: here it is a burst of T1 events (MODEL.md §7) in space and time. The moment of a T1 is
 //! its end, when the new neighbours meet (the exchange of neighbours is complete); a T1
 //! joins a cluster when it shares a bubble with it or its centre lies within
 //! `link_distance` of one of the cluster's T1s (minimum image across the periodic seam),

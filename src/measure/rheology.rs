@@ -1,5 +1,5 @@
 //! Rheology from measured stresses: the Herschel–Bulkley flow curve
-//! `sigma = sigma_y + K gamma_dot^n` (issue 13, SPEC 10 `foam rheology flow-curve`) and the
+//! `sigma = sigma_y + K gamma_dot^n` (issue 13, MODEL.md §10 `foam rheology flow-curve`) and the
 //! moduli of an oscillation.
 
 use serde::{Deserialize, Serialize};

@@ -1,4 +1,4 @@
-//! Statistics of events (SPEC 7): binned probability densities, spread across independent
+//! Statistics of events (MODEL.md §7): binned probability densities, spread across independent
 //! runs, event rates and power-law exponents.
 //!
 //! Functions panic on arguments that are programming errors (bins with `min >= max`, fewer
@@ -123,7 +123,7 @@ pub fn std_error(values: &[f64]) -> Option<f64> {
     sample_std(values).map(|s| s / (values.len() as f64).sqrt())
 }
 
-/// Mean and spread of one quantity across independent runs (SPEC 7: the paper's error bars
+/// Mean and spread of one quantity across independent runs (MODEL.md §7: the paper's error bars
 /// are the variation across runs). Missing entries serialise as `null`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Spread {
@@ -144,7 +144,7 @@ impl Spread {
     }
 }
 
-/// Event rate per bubble per unit strain, `S = count / (N_bub * strain)` (SPEC 7).
+/// Event rate per bubble per unit strain, `S = count / (N_bub * strain)` (MODEL.md §7).
 pub fn event_rate(count: usize, n_bubbles: usize, strain: f64) -> f64 {
     count as f64 / (n_bubbles as f64 * strain)
 }

@@ -3,7 +3,7 @@
 use super::geometry::SimBox;
 use serde::{Deserialize, Serialize};
 
-/// Which body a bubble belongs to (SPEC 4).
+/// Which body a bubble belongs to (MODEL.md §4).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Kind {
@@ -59,7 +59,7 @@ impl Foam {
     }
 
     /// Bubbles touching a plate (`y_i < R_i` or `y_i > L_y - R_i`) become boundary bubbles
-    /// (SPEC 5 step 3); the others are interior.
+    /// (MODEL.md §5 step 3); the others are interior.
     pub fn assign_boundaries(&mut self) {
         for ((k, p), r) in self.kinds.iter_mut().zip(&self.pos).zip(&self.radii) {
             *k = if p[1] < *r {

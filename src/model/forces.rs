@@ -1,5 +1,5 @@
 //! Bubble-bubble repulsion, wall repulsion, elastic energy, virial stress and drag weights
-//! (SPEC 3, 4). One pass over the candidate pairs computes all of them.
+//! (MODEL.md §3, 4). One pass over the candidate pairs computes all of them.
 //!
 //! The pass is written for speed: the pair constants stream from the list's arrays, bubble
 //! i's sums stay in registers through its row, the minimum image rounds without a library
@@ -53,7 +53,7 @@ impl Want {
 pub struct Interactions {
     /// Total force on each bubble, pair plus wall (units F0).
     pub force: Vec<[f64; 2]>,
-    /// Weighted neighbour count `N_i = sum_j w_ij + plate weight` (SPEC 4).
+    /// Weighted neighbour count `N_i = sum_j w_ij + plate weight` (MODEL.md §4).
     pub drag: Vec<f64>,
     /// Plates overlapped by interior bubbles.
     pub walls: Vec<WallContact>,
@@ -153,13 +153,13 @@ pub fn same_plate_energy(pos: &[[f64; 2]], radii: &[f64], kinds: &[Kind], bx: &S
     e
 }
 
-/// Drag weight of SPEC 4: `w = min(1, overlap / delta_w)`, or 1 for `delta_w = 0`.
+/// Drag weight of MODEL.md §4: `w = min(1, overlap / delta_w)`, or 1 for `delta_w = 0`.
 #[inline(always)]
 pub fn drag_weight(overlap: f64, drag_ramp: f64) -> f64 {
     Ramp::new(drag_ramp).weight(overlap)
 }
 
-/// The drag floor of SPEC 4: the extra drag against the affine flow, `max(0, 1 - total)`,
+/// The drag floor of MODEL.md §4: the extra drag against the affine flow, `max(0, 1 - total)`,
 /// that lifts the total drag weight `total` (contacts and plates) of an interior bubble
 /// that touches something to that of one full contact. Without it a bubble whose every
 /// contact is shallower than `delta_w` has `F_i / N_i = k delta_w` however shallow they are
@@ -202,7 +202,7 @@ impl Ramp {
     }
 }
 
-/// Evaluates all interactions at `pos` over the candidate pairs of `list` (SPEC 3):
+/// Evaluates all interactions at `pos` over the candidate pairs of `list` (MODEL.md §3):
 /// `F_ij = k_ij [(R_i + R_j) - d_ij] r_hat_ij`, `k_ij = 1/(R_i + R_j)`, and between plates
 /// on interior bubbles the wall force `(1/R_i)(R_i - y_i) y_hat` (mirrored at the top). Runs on the
 /// threads of the current rayon pool when the foam is large enough to gain from them, with
@@ -543,7 +543,7 @@ pub(crate) mod tests {
         out
     }
 
-    /// SPEC 3 written out over all pairs, as plainly as possible.
+    /// MODEL.md §3 written out over all pairs, as plainly as possible.
     #[allow(clippy::type_complexity)]
     fn plain(
         pos: &[[f64; 2]],

@@ -1,5 +1,5 @@
-//! The box: the paper's, periodic in x with flat plates at `y = 0` and `y = L_y` (SPEC 2),
-//! or Lees–Edwards, periodic in both with sheared images (SPEC 10).
+//! The box: the paper's, periodic in x with flat plates at `y = 0` and `y = L_y` (MODEL.md §2),
+//! or Lees–Edwards, periodic in both with sheared images (MODEL.md §10).
 //!
 //! Positions are kept unwrapped (a top-plate bubble's x grows without bound; under
 //! Lees–Edwards a bubble crossing `y = L_y` keeps going), so trajectories are continuous;
@@ -12,7 +12,7 @@
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
-/// `system.boundary` (SPEC 10).
+/// `system.boundary` (MODEL.md §10).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum Boundary {
@@ -107,7 +107,7 @@ impl SimBox {
             0.0
         }
     }
-    /// Box of area `sum(pi R_i^2) / phi` with `L_x / L_y = aspect` (SPEC 2).
+    /// Box of area `sum(pi R_i^2) / phi` with `L_x / L_y = aspect` (MODEL.md §2).
     pub fn from_phi(radii: &[f64], phi: f64, aspect: f64) -> SimBox {
         let area: f64 = radii
             .iter()
@@ -171,7 +171,7 @@ impl SimBox {
         }
     }
 
-    /// The minimum image is unique only if `L_x > 4 R_max` (SPEC 2), and under Lees–Edwards
+    /// The minimum image is unique only if `L_x > 4 R_max` (MODEL.md §2), and under Lees–Edwards
     /// also `L_y > 4 R_max`.
     pub fn check_width(&self, r_max: f64) -> Result<(), String> {
         if self.lx <= 4.0 * r_max {

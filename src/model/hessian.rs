@@ -1,4 +1,4 @@
-//! The Hessian of the potential `E + E_wall` (SPEC 3) in 2x2 blocks, for linearly implicit
+//! The Hessian of the potential `E + E_wall` (MODEL.md §3) in 2x2 blocks, for linearly implicit
 //! integrators and the static shear modulus.
 //!
 //! For a pair in contact (`d < sigma = R_i + R_j`, `delta = sigma - d`, `n = r_ij / d`):

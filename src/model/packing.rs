@@ -1,4 +1,4 @@
-//! The initial packing (SPEC 5): radii, box, random placement, equilibration at zero shear
+//! The initial packing (MODEL.md §5): radii, box, random placement, equilibration at zero shear
 //! with repulsive plates, then the boundary bubbles (under Lees–Edwards: periodic in both
 //! directions, no plates, every bubble interior).
 
@@ -12,7 +12,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal, Triangular};
 use serde::{Deserialize, Serialize};
 
-/// Radius distribution of SPEC 2; all have mean `<R> = 1`.
+/// Radius distribution of MODEL.md §2; all have mean `<R> = 1`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum RadiusDistribution {
@@ -26,7 +26,7 @@ pub enum RadiusDistribution {
     Mono,
 }
 
-/// What a packing is made from (SPEC 2, 5): the bubbles, the box and the equilibration.
+/// What a packing is made from (MODEL.md §2, 5): the bubbles, the box and the equilibration.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PackingSpec {
     pub n_bubbles: usize,
@@ -47,7 +47,7 @@ pub struct PackingSpec {
     pub skin: f64,
 }
 
-/// Radii i.i.d. from the configured distribution, all with mean 1 (SPEC 2).
+/// Radii i.i.d. from the configured distribution, all with mean 1 (MODEL.md §2).
 pub fn draw_radii(spec: &PackingSpec, rng: &mut ChaCha8Rng) -> Vec<f64> {
     let w = spec.radius_half_width;
     let n = spec.n_bubbles;
@@ -328,7 +328,7 @@ fn reorder(foam: &mut Foam, vel: &mut Vec<[f64; 2]>) {
     foam.kinds = order.iter().map(|&o| foam.kinds[o as usize]).collect();
 }
 
-/// SPEC 5 steps 1-3: a random foam, equilibrated, with its boundary bubbles assigned.
+/// MODEL.md §5 steps 1-3: a random foam, equilibrated, with its boundary bubbles assigned.
 pub fn generate(
     spec: &PackingSpec,
     on_iter: &mut dyn FnMut(u64, f64, f64),

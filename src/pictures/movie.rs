@@ -26,8 +26,10 @@ fn panel(r: &GsdReader, k: u64) -> Result<Panel> {
         .map(|&t| kind_of_typeid(t))
         .collect();
     // a run between plates always has plate bubbles, a Lees–Edwards run none; the tilt
-    // factor places the images of a sheared box
-    let mut bx = SimBox::new(b[0], b[1]);
+    // factor places the images of a sheared box; between plates the GSD box is padded
+    // beyond the plates, whose gap is logged (older files: the box itself)
+    let gap = r.read_f64(k, "log/foam/plate_gap").map_or(b[1], |v| v[0]);
+    let mut bx = SimBox::new(b[0], gap);
     if !kinds.iter().any(|&k| k != Kind::Interior) {
         bx = bx.with_boundary(Boundary::LeesEdwards);
         bx.tilt = b.get(3).copied().unwrap_or(0.0) * b[1];

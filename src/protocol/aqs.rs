@@ -1,4 +1,4 @@
-//! Athermal quasistatic shear (SPEC 10): the `gamma_dot -> 0` limit of constant-rate shear,
+//! Athermal quasistatic shear (MODEL.md §10): the `gamma_dot -> 0` limit of constant-rate shear,
 //! observed on a sequence of minima of `E + E_wall`, with the relaxation time of each event
 //! (units tau_d) as its zero-rate duration. Two methods reach the same minima
 //! (`shear.aqs_method`):

@@ -1,4 +1,4 @@
-//! Following a stable branch of minima of `E + E_wall` in strain (SPEC 10): the
+//! Following a stable branch of minima of `E + E_wall` in strain (MODEL.md §10): the
 //! quasistatic foam between instabilities, by Newton's method on the energy.
 //!
 //! A minimum `y*(gamma)` of the interior positions with the plate bubbles (or the

@@ -1,4 +1,4 @@
-//! Protocols: how the foam is driven (SPEC 5, 10). A [`Protocol`] advances the dynamic
+//! Protocols: how the foam is driven (MODEL.md §5, 10). A [`Protocol`] advances the dynamic
 //! [`State`] from one accepted state to the next, using the model and an integrator.
 //!
 //! Every protocol has a monotone progress variable, on which the run schedules its outputs:
@@ -21,14 +21,14 @@ use std::fmt;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum ProtocolKind {
-    /// Constant shear rate between the plates (SPEC 5).
+    /// Constant shear rate between the plates (MODEL.md §5).
     #[default]
     Rate,
-    /// Athermal quasistatic shear: affine strain steps, each relaxed (SPEC 10).
+    /// Athermal quasistatic shear: affine strain steps, each relaxed (MODEL.md §10).
     Aqs,
-    /// Strain `gamma_0 sin(omega t)` between the plates (SPEC 10).
+    /// Strain `gamma_0 sin(omega t)` between the plates (MODEL.md §10).
     Oscillatory,
-    /// A constant shear stress on the top plate (SPEC 10).
+    /// A constant shear stress on the top plate (MODEL.md §10).
     Stress,
 }
 

@@ -1,4 +1,4 @@
-//! Oscillatory shear between the plates (SPEC 10): imposed strain `gamma_0 sin(omega t)`.
+//! Oscillatory shear between the plates (MODEL.md §10): imposed strain `gamma_0 sin(omega t)`.
 //!
 //! The right-hand side of the model is autonomous (a shear rate, no clock), so the drive
 //! is a polygon: the period is cut into [`PIECES_PER_CYCLE`] pieces, and on each the plates

@@ -1,4 +1,4 @@
-//! Shear at a constant rate between the plates (SPEC 5): `gamma = gamma_dot t`.
+//! Shear at a constant rate between the plates (MODEL.md §5): `gamma = gamma_dot t`.
 
 use super::{Advance, Protocol, ProtocolError, ProtocolKind, State};
 use crate::dynamics::integrate::{Integrator, Tolerance};

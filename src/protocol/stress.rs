@@ -1,4 +1,4 @@
-//! Stress-controlled shear (SPEC 10): the top plate is a rigid body pulled in +x by the
+//! Stress-controlled shear (MODEL.md §10): the top plate is a rigid body pulled in +x by the
 //! applied shear stress `sigma` (force per unit plate length) and held back by the foam and
 //! by a drag of its own; overdamped, without inertia, so its velocity follows from the
 //! balance of forces at every instant ([`PlateDrive`]):

@@ -327,7 +327,7 @@ impl Simulation {
         self.integrator.counters()
     }
 
-    /// `E_b` so far (SPEC 7).
+    /// `E_b` so far (MODEL.md §7).
     pub fn e_b(&self) -> f64 {
         self.measurements.e_b(self.model.radii.len())
     }

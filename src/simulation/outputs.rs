@@ -171,9 +171,15 @@ pub fn kind_of_typeid(t: u32) -> Kind {
 }
 
 /// `trajectory.gsd`: frames in HOOMD's schema on the strain grid `interval`, for OVITO,
-/// the `gsd` Python package and `foam movie` (SPEC 9). Positions are float32 in HOOMD's
+/// the `gsd` Python package and `foam movie` (MODEL.md §9). Positions are float32 in HOOMD's
 /// centred box (`[-L/2, L/2)`), with image flags counting how often a bubble crossed the
 /// seam in x; `step` is the number of accepted states before the frame.
+///
+/// GSD boxes are periodic in every direction. Between plates the box is therefore taller
+/// than the plate gap `L_y` by [`plate_padding`] (half above, half below, the bubbles
+/// where they are), so that a periodic reader (OVITO, freud) finds no pair across the
+/// plates; the gap itself is the log scalar `foam/plate_gap`. Lees–Edwards boxes are the
+/// periodic box itself, tilted.
 pub struct Trajectory {
     writer: GsdWriter,
     interval: f64,
@@ -185,6 +191,9 @@ pub struct Trajectory {
     /// `log/particles/foam/{energy,power}`, unless resuming a file whose frame 0 lacks
     /// them (written by an older version: `gsd.hoomd` needs every frame's names in frame 0).
     particle_logs: bool,
+    /// Pad the box and log `foam/plate_gap` (not in a resumed file written without them).
+    plate_gap_log: bool,
+    padding: f64,
     energy: Vec<f32>,
     power: Vec<f32>,
     scratch: Vec<f64>,
@@ -220,6 +229,8 @@ impl Trajectory {
     fn with_writer(writer: GsdWriter, interval: f64, radii: &[f64], kinds: &[Kind]) -> Trajectory {
         Trajectory {
             particle_logs: writer.may_log("particles/foam/energy"),
+            plate_gap_log: writer.may_log("foam/plate_gap"),
+            padding: plate_padding(radii),
             energy: Vec::with_capacity(radii.len()),
             power: Vec::with_capacity(radii.len()),
             scratch: Vec::with_capacity(radii.len()),
@@ -231,6 +242,13 @@ impl Trajectory {
             typeids: kinds.iter().map(|&k| typeid(k)).collect(),
         }
     }
+}
+
+/// How much taller than the plate gap the GSD box is: twice the largest interaction range
+/// `2 R_max` (units `<R>`), so two bubbles on opposite plates are at least `2 R_max` apart
+/// through the periodic seam, even when one has crossed its plate by `R_max`.
+pub fn plate_padding(radii: &[f64]) -> f64 {
+    4.0 * radii.iter().fold(0.0, |m: f64, &r| m.max(r))
 }
 
 /// HOOMD's tilt factor `xy` of the box: the images' offset reduced to `[-L_x/2, L_x/2)`
@@ -301,23 +319,27 @@ impl Output for Trajectory {
         } else {
             &[]
         };
+        let plates = !bx.periodic_y() && self.plate_gap_log;
+        let box_ly = if plates { bx.ly + self.padding } else { bx.ly };
+        let log = [
+            ("foam/time", s.t),
+            ("foam/strain", s.strain),
+            ("foam/energy", inter.energy),
+            ("foam/stress_xy", inter.stress_xy(bx)),
+            ("foam/contacts", inter.contacts() as f64),
+            ("foam/plate_gap", bx.ly),
+        ];
         self.writer.write_hoomd_frame(&HoomdFrame {
             step: s.step,
             box_lx: bx.lx as f32,
-            box_ly: bx.ly as f32,
+            box_ly: box_ly as f32,
             box_xy: xy as f32,
             positions: &self.positions,
             diameters: &self.diameters,
             typeid: &self.typeids,
             image: &self.images,
             types: &TYPES,
-            log: &[
-                ("foam/time", s.t),
-                ("foam/strain", s.strain),
-                ("foam/energy", inter.energy),
-                ("foam/stress_xy", inter.stress_xy(bx)),
-                ("foam/contacts", inter.contacts() as f64),
-            ],
+            log: &log[..if plates { log.len() } else { log.len() - 1 }],
             particle_log,
         })
     }

@@ -1,4 +1,4 @@
-//! Adaptive explicit Runge–Kutta integration of `dr/dt = v(r)` (SPEC 6).
+//! Adaptive explicit Runge–Kutta integration of `dr/dt = v(r)` (MODEL.md §6).
 //!
 //! Bogacki–Shampine 3(2) (Appl. Math. Lett. 2, 321 (1989)): third-order solution, embedded
 //! second-order error estimate, first-same-as-last, so an accepted step costs three

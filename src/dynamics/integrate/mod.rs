@@ -1,4 +1,4 @@
-//! Time integration of `dr/dt = v(r)` (SPEC 6, 10): the [`Integrator`] trait and its methods,
+//! Time integration of `dr/dt = v(r)` (MODEL.md §6, 10): the [`Integrator`] trait and its methods,
 //! Bogacki–Shampine 3(2) ([`bs3`]), Runge–Kutta–Chebyshev ([`rkc`]) and the Rosenbrock-W
 //! methods ROS2 and ROS34PW2 ([`rosw`]).
 //!
@@ -230,7 +230,7 @@ pub(crate) fn max_abs(values: impl Iterator<Item = f64>) -> f64 {
     }
 }
 
-/// Integration method (`integrator.method`, SPEC 10).
+/// Integration method (`integrator.method`, MODEL.md §10).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum Method {
@@ -578,7 +578,7 @@ pub(crate) mod tests {
 
     /// Below the ramp, without the drag floor, the pair separates in finite time at relative
     /// speed `2 k delta_w`; with it each bubble has the drag of one full contact, so the
-    /// overlap decays as `exp(-2 k t)` and never opens (SPEC 4: no relay at touching).
+    /// overlap decays as `exp(-2 k t)` and never opens (MODEL.md §4: no relay at touching).
     #[test]
     fn pair_below_the_ramp_separates_in_finite_time_without_the_floor() {
         let ramp = 1e-3;

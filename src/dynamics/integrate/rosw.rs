@@ -1,4 +1,4 @@
-//! Rosenbrock-W methods (SPEC 6): linearly implicit one-step methods whose order does not
+//! Rosenbrock-W methods (MODEL.md §6): linearly implicit one-step methods whose order does not
 //! depend on the matrix `T` that stands in for the Jacobian (Hairer & Wanner, *Solving
 //! Ordinary Differential Equations II*, IV.7). A step of `s` stages, in the transformed
 //! variables that need no product with `T` (their eq. 7.25):
