@@ -136,6 +136,15 @@ fn run_folder_has_the_contracted_files_and_columns() {
     assert_eq!(rows.len(), 41);
     let last_strain: f64 = rows[40].split(',').nth(1).unwrap().parse().unwrap();
     assert_eq!(last_strain, 0.4);
+    // every column is a number (numpy.loadtxt reads it), `measured` 0 in the transient
+    let transient = 0.4 - s["strain_measured"].as_f64().unwrap();
+    assert!(transient > 0.0, "{transient}");
+    for r in &rows {
+        let v: Vec<f64> = r.split(',').map(|x| x.parse().unwrap()).collect();
+        let measured = if v[1] >= transient - 1e-12 { 1.0 } else { 0.0 };
+        assert_eq!(v[v.len() - 1], measured, "{r}");
+    }
+    assert_eq!(s["units"]["timeseries.csv"]["t"], "tau_d");
     // the resolved config is complete and loads back
     let cfg = foam::io::config::Config::load(Some(&dir.join("config.toml")), &[]).unwrap();
     assert_eq!(cfg.system.n_bubbles, 36);

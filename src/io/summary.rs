@@ -173,9 +173,33 @@ pub fn read(dir: &Path) -> Result<Summary> {
     serde_json::from_str(&text).map_err(|e| anyhow!("{}: not a run summary: {e}", path.display()))
 }
 
-/// Writes `dir/summary.json` atomically.
+/// Writes `dir/summary.json` atomically, with a `units` table: the unit of each of its
+/// fields and of each column of the run folder's tables ([`super::tables::UNITS`]).
 pub fn write(dir: &Path, s: &Summary) -> Result<()> {
-    let text = serde_json::to_string_pretty(s)? + "\n";
+    let mut v = serde_json::to_value(s)?;
+    let obj = v.as_object_mut().expect("a summary is an object");
+    let units_of = |names: &mut dyn Iterator<Item = &str>| -> serde_json::Map<String, _> {
+        names
+            .map(|n| {
+                // every name has one (tested); an unknown one says so rather than fail a run
+                let u = super::tables::unit(n).unwrap_or("unknown");
+                (n.to_string(), serde_json::Value::from(u))
+            })
+            .collect()
+    };
+    let mut units = serde_json::Map::new();
+    units.insert(
+        FILE.into(),
+        units_of(&mut obj.keys().map(String::as_str)).into(),
+    );
+    for (file, columns) in super::tables::RUN_TABLES {
+        units.insert(
+            file.to_string(),
+            units_of(&mut columns.iter().copied()).into(),
+        );
+    }
+    obj.insert("units".into(), units.into());
+    let text = serde_json::to_string_pretty(&v)? + "\n";
     super::files::write_atomic(&dir.join(FILE), text.as_bytes())
 }
 
@@ -217,5 +241,48 @@ mod tests {
         std::fs::write(d.path().join(FILE), v.to_string()).unwrap();
         let e = format!("{:#}", read(d.path()).unwrap_err());
         assert!(e.contains("phi"), "{e}");
+    }
+
+    #[test]
+    fn every_field_and_column_has_its_unit() {
+        let d = tempfile::tempdir().unwrap();
+        let x = Some(1.0);
+        let s = Summary {
+            error: Some("e".into()),
+            e_b_plates: x,
+            turnover: vec![(0.1, 2.0)],
+            stress_xy_mean: x,
+            stress_xy_sem: x,
+            pressure_mean: x,
+            pressure_sem: x,
+            amplitude: x,
+            frequency: x,
+            storage_modulus: x,
+            loss_modulus: x,
+            cycles_measured: Some(1),
+            stress_applied: x,
+            plate_drag: x,
+            rate_measured: x,
+            stress_xy_time_mean: x,
+            time_end: x,
+            strain_end: x,
+            ..Summary::default()
+        };
+        write(d.path(), &s).unwrap();
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(d.path().join(FILE)).unwrap()).unwrap();
+        let units = v["units"].as_object().unwrap();
+        let fields = v.as_object().unwrap().len() - 1;
+        assert_eq!(units[FILE].as_object().unwrap().len(), fields);
+        assert_eq!(units["timeseries.csv"]["t"], "tau_d");
+        assert_eq!(units["drops.csv"]["duration"], "1");
+        assert_eq!(units["drops.csv"]["duration_tau"], "tau_d");
+        for (file, table) in units {
+            for (name, unit) in table.as_object().unwrap() {
+                assert_ne!(unit, "unknown", "{file}: {name} has no unit");
+            }
+        }
+        // a summary with its units table still reads
+        assert_eq!(read(d.path()).unwrap(), s);
     }
 }

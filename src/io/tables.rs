@@ -20,6 +20,121 @@ pub trait Table: Serialize {
     const REQUIRED: &'static [&'static str] = Self::COLUMNS;
 }
 
+/// The unit of every column of the run folder's tables and of every field of
+/// `summary.json`, by name: one name, one unit, in every file (MODEL.md §1, §9). "1" is a
+/// pure number (strain included), "count" a number of things, "bool" true or false.
+pub const UNITS: &[(&str, &str)] = &[
+    // time
+    ("t", "tau_d"),
+    ("step_size", "tau_d"),
+    ("duration_tau", "tau_d"),
+    ("relax_time", "tau_d"),
+    ("time_end", "tau_d"),
+    ("wall_seconds", "s"),
+    // strain and strain durations
+    ("strain", "1"),
+    ("start_strain", "1"),
+    ("end_strain", "1"),
+    ("begin_strain", "1"),
+    ("mid_strain", "1"),
+    ("duration", "1"),
+    ("strain_measured", "1"),
+    ("strain_end", "1"),
+    ("amplitude", "1"),
+    // rates
+    ("rate", "1/tau_d"),
+    ("rate_measured", "1/tau_d"),
+    ("frequency", "1/tau_d"),
+    ("rate_drops", "1/(bubble strain)"),
+    ("rate_t1", "1/(bubble strain)"),
+    ("rate_events", "1/(bubble strain)"),
+    // energies
+    ("energy", "F0 <R>"),
+    ("energy_per_bubble", "F0 <R>"),
+    ("wall_energy", "F0 <R>"),
+    ("delta_e", "F0 <R>"),
+    ("e_b", "F0 <R>"),
+    ("e_b_plates", "F0 <R>"),
+    ("delta_e_over_eb", "1"),
+    // stresses and moduli (force per unit length in 2D)
+    ("stress_xy", "F0/<R>"),
+    ("stress_xy_mean", "F0/<R>"),
+    ("stress_xy_sem", "F0/<R>"),
+    ("stress_xy_time_mean", "F0/<R>"),
+    ("pressure_mean", "F0/<R>"),
+    ("pressure_sem", "F0/<R>"),
+    ("stress_applied", "F0/<R>"),
+    ("storage_modulus", "F0/<R>"),
+    ("loss_modulus", "F0/<R>"),
+    ("plate_drag", "b/<R>"),
+    ("max_force", "F0"),
+    // lengths
+    ("x", "<R>"),
+    ("y", "<R>"),
+    ("lx", "<R>"),
+    ("ly", "<R>"),
+    ("drag_ramp", "<R>"),
+    // pure numbers
+    ("phi", "1"),
+    ("proximity", "1"),
+    ("coordination", "1"),
+    ("fraction_in_drops", "1"),
+    ("turnover", "[strain lag, bubbles]"),
+    ("n_expected", "count"),
+    // counts
+    ("contacts", "count"),
+    ("rattlers", "count"),
+    ("n_changed", "count"),
+    ("n_bubbles", "count"),
+    ("n_interior", "count"),
+    ("n_bottom", "count"),
+    ("n_top", "count"),
+    ("n_t1", "count"),
+    ("drops_total", "count"),
+    ("drops_counted", "count"),
+    ("t1_total", "count"),
+    ("t1_counted", "count"),
+    ("events_total", "count"),
+    ("events_counted", "count"),
+    ("cycles_measured", "count"),
+    ("steps_accepted", "count"),
+    ("steps_rejected", "count"),
+    ("rhs_evaluations", "count"),
+    ("integration_steps", "count"),
+    ("neighbour_list_builds", "count"),
+    ("equilibration_iterations", "count"),
+    ("peak_memory_bytes", "bytes"),
+    // identities and flags
+    ("i", "bubble index"),
+    ("j", "bubble index"),
+    ("k", "bubble index"),
+    ("l", "bubble index"),
+    ("seed", "-"),
+    ("version", "-"),
+    ("status", "-"),
+    ("error", "-"),
+    ("dissipation", "-"),
+    ("boundary", "-"),
+    ("protocol", "-"),
+    ("method", "-"),
+    ("counted", "bool"),
+    ("measured", "0 or 1"),
+];
+
+/// The unit of a column or summary field named `name` ([`UNITS`]).
+pub fn unit(name: &str) -> Option<&'static str> {
+    UNITS.iter().find(|(n, _)| *n == name).map(|(_, u)| *u)
+}
+
+/// The run folder's tables and their columns, for the units table of `summary.json`.
+pub const RUN_TABLES: &[(&str, &[&str])] = &[
+    ("timeseries.csv", TimeseriesRow::COLUMNS),
+    ("aqs.csv", AqsRow::COLUMNS),
+    ("drops.csv", DropRow::COLUMNS),
+    ("t1.csv", T1Row::COLUMNS),
+    ("events.csv", EventRow::COLUMNS),
+];
+
 /// A whole table in memory: the header, then one line per row.
 pub fn to_csv<T: Table>(rows: &[T]) -> Result<Vec<u8>> {
     let mut w = TableWriter::<T, Vec<u8>>::new(Vec::new())?;
@@ -180,9 +295,16 @@ pub struct TimeseriesRow {
     pub coordination: f64,
     pub rattlers: usize,
     pub step_size: f64,
+    /// 1 past the transient (`shear.transient`): the row is in the measured part; 0 in
+    /// the transient. A number, not `true`/`false`, so that the file stays all-numeric
+    /// for `numpy.loadtxt`.
+    #[serde(default)]
+    pub measured: u8,
 }
 
 impl Table for TimeseriesRow {
+    /// All but `measured`, which older runs lack.
+    const REQUIRED: &'static [&'static str] = Self::COLUMNS.split_at(10).0;
     const COLUMNS: &'static [&'static str] = &[
         "t",
         "strain",
@@ -194,6 +316,7 @@ impl Table for TimeseriesRow {
         "coordination",
         "rattlers",
         "step_size",
+        "measured",
     ];
 }
 
@@ -449,6 +572,7 @@ mod tests {
             coordination: 4.5,
             rattlers: 1,
             step_size: 0.5,
+            measured: 1,
         });
         header_matches(BubbleRow {
             i: 0,

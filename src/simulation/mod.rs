@@ -56,6 +56,8 @@ pub struct StepView<'a> {
     pub model: &'a Model,
     /// How the step to this state relaxed, for a quasistatic protocol.
     pub relaxation: Option<Relaxation>,
+    /// Past the transient: the state belongs to the measured part.
+    pub measured: bool,
 }
 
 /// When an output runs.
@@ -408,6 +410,7 @@ impl Simulation {
             bubble_energy: &self.bubble_energy,
             model: &self.model,
             relaxation,
+            measured: self.measurements.measured_since.is_some(),
         };
         for s in &mut self.outputs {
             if s.is_due(strain) {
@@ -501,6 +504,7 @@ impl Simulation {
             bubble_energy: &self.bubble_energy,
             model: &self.model,
             relaxation: None,
+            measured: self.measurements.measured_since.is_some(),
         };
         let mut first_error = None;
         for s in &mut self.outputs {

@@ -132,6 +132,7 @@ pub fn timeseries_row(s: &StepView) -> Option<TimeseriesRow> {
         coordination: 2.0 * contacts as f64 / n as f64,
         rattlers,
         step_size: s.h,
+        measured: s.measured.into(),
     })
 }
 
