@@ -147,7 +147,7 @@ fn drop_render_shows_the_changed_bubbles(run: &Path) {
     };
     let panel = Panel::of(&end_foam, String::new());
     let rgb = |c: plotters::style::RGBColor| [c.0, c.1, c.2];
-    let mut checked = 0;
+    let (mut checked, mut plates_changed) = (0, 0);
     for i in 0..start.len() {
         // skip a centre that another disk covers
         let covered = (0..start.len()).any(|j| {
@@ -160,7 +160,10 @@ fn drop_render_shows_the_changed_bubbles(run: &Path) {
         let (x, y) = panel.pixel(pos1[i], h);
         let x = x as usize + 2 * PANEL_WIDTH as usize;
         let at = (y as usize * w as usize + x) * ch;
-        let expect = if changed[i] {
+        // plate bubbles keep their colours even when they changed neighbours
+        let interior = start.kinds[i] == foam::model::Kind::Interior;
+        plates_changed += usize::from(changed[i] && !interior);
+        let expect = if changed[i] && interior {
             rgb(CHANGED)
         } else {
             rgb(kind_color(start.kinds[i]))
@@ -174,6 +177,8 @@ fn drop_render_shows_the_changed_bubbles(run: &Path) {
         checked += 1;
     }
     assert!(checked > start.len() / 2, "only {checked} bubbles checked");
+    // this drop changes plate bubbles' neighbours too, so the plates' colours are tested
+    assert!(plates_changed > 0, "no plate bubble changed neighbours");
 }
 
 #[test]

@@ -269,7 +269,7 @@ pub enum PlotCommand {
         /// The swept parameter: rate, phi or n_bubbles.
         #[arg(long, default_value = "rate")]
         by: String,
-        /// Folder for rates_<by>.png and .svg.
+        /// Folder for `rates_<by>.png` and `.svg`.
         #[arg(long, default_value = ".")]
         out: PathBuf,
     },

@@ -1,6 +1,6 @@
 //! The application: the command line ([`cli`]), run folders ([`run`]), `foam analyze`
 //! ([`analyze`]), sweeps ([`sweep`]), the paper's reproduction ([`reproduce`]) and
-//! benchmarks ([`bench`]), signals ([`interrupt`]). Uses every other layer.
+//! benchmarks ([`bench`](mod@bench)), signals ([`interrupt`]). Uses every other layer.
 
 pub mod analyze;
 pub mod bench;

@@ -120,7 +120,7 @@ pub struct OscillationArgs {
 
 #[derive(Args, Clone, Debug)]
 pub struct CreepArgs {
-    /// Applied shear stresses (units F0 / <R>), each > 0.
+    /// Applied shear stresses (units F0 / ⟨R⟩), each > 0.
     #[arg(long, value_delimiter = ',', default_values_t = vec![2e-3, 4e-3, 6e-3, 8e-3, 1.2e-2, 2e-2])]
     pub stresses: Vec<f64>,
     /// Gas area fraction.

@@ -151,7 +151,7 @@ impl JacobianInputs<'_> {
     /// ```
     ///
     /// the second term only inside the ramp (`0 < delta < delta_w`) and not where the floor
-    /// holds `N~_i = 1` ([`JacobianInputs::ramp_of_row`]); a plate bubble's row
+    /// holds `N~_i = 1` (`JacobianInputs::ramp_of_row`); a plate bubble's row
     /// is zero through its `inv` (a branch there costs a fifth of the pass). The pair adds
     /// minus each block to its row's diagonal block.
     #[inline(always)]

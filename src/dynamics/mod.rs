@@ -116,7 +116,7 @@ impl Shear {
 /// A top plate driven by a force instead of a rate (stress-controlled shear, MODEL.md §10): an
 /// overdamped rigid body whose velocity balances the applied force, the foam's forces on
 /// its bubbles and its own drag, `drag V = force + sum_{i in top} F_i,x` (plus, under local
-/// drag, the drag of its contacts: [`Model::driven_local`]). The imposed flow is the
+/// drag, the drag of its contacts: `Model::driven_local`). The imposed flow is the
 /// plate's: `gamma_dot = V / L_y`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PlateDrive {
@@ -139,7 +139,7 @@ impl PlateDrive {
 }
 
 /// Each bubble's non-affine power `P_i = F_i . (v_i - gamma_dot y_i x_hat)` (units
-/// F0 <R> / tau_d): the work rate of its elastic and wall forces `F_i` along its motion
+/// F0 ⟨R⟩ / tau_d): the work rate of its elastic and wall forces `F_i` along its motion
 /// relative to the imposed flow. Under mean-field drag `F_i = b (N_i + eps)(v_i - v_aff)`,
 /// so `P_i = b (N_i + eps) |v_i - v_aff|^2`, the drag's dissipation rate; under local drag
 /// it is the elastic energy a bubble feeds into non-affine motion. Between rearrangements

@@ -173,7 +173,7 @@ pub struct AnalysisReport {
     /// How the drop statistics depend on a floor on `Delta E / E_b`.
     #[serde(default)]
     pub floor_table: Vec<FloorRow>,
-    /// Mean shear stress and pressure of the runs (units F0 / <R>), across runs; `None`
+    /// Mean shear stress and pressure of the runs (units F0 / ⟨R⟩), across runs; `None`
     /// when a run's summary predates them.
     #[serde(default)]
     pub stress_xy: Option<Spread>,

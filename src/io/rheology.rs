@@ -12,7 +12,7 @@ use std::fmt::Write as _;
 pub struct FlowPoint {
     pub phi: f64,
     pub rate: f64,
-    /// Mean over seeds of each run's mean `sigma_xy` (units F0 / <R>).
+    /// Mean over seeds of each run's mean `sigma_xy` (units F0 / ⟨R⟩).
     pub stress_xy_mean: f64,
     /// Its standard error: across seeds, or the run's block error for one seed.
     pub stress_xy_sem: f64,
@@ -84,7 +84,7 @@ impl FlowCurve {
 }
 
 /// One amplitude of an oscillation sweep (`oscillation.csv`): moduli averaged over seeds
-/// (units F0 / <R>), with standard errors (0 for one seed).
+/// (units F0 / ⟨R⟩), with standard errors (0 for one seed).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct OscillationPoint {
     pub amplitude: f64,
@@ -152,7 +152,7 @@ impl Oscillation {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct JammingPoint {
     pub phi: f64,
-    /// `G'` of a small slow oscillation (units F0 / <R>), 0 when unjammed.
+    /// `G'` of a small slow oscillation (units F0 / ⟨R⟩), 0 when unjammed.
     pub shear_modulus: f64,
     pub shear_modulus_sem: f64,
     /// Mean shear stress of the slow constant-rate run.
@@ -239,13 +239,13 @@ impl Jamming {
 /// errors (0 for one seed).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CreepPoint {
-    /// Applied shear stress (units F0 / <R>).
+    /// Applied shear stress (units F0 / ⟨R⟩).
     pub stress: f64,
     /// Mean rate over the measured part, or the whole run if it stopped before (1/tau_d).
     pub rate_measured: f64,
     pub rate_sem: f64,
     /// The foam's mean shear stress over time in the measured part (virial, units
-    /// F0 / <R>), over the runs that reached it (NaN if none did).
+    /// F0 / ⟨R⟩), over the runs that reached it (NaN if none did).
     pub stress_xy_time_mean: f64,
     /// Strain reached (accumulated) and the time it took (units tau_d).
     pub strain_final: f64,

@@ -88,19 +88,19 @@ pub struct Summary {
     /// Fraction of the measured strain spent inside drops of the total energy (MODEL.md §10).
     #[serde(default)]
     pub fraction_in_drops: f64,
-    /// Mean shear stress `sigma_xy` over the measured strain (virial, units F0 / <R>), and
+    /// Mean shear stress `sigma_xy` over the measured strain (virial, units F0 / ⟨R⟩), and
     /// its standard error from 16 block averages (null with fewer than 2 blocks).
     #[serde(default)]
     pub stress_xy_mean: Option<f64>,
     #[serde(default)]
     pub stress_xy_sem: Option<f64>,
-    /// Mean pressure of the bubble-bubble repulsion (virial, units F0 / <R>) and its error.
+    /// Mean pressure of the bubble-bubble repulsion (virial, units F0 / ⟨R⟩) and its error.
     #[serde(default)]
     pub pressure_mean: Option<f64>,
     #[serde(default)]
     pub pressure_sem: Option<f64>,
     /// Under oscillatory shear: amplitude, angular frequency, and the storage and loss
-    /// moduli `G'`, `G''` (units F0 / <R>) over the complete cycles after the transient.
+    /// moduli `G'`, `G''` (units F0 / ⟨R⟩) over the complete cycles after the transient.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub amplitude: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -111,7 +111,7 @@ pub struct Summary {
     pub loss_modulus: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cycles_measured: Option<u64>,
-    /// Under stress control: the applied stress (units F0/<R>), the plate's drag per unit
+    /// Under stress control: the applied stress (units F0/⟨R⟩), the plate's drag per unit
     /// length, and the mean rate over the measured part (over the whole run if it ended
     /// before the transient), `rate_measured` (units 1/tau_d).
     #[serde(default, skip_serializing_if = "Option::is_none")]

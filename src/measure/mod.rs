@@ -25,10 +25,10 @@ pub struct Measurements {
     pub drops: DropDetector,
     pub t1: T1Detector,
     pub rearrangements: RearrangementDetector,
-    /// Shear stress `sigma_xy` (virial, units F0 / <R>) over the measured part.
+    /// Shear stress `sigma_xy` (virial, units F0 / ⟨R⟩) over the measured part.
     #[serde(default)]
     pub stress_xy: BlockMean,
-    /// Pressure of the bubble-bubble repulsion (virial, units F0 / <R>).
+    /// Pressure of the bubble-bubble repulsion (virial, units F0 / ⟨R⟩).
     #[serde(default)]
     pub pressure: BlockMean,
     /// Storage and loss moduli, under oscillatory shear.

@@ -39,7 +39,7 @@ pub struct Rearrangement {
     pub n_bubbles: usize,
     /// T1 events in it.
     pub n_t1: usize,
-    /// Elastic energy released by its bubbles (units F0 <R>).
+    /// Elastic energy released by its bubbles (units F0 ⟨R⟩).
     pub delta_e: f64,
     /// Began inside the measured part.
     pub counted: bool,

@@ -8,10 +8,10 @@ use serde::{Deserialize, Serialize};
 /// scaled by the reduced chi-square when there are degrees of freedom left).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct HerschelBulkley {
-    /// `sigma_y` (units F0 / <R>); held at 0 when the free fit would make it negative.
+    /// `sigma_y` (units F0 / ⟨R⟩); held at 0 when the free fit would make it negative.
     pub yield_stress: f64,
     pub yield_stress_err: f64,
-    /// `K` (units F0 <R>^-1 tau_d^n).
+    /// `K` (units F0 ⟨R⟩^-1 tau_d^n).
     pub consistency: f64,
     pub consistency_err: f64,
     /// `n`.
@@ -413,7 +413,7 @@ pub fn fit_collapse(curves: &[(f64, Vec<(f64, f64)>)]) -> Option<Collapse> {
 /// over whole cycles: `G' = (omega / (pi gamma_0 n)) int sigma sin(omega t) dt` and
 /// `G'' = (omega / (pi gamma_0 n)) int sigma cos(omega t) dt` over `n` complete cycles
 /// from `t_from` (trapezoids between accepted states; the protocol lands on every cycle
-/// boundary, so no interval straddles one). Units F0 / <R>.
+/// boundary, so no interval straddles one). Units F0 / ⟨R⟩.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Moduli {
     amplitude: f64,

@@ -63,7 +63,7 @@ pub struct Interactions {
     /// Overlapping pairs `d_ij < R_i + R_j`, `i < j`, sorted ([`Want::overlaps`]; the rest
     /// with [`Want::energy`]): of the last evaluation that computed them.
     pub overlaps: Vec<(u32, u32)>,
-    /// Elastic energy `E = sum_pairs k_ij delta_ij^2 / 2` (units F0 <R>).
+    /// Elastic energy `E = sum_pairs k_ij delta_ij^2 / 2` (units F0 ⟨R⟩).
     pub energy: f64,
     /// Wall energy `sum (F0 / 2R_i) (R_i - h_i)^2`, kept apart from `E`.
     pub wall_energy: f64,
@@ -103,7 +103,7 @@ impl Interactions {
 
 /// Each bubble's elastic energy: half of each of its pairs' `k delta^2 / 2`, over the
 /// overlapping pairs `overlaps` (so the energies add up to `E`). Returns the pressure of
-/// the bubble-bubble repulsion (virial, per unit area, units F0 / <R>),
+/// the bubble-bubble repulsion (virial, per unit area, units F0 / ⟨R⟩),
 /// `p = (1/2A) sum_pairs d_ij |F_ij|`, `|F_ij| = k delta_ij`, `k = 1/(R_i + R_j)`; it is
 /// `-dE/dA` under a uniform dilation. Same pass, since both need each pair's distance.
 pub fn bubble_energies(
@@ -131,7 +131,7 @@ pub fn bubble_energies(
 }
 
 /// Elastic energy of the pairs whose two bubbles are glued to the same plate,
-/// `sum k delta^2 / 2` over such overlapping pairs (units F0 <R>). Those bubbles move
+/// `sum k delta^2 / 2` over such overlapping pairs (units F0 ⟨R⟩). Those bubbles move
 /// rigidly with their plate, so this part of `E` is a constant of the run: it sets a floor
 /// under `E_b` that no rearrangement can release (issue 12 asks for `E_b` without it).
 /// Plates hold about `sqrt(N)` bubbles each, so the all-pairs loop is cheap.

@@ -137,13 +137,18 @@ fn log_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     }
 }
 
-/// Paper Fig. 1: E vs strain, ΔE/E_b and N/N_bub of each counted drop, T1 midpoints.
+/// Paper Fig. 1: E vs strain, ΔE/E_b and N/N_bub of each counted drop, and the counted
+/// T1s as a raster: a mark at each T1's midpoint for each of its four bubbles, so that
+/// where and how often they happen shows (hundreds of T1s as spikes of equal height
+/// would fill the panel).
 pub struct Fig1 {
     pub title: String,
     pub energy: Vec<(f64, f64)>,
     /// `(start strain, ΔE/E_b, N/N_bub)` of counted drops.
     pub drops: Vec<(f64, f64, f64)>,
-    pub t1_mid: Vec<f64>,
+    /// `(midpoint strain, bubble index)`, four per counted T1.
+    pub t1_raster: Vec<(f64, f64)>,
+    pub n_bubbles: usize,
 }
 
 impl Fig1 {
@@ -164,16 +169,17 @@ impl Fig1 {
                 )
             })
             .collect();
-        let t1_mid = read_table::<T1Row>(&run.join("t1.csv"))?
+        let t1_raster = read_table::<T1Row>(&run.join("t1.csv"))?
             .into_iter()
             .filter(|t| t.counted)
-            .map(|t| t.mid_strain)
+            .flat_map(|t| [t.i, t.j, t.k, t.l].map(|b| (t.mid_strain, b as f64)))
             .collect();
         Ok(Fig1 {
             title: format!("{} ({} bubbles)", run.display(), n_bub),
             energy,
             drops,
-            t1_mid,
+            t1_raster,
+            n_bubbles: n_bub as usize,
         })
     }
 }
@@ -238,22 +244,29 @@ impl Figure for Fig1 {
             RED,
             "(c) strain γ",
         )?;
-        spikes(
-            &panels[3],
-            "T1",
-            self.t1_mid.iter().map(|&x| (x, 1.0)).collect(),
-            GREEN,
-            "(d) strain γ (T1 midpoints)",
-        )?;
+        let mut c = chart(&panels[3], 0.0..x_hi, 0.0..self.n_bubbles as f64)?;
+        c.configure_mesh()
+            .x_desc("(d) strain γ (T1 midpoints, a mark per bubble of each T1)")
+            .y_desc("bubble")
+            .draw()
+            .map_err(pe)?;
+        c.draw_series(
+            self.t1_raster
+                .iter()
+                .map(|&p| Circle::new(p, 1, GREEN.filled())),
+        )
+        .map_err(pe)?;
         Ok(())
     }
 }
 
-/// The non-empty bins `(bin_center, density)` of a distribution table.
-fn density(path: &Path) -> Result<Vec<(f64, f64)>> {
+/// The bins `(bin_center, density)` of a distribution table: all of them for linear axes,
+/// where an empty bin is a zero the curve must go down to (not a gap to join across), or
+/// only the non-empty ones for logarithmic axes.
+fn density(path: &Path, empty_too: bool) -> Result<Vec<(f64, f64)>> {
     Ok(read_table::<BinRow>(path)?
         .into_iter()
-        .filter(|b| b.count > 0)
+        .filter(|b| empty_too || b.count > 0)
         .map(|b| (b.bin_center, b.density))
         .collect())
 }
@@ -286,15 +299,15 @@ impl Series {
                 a.dissipation,
                 a.drops_counted
             ),
-            p_delta_e: density(&dir.join("p_delta_e.csv"))?,
+            p_delta_e: density(&dir.join("p_delta_e.csv"), false)?,
             slope: a.slope_fit.map(|f| (f.slope, f.x_lo, f.x_hi)),
-            p_n: density(&dir.join("p_n.csv"))?,
+            p_n: density(&dir.join("p_n.csv"), true)?,
             scatter: read_table::<ScatterRow>(&dir.join("scatter.csv"))?
                 .into_iter()
                 .map(|r| (r.n_changed as f64, r.delta_e_over_eb))
                 .collect(),
-            drop_durations: density(&dir.join("drop_durations.csv"))?,
-            t1_durations: density(&dir.join("t1_durations.csv"))?,
+            drop_durations: density(&dir.join("drop_durations.csv"), true)?,
+            t1_durations: density(&dir.join("t1_durations.csv"), true)?,
         })
     }
 }
@@ -346,10 +359,9 @@ impl Figure for Distributions {
         for (k, s) in self.0.iter().enumerate() {
             let col = color(k);
             c.draw_series(s.p_delta_e.iter().map(|&p| Circle::new(p, 4, col.filled())))
-                .map_err(pe)?
-                .label(s.label.clone())
-                .legend(move |(x, y)| Circle::new((x + 10, y), 4, col.filled()));
+                .map_err(pe)?;
         }
+        let mut fitted = None;
         if let Some((slope, lo, hi)) = self.0.first().and_then(|s| s.slope) {
             // through the geometric mean of the first series inside the fit range
             let inside: Vec<&(f64, f64)> = self.0[0]
@@ -365,18 +377,35 @@ impl Figure for Distributions {
                     [(lo, line(lo)), (hi, line(hi))],
                     BLACK.stroke_width(2),
                 ))
-                .map_err(pe)?
-                .label(format!("fitted slope {slope:.2}"))
-                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
+                .map_err(pe)?;
+                fitted = Some(slope);
             }
         }
-        c.configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .border_style(BLACK)
-            .background_style(WHITE.mix(0.8))
-            .label_font(("sans-serif", 11))
-            .draw()
+        // the legend in the sixth panel, where it covers no data
+        let key = &panels[5];
+        for (k, s) in self.0.iter().enumerate() {
+            let y = 30 + 40 * k as i32;
+            key.draw(&Circle::new((20, y), 5, color(k).filled()))
+                .map_err(pe)?;
+            // "folder: parameters" on two lines, to fit the panel
+            let (name, params) = s.label.split_once(": ").unwrap_or((&s.label, ""));
+            for (row, text) in [name, params].into_iter().enumerate() {
+                let at = (34, y - 7 + 16 * row as i32);
+                key.draw(&Text::new(text.to_string(), at, ("sans-serif", 12)))
+                    .map_err(pe)?;
+            }
+        }
+        if let Some(slope) = fitted {
+            let y = 30 + 40 * self.0.len() as i32;
+            key.draw(&PathElement::new(
+                vec![(10, y), (30, y)],
+                BLACK.stroke_width(2),
+            ))
             .map_err(pe)?;
+            let text = format!("(a) fitted slope {slope:.2} of the first series");
+            key.draw(&Text::new(text, (34, y - 7), ("sans-serif", 12)))
+                .map_err(pe)?;
+        }
         let curves = |f: fn(&Series) -> &Vec<(f64, f64)>| -> Vec<&[(f64, f64)]> {
             self.0.iter().map(|s| f(s).as_slice()).collect()
         };

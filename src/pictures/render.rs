@@ -196,6 +196,16 @@ impl Panel {
         }
         area.draw(&Text::new(self.label.clone(), (m, 4), ("sans-serif", 16)))
             .map_err(pe)?;
+        // scale bar in the bottom margin: one mean bubble diameter, 2⟨R⟩
+        let (y, x0) = (h as i32 - m / 2, m);
+        let x1 = x0 + (2.0 * self.scale()).round() as i32;
+        area.draw(&PathElement::new(
+            vec![(x0, y), (x1, y)],
+            BLACK.stroke_width(3),
+        ))
+        .map_err(pe)?;
+        area.draw(&Text::new("2⟨R⟩", (x1 + 6, y - 7), ("sans-serif", 13)))
+            .map_err(pe)?;
         Ok(())
     }
 }
@@ -410,12 +420,14 @@ pub fn render_drop(run: &Path, pick: &Pick, out: &Path) -> Result<[PathBuf; 2]> 
             },
             format!("drop {k} {label}: strain {strain:.4}"),
         );
-        for (f, c) in p
+        // plate bubbles keep their colours, so that the plates stay told apart
+        for ((f, c), kind) in p
             .fill
             .iter_mut()
             .zip(changed_bubbles(start.len(), base, overlaps))
+            .zip(&start.kinds)
         {
-            if c {
+            if c && *kind == Kind::Interior {
                 *f = CHANGED;
             }
         }

@@ -6,7 +6,7 @@
 //! `zeta L_x V = sigma L_x + sum_{i in top} F_i,x`,
 //!
 //! with `F_i` the forces of the foam on the top plate's bubbles (units F0) and `zeta` the
-//! plate's drag per unit length (units b / <R>). The mean-field reference flow is the
+//! plate's drag per unit length (units b / ⟨R⟩). The mean-field reference flow is the
 //! plate's own: `gamma_dot = V / L_y` at every instant. Without the plate drag the balance
 //! would be a constraint on positions (an index-2 differential-algebraic system) whose
 //! plate velocity diverges when the foam yields; `zeta` regularises it and sets how fast the
