@@ -168,11 +168,22 @@ fn bad_sweep_files_are_refused_with_the_reason() {
         ("[vary]\n\"shear.rat\" = [1e-3]\n", "unknown field `rat`"),
         ("[vary]\n\"system.phi\" = [0.0]\n", "system.phi = 0"),
         ("speed = 1\n", "unknown key `speed`"),
+        // issue 27: these panicked, aborted or allocated gigabytes, even with --list
+        ("seeds = 9223372036854775807\n", "a count in [1, 1000000]"),
+        ("seeds = 100000000000\n", "a count in [1, 1000000]"),
+        (
+            "seeds = 1000\n[vary]\n\"shear.rate\" = { log = [1e-4, 1e-2], n = 100000000 }\n",
+            "n in [1, 1000000]",
+        ),
+        (
+            "seeds = 1000\n[vary]\n\"shear.rate\" = { log = [1e-4, 1e-2], n = 10000 }\n",
+            "more than 1000000 points (shear.rate: 10000 x seeds: 1000)",
+        ),
     ] {
         std::fs::write(d.path().join("bad.toml"), text).unwrap();
         let o = Command::new(env!("CARGO_BIN_EXE_foam"))
             .current_dir(d.path())
-            .args(["sweep", "bad.toml"])
+            .args(["sweep", "--list", "bad.toml"])
             .output()
             .unwrap();
         let err = format!("{:#}", String::from_utf8_lossy(&o.stderr));

@@ -71,7 +71,7 @@ def table(study: Path) -> None:
           " events / bubble / strain | fraction in drops | σ_xy | s / strain / seed | RHS / strain / seed |")
     print("|" + "---|" * 14)
     for r in rows:
-        f = {k: float(v) for k, v in r.items() if k != "group"}
+        f = {k: float(v) if v != "" else float("nan") for k, v in r.items() if k != "group"}
         runs = f"{int(f['completed'])}" if f["completed"] == f["runs"] else \
             f"{int(f['completed'])} of {int(f['runs'])}"
         print(f"| {r['group']} | {runs} | {int(f['drops']):,} "

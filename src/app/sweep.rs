@@ -26,6 +26,11 @@ use anyhow::{bail, Context, Result};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 
+/// The most points (run folders) one sweep file may have: a million runs, far past any
+/// cluster allocation, is a typo; refusing it before the product is built keeps `--list`
+/// and the Slurm scripts from allocating gigabytes.
+pub const MAX_POINTS: usize = 1_000_000;
+
 /// One point of a sweep: its overrides (including the seed) and its folder.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Point {
@@ -55,8 +60,8 @@ fn values_of(key: &str, v: &toml::Value) -> Result<Vec<toml::Value>> {
             let n = t
                 .get("n")
                 .and_then(|n| n.as_integer())
-                .filter(|n| *n >= 1)
-                .with_context(|| format!("vary.{key}: a range needs n >= 1"))?
+                .filter(|n| (1..=MAX_POINTS as i64).contains(n))
+                .with_context(|| format!("vary.{key}: a range needs n in [1, {MAX_POINTS}]"))?
                 as usize;
             let (kind, ends) = if let Some(e) = t.get("log") {
                 ("log", e)
@@ -129,7 +134,9 @@ impl Sweep {
         let dir = PathBuf::from(doc.get("dir").and_then(|d| d.as_str()).unwrap_or("sweep"));
         let seeds: Vec<i64> = match doc.get("seeds") {
             None => vec![1],
-            Some(toml::Value::Integer(n)) if *n >= 1 => (1..=*n).collect(),
+            Some(toml::Value::Integer(n)) if (1..=MAX_POINTS as i64).contains(n) => {
+                (1..=*n).collect()
+            }
             Some(toml::Value::Array(a)) if !a.is_empty() => a
                 .iter()
                 .map(|s| s.as_integer().filter(|s| *s >= 0))
@@ -138,7 +145,7 @@ impl Sweep {
                     format!("{}: seeds must be non-negative integers", file.display())
                 })?,
             Some(v) => bail!(
-                "{}: seeds = {v}: a count >= 1 or a list of seeds",
+                "{}: seeds = {v}: a count in [1, {MAX_POINTS}] or a list of seeds",
                 file.display()
             ),
         };
@@ -158,6 +165,26 @@ impl Sweep {
         let mut axes: Vec<(String, Vec<toml::Value>)> = Vec::new();
         for (k, v) in &vary {
             axes.push((k.clone(), values_of(k, v)?));
+        }
+        // bound the product before building it (each point is a run folder)
+        let total = axes
+            .iter()
+            .map(|(_, v)| v.len())
+            .chain([seeds.len()])
+            .try_fold(1usize, |acc, n| {
+                acc.checked_mul(n).filter(|&t| t <= MAX_POINTS)
+            });
+        if total.is_none() {
+            let sizes: Vec<String> = axes
+                .iter()
+                .map(|(k, v)| format!("{k}: {}", v.len()))
+                .chain([format!("seeds: {}", seeds.len())])
+                .collect();
+            bail!(
+                "{}: the sweep has more than {MAX_POINTS} points ({}); split it into several files",
+                file.display(),
+                sizes.join(" x ")
+            );
         }
         let short = |k: &str| k.rsplit('.').next().unwrap_or(k).to_string();
         let mut combos: Vec<Vec<(String, toml::Value)>> = vec![Vec::new()];

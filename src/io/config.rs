@@ -659,11 +659,40 @@ pub fn commented_default() -> String {
     out
 }
 
-fn err(key: &str, value: impl fmt::Display, range: &str) -> ConfigError {
+/// A value as an error message shows it: a float far from 1 in scientific notation (1e300,
+/// not 301 digits), everything else as written.
+trait Shown {
+    fn shown(&self) -> String;
+}
+
+impl Shown for f64 {
+    fn shown(&self) -> String {
+        let a = self.abs();
+        if a != 0.0 && a.is_finite() && !(1e-4..1e9).contains(&a) {
+            format!("{self:e}")
+        } else {
+            format!("{self}")
+        }
+    }
+}
+
+macro_rules! shown_as_displayed {
+    ($($t:ty),*) => {$(
+        impl Shown for $t {
+            fn shown(&self) -> String {
+                self.to_string()
+            }
+        }
+    )*};
+}
+shown_as_displayed!(u32, u64, usize, String, &str);
+
+fn err(key: &str, value: impl Shown, range: &str) -> ConfigError {
+    let value = value.shown();
     ConfigError(format!("{key} = {value} is out of range: {range}"))
 }
 
-fn check(ok: bool, key: &str, value: impl fmt::Display, range: &str) -> Result<(), ConfigError> {
+fn check(ok: bool, key: &str, value: impl Shown, range: &str) -> Result<(), ConfigError> {
     if ok {
         Ok(())
     } else {
@@ -679,6 +708,14 @@ fn finite_positive(key: &str, v: f64) -> Result<(), ConfigError> {
         "must be a finite number > 0",
     )
 }
+
+/// The smallest `system.radius_half_width`: below it `1 - w` and `1 + w` approach the
+/// same double (at 1e-17 they are equal and the flat draw has an empty range).
+pub const MIN_RADIUS_HALF_WIDTH: f64 = 1e-6;
+
+/// The widest truncated Gaussian, in units of the half width: at 50 about one draw in 60
+/// lies in `[1 - w, 1 + w]`; beyond, the rejection loop would run without end in effect.
+pub const MAX_SIGMA_OVER_HALF_WIDTH: f64 = 50.0;
 
 /// The smallest `shear.aqs_force_tol`: measured on 64 bubbles, both AQS methods relax to
 /// 1e-12, and the dynamics does not reach 1e-13 in minutes.
@@ -818,12 +855,20 @@ impl Config {
             "must be in (0, 2]",
         )?;
         check(
-            s.radius_half_width > 0.0 && s.radius_half_width < 1.0,
+            s.radius_half_width >= MIN_RADIUS_HALF_WIDTH && s.radius_half_width < 1.0,
             "system.radius_half_width",
             s.radius_half_width,
-            "must be in (0, 1)",
+            "must be in [1e-6, 1) (radii = \"mono\" for equal radii)",
         )?;
         finite_positive("system.radius_sigma", s.radius_sigma)?;
+        check(
+            s.radii != RadiusDistribution::Gaussian
+                || s.radius_sigma <= MAX_SIGMA_OVER_HALF_WIDTH * s.radius_half_width,
+            "system.radius_sigma",
+            s.radius_sigma,
+            "with radii = \"gaussian\", at most 50 x system.radius_half_width (the draw, \
+             truncated to [1 - w, 1 + w], would reject nearly every sample)",
+        )?;
         finite_positive("system.aspect", s.aspect)?;
         finite_positive("packing.force_tol", self.packing.force_tol)?;
         check(
@@ -870,7 +915,7 @@ impl Config {
                 "shear.aqs_force_tol",
                 f,
                 &format!(
-                    "must be >= {MIN_AQS_FORCE_TOL}: below it the round-off of the forces \
+                    "must be >= {MIN_AQS_FORCE_TOL:e}: below it the round-off of the forces \
                      (~1e-16 of each contact force, summed over the contacts and bubbles) \
                      and of the energy keeps a relaxation from ever ending"
                 ),

@@ -68,6 +68,10 @@ pub fn read_foam_csv(path: &Path) -> Result<Foam> {
         .with_context(|| format!("malformed configuration file {}", path.display()))
 }
 
+/// How far outside `[0, L_x)` (in box widths) a start file's x may lie and still be
+/// folded into the box.
+const MAX_X_BOXES: f64 = 1e3;
+
 /// Parses a configuration: the box line, then rows in order `i = 0, 1, ...` with finite
 /// coordinates, `0 <= y <= L_y` and positive radii, at least two bubbles, and a box wide
 /// enough for the minimum image.
@@ -125,18 +129,38 @@ pub fn parse_foam_csv(text: &str) -> Result<Foam> {
         if !(0.0..=ly).contains(&r.y) {
             bail!("bubble {n}: y = {} lies outside the box [0, {ly}]", r.y);
         }
+        // x is periodic: a position a few boxes out is folded in; one far out has lost its
+        // digits inside the box, so it is refused rather than silently rounded
+        if !(-MAX_X_BOXES * lx..MAX_X_BOXES * lx).contains(&r.x) {
+            bail!(
+                "bubble {n}: x = {:e} lies more than {MAX_X_BOXES} box widths ({lx}) outside the box [0, {lx}): write positions in the box's own frame",
+                r.x
+            );
+        }
         if foam.bx.periodic_y() && r.kind != Kind::Interior {
             bail!(
                 "bubble {n}: kind = {} under Lees–Edwards boundaries, which have no plates",
                 r.kind.name()
             );
         }
-        foam.pos.push([r.x, r.y]);
+        foam.pos.push([foam.bx.wrap_x(r.x), r.y]);
         foam.radii.push(r.radius);
         foam.kinds.push(r.kind);
     }
     if foam.len() < 2 {
         bail!("needs at least 2 bubbles, found {}", foam.len());
+    }
+    let phi = foam
+        .radii
+        .iter()
+        .map(|r| std::f64::consts::PI * r * r)
+        .sum::<f64>()
+        / (lx * ly);
+    if phi > 2.0 {
+        bail!(
+            "the area fraction of {} bubbles in the {lx} x {ly} box is {phi:.4}, above 2 (system.phi's range (0, 2]): the box line or the radii are wrong",
+            foam.len()
+        );
     }
     let r_max = foam.radii.iter().cloned().fold(0.0, f64::max);
     foam.bx.check_width(r_max).map_err(anyhow::Error::msg)?;
@@ -213,9 +237,30 @@ mod tests {
                 "# lx=10 ly=10\ni,x,y,radius,kind\n0,1,1,1,interior\n1,5,5,1\n",
                 "fields",
             ),
+            // issue 27: x = 1e300 crawled through 97,342 list builds, x = 1e15 lost its digits
+            (
+                "# lx=10 ly=10\ni,x,y,radius,kind\n0,1e300,1,1,interior\n1,5,5,1,top\n",
+                "x = 1e300 lies more than",
+            ),
+            (
+                "# lx=10 ly=10\ni,x,y,radius,kind\n0,1e15,1,1,interior\n1,5,5,1,top\n",
+                "box widths",
+            ),
+            // issue 27: 10^6 bubbles in a 24 x 24 box grew memory without limit
+            (
+                "# lx=3 ly=3\ni,x,y,radius,kind\n0,1,1,2,interior\n1,2,2,2,top\n",
+                "area fraction",
+            ),
         ] {
             let e = format!("{:#}", parse_foam_csv(bad).unwrap_err());
             assert!(e.contains(needle), "`{bad}` -> {e}");
         }
+    }
+
+    #[test]
+    fn x_a_few_boxes_out_is_folded_into_the_box() {
+        let text = "# lx=10 ly=10\ni,x,y,radius,kind\n0,-3,1,1,interior\n1,25,5,1,top\n";
+        let foam = parse_foam_csv(text).unwrap();
+        assert_eq!(foam.pos, vec![[7.0, 1.0], [5.0, 5.0]]);
     }
 }
