@@ -386,3 +386,43 @@ fn a_folder_locked_by_another_run_is_refused_at_once() {
     drop(lock);
     ok(&small_run(&dir, &[]));
 }
+
+/// Issue 27: `analyze good failed` exited 0 and pooled the failed run, `analyze good good`
+/// counted one folder twice, and an interrupted run was analysed as complete.
+#[test]
+fn analyze_refuses_unfinished_runs_and_repeated_folders() {
+    let d = tmp();
+    let good = d.path().join("good");
+    ok(&small_run(&good, &[]));
+    let analyse = |runs: &[&Path]| {
+        let mut args = vec!["analyze".to_string()];
+        args.extend(runs.iter().map(|p| p.to_str().unwrap().to_string()));
+        args.extend(["--out".into(), d.path().join("an").to_str().unwrap().into()]);
+        foam(&args)
+    };
+    for status in ["failed", "interrupted"] {
+        let other = d.path().join(status);
+        std::fs::create_dir_all(&other).unwrap();
+        for f in std::fs::read_dir(&good).unwrap() {
+            let f = f.unwrap().path();
+            std::fs::copy(&f, other.join(f.file_name().unwrap())).unwrap();
+        }
+        let text = std::fs::read_to_string(other.join("summary.json"))
+            .unwrap()
+            .replace("\"completed\"", &format!("\"{status}\""));
+        std::fs::write(other.join("summary.json"), text).unwrap();
+        let o = analyse(&[&good, &other]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(
+            err.contains("did not complete") && err.contains(status),
+            "{err}"
+        );
+    }
+    let twice = good.join("..").join("good");
+    let o = analyse(&[&good, &twice]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("same run folder"), "{err}");
+    ok(&analyse(&[&good]));
+}

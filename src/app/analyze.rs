@@ -9,7 +9,7 @@
 use std::fs;
 use std::path::{Path, PathBuf};
 
-use anyhow::{ensure, Context, Result};
+use anyhow::{bail, ensure, Context, Result};
 
 use crate::io::analysis::{AnalysisReport, BinRow, FloorRow, RunRates, ScatterRow};
 use crate::io::files::write_atomic;
@@ -56,6 +56,15 @@ impl Run {
     fn load(dir: &Path) -> Result<Self> {
         let label = dir.display().to_string();
         let mut summary = summary::read(dir)?;
+        // a failed or interrupted run has partial tables: pooling it would bias the rates
+        ensure!(
+            summary.status == summary::Status::Completed,
+            "{label}: the run did not complete (summary.json status: {}); resume it \
+             (`foam run --resume {label}`) or leave it out",
+            serde_json::to_value(summary.status)?
+                .as_str()
+                .unwrap_or("?")
+        );
         if summary.e_b_plates.is_none() {
             // an older run: the plate bubbles are rigid, so their energy is that of start.csv
             if let Ok(f) = crate::io::files::read_foam_csv(&dir.join("start.csv")) {
@@ -285,6 +294,18 @@ pub fn analyze(
     opts: &AnalyzeOptions,
 ) -> Result<AnalysisReport> {
     ensure!(!run_dirs.is_empty(), "no run folders given");
+    // a folder given twice would count its events twice
+    let mut seen = std::collections::HashMap::new();
+    for d in run_dirs {
+        let key = std::fs::canonicalize(d).unwrap_or_else(|_| d.clone());
+        if let Some(earlier) = seen.insert(key, d) {
+            bail!(
+                "{} and {} are the same run folder: each run may be pooled once",
+                earlier.display(),
+                d.display()
+            );
+        }
+    }
     let runs = run_dirs
         .iter()
         .map(|d| Run::load(d))

@@ -176,8 +176,13 @@ pub fn read(dir: &Path) -> Result<Summary> {
 /// Writes `dir/summary.json` atomically, with a `units` table: the unit of each of its
 /// fields and of each column of the run folder's tables ([`super::tables::UNITS`]).
 pub fn write(dir: &Path, s: &Summary) -> Result<()> {
-    let mut v = serde_json::to_value(s)?;
-    let obj = v.as_object_mut().expect("a summary is an object");
+    /// The summary's fields in their order, then the units table.
+    #[derive(Serialize)]
+    struct WithUnits<'a> {
+        #[serde(flatten)]
+        summary: &'a Summary,
+        units: serde_json::Map<String, serde_json::Value>,
+    }
     let units_of = |names: &mut dyn Iterator<Item = &str>| -> serde_json::Map<String, _> {
         names
             .map(|n| {
@@ -187,10 +192,12 @@ pub fn write(dir: &Path, s: &Summary) -> Result<()> {
             })
             .collect()
     };
+    let fields = serde_json::to_value(s)?;
+    let fields = fields.as_object().expect("a summary is an object");
     let mut units = serde_json::Map::new();
     units.insert(
         FILE.into(),
-        units_of(&mut obj.keys().map(String::as_str)).into(),
+        units_of(&mut fields.keys().map(String::as_str)).into(),
     );
     for (file, columns) in super::tables::RUN_TABLES {
         units.insert(
@@ -198,8 +205,7 @@ pub fn write(dir: &Path, s: &Summary) -> Result<()> {
             units_of(&mut columns.iter().copied()).into(),
         );
     }
-    obj.insert("units".into(), units.into());
-    let text = serde_json::to_string_pretty(&v)? + "\n";
+    let text = serde_json::to_string_pretty(&WithUnits { summary: s, units })? + "\n";
     super::files::write_atomic(&dir.join(FILE), text.as_bytes())
 }
 
