@@ -224,6 +224,19 @@ fn bad_input_exits_nonzero_with_a_message_and_no_panic() {
             ],
             "line 4: column `y` = `oops`",
         ),
+        // issue 27: accepted, then filling the disk at 5 MB/s or running for ever
+        (
+            vec!["run".into(), "--set".into(), "output.interval=1e-9".into()],
+            "would write at least 1.5e12 bytes, more than 10 GB: output.interval = 1e-9",
+        ),
+        (
+            vec!["run".into(), "--set".into(), "shear.strain=1e300".into()],
+            "more than 10 GB",
+        ),
+        (
+            vec!["run".into(), "--set".into(), "shear.rate=1e-300".into()],
+            "would take at least 5.5e280 years",
+        ),
     ];
     for (args, needle) in cases {
         let args: Vec<&str> = args.iter().map(String::as_str).collect();

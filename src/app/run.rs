@@ -68,6 +68,7 @@ pub fn run(
     let clock = Instant::now();
     let n = start.as_ref().map_or(cfg.system.n_bubbles, Foam::len);
     crate::simulation::memory::check_fits(n, cfg)?;
+    crate::simulation::memory::check_output_and_time(n, cfg, force)?;
     let _lock = RunLock::acquire(out_dir)?;
     run_folder::prepare_fresh(out_dir, force)?;
     let begin = start.map_or(Begin::Pack, Begin::Given);

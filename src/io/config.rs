@@ -667,12 +667,18 @@ trait Shown {
 
 impl Shown for f64 {
     fn shown(&self) -> String {
-        let a = self.abs();
-        if a != 0.0 && a.is_finite() && !(1e-4..1e9).contains(&a) {
-            format!("{self:e}")
-        } else {
-            format!("{self}")
-        }
+        number(*self)
+    }
+}
+
+/// A number as messages show it: scientific notation far from 1 (1e300, not 301 digits;
+/// 1e-9, not 0.000000001), plain otherwise.
+pub fn number(v: f64) -> String {
+    let a = v.abs();
+    if a != 0.0 && a.is_finite() && !(1e-4..1e9).contains(&a) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
     }
 }
 
