@@ -114,7 +114,8 @@ pub struct RunArgs {
     /// No progress output.
     #[arg(long, short)]
     pub quiet: bool,
-    /// Overwrite the run folder even if it holds a run (finished, failed or interrupted).
+    /// Overwrite the run folder even if it holds a run (finished, failed or interrupted), and
+    /// run past the estimates that refuse more than 10 GB of output or a year of run time.
     #[arg(long)]
     pub force: bool,
     /// Threads for the force passes of large foams (default 1); results are the same, bit
