@@ -168,6 +168,14 @@ fn bad_sweep_files_are_refused_with_the_reason() {
         ("[vary]\n\"shear.rat\" = [1e-3]\n", "unknown field `rat`"),
         ("[vary]\n\"system.phi\" = [0.0]\n", "system.phi = 0"),
         ("speed = 1\n", "unknown key `speed`"),
+        // issue 27: ignored, or silently overridden
+        ("dir = 5\n", "dir = 5: expected a folder name in quotes"),
+        ("", "an empty sweep file"),
+        (
+            "[vary]\n\"system.seed\" = [1, 2]\n",
+            "system.seed is set by `seeds`",
+        ),
+        ("[base]\nsystem.seed = 4\n", "system.seed is set by `seeds`"),
         // issue 27: these panicked, aborted or allocated gigabytes, even with --list
         ("seeds = 9223372036854775807\n", "a count in [1, 1000000]"),
         ("seeds = 100000000000\n", "a count in [1, 1000000]"),

@@ -106,6 +106,16 @@ fn values_of(key: &str, v: &toml::Value) -> Result<Vec<toml::Value>> {
     }
 }
 
+/// Whether a sweep's `[base]` sets `system.seed` (dotted or as a table), which `seeds`
+/// would silently override.
+fn base_sets_seed(base: &toml::Table) -> bool {
+    base.contains_key("system.seed")
+        || base
+            .get("system")
+            .and_then(|s| s.as_table())
+            .is_some_and(|s| s.contains_key("seed"))
+}
+
 /// A value as it appears in a folder name.
 fn label(v: &toml::Value) -> String {
     match v {
@@ -131,7 +141,20 @@ impl Sweep {
                 );
             }
         }
-        let dir = PathBuf::from(doc.get("dir").and_then(|d| d.as_str()).unwrap_or("sweep"));
+        let dir = match doc.get("dir") {
+            None => PathBuf::from("sweep"),
+            Some(toml::Value::String(d)) if !d.is_empty() => PathBuf::from(d),
+            Some(v) => bail!(
+                "{}: dir = {v}: expected a folder name in quotes",
+                file.display()
+            ),
+        };
+        if doc.is_empty() {
+            bail!(
+                "{}: an empty sweep file (expected dir, seeds, [base] and [vary]; see `foam::app::sweep`)",
+                file.display()
+            );
+        }
         let seeds: Vec<i64> = match doc.get("seeds") {
             None => vec![1],
             Some(toml::Value::Integer(n)) if (1..=MAX_POINTS as i64).contains(n) => {
@@ -162,6 +185,12 @@ impl Sweep {
         // the base must be a valid configuration on its own
         Config::from_toml_str(&toml::to_string(&base)?, &[])
             .with_context(|| format!("{}: [base]", file.display()))?;
+        if vary.contains_key("system.seed") || base_sets_seed(&base) {
+            bail!(
+                "{}: system.seed is set by `seeds` (each point runs seeds 1..=n or the listed ones); remove it from [base] and [vary]",
+                file.display()
+            );
+        }
         let mut axes: Vec<(String, Vec<toml::Value>)> = Vec::new();
         for (k, v) in &vary {
             axes.push((k.clone(), values_of(k, v)?));

@@ -1047,7 +1047,14 @@ impl Config {
 
 /// serde's messages say "unknown field `x`, expected one of ..."; toml adds the position.
 fn clean_de_error(e: toml::de::Error) -> String {
-    e.message().trim().to_string()
+    let msg = e.message().trim();
+    // serde's words for a number or a table given where a name is expected (issue 27)
+    if msg.starts_with("invalid type: unit variant") || msg.contains("expected string only") {
+        return "expected one of its names in quotes, not a number or a table \
+                (`foam config` lists the choices)"
+            .to_string();
+    }
+    msg.to_string()
 }
 
 /// Applies one `--set section.key=value` to a TOML table (a value that is not TOML is taken
