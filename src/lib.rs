@@ -14,6 +14,9 @@
 //! | [`pictures`] | figures, renders and movies |
 //! | [`app`] | the command line: run folders, analyze, sweep, reproduce, bench |
 //!
+//! [`app`] and [`pictures`] need the default feature `cli` (clap, plotters, indicatif,
+//! signal-hook); without it (`default-features = false`) the crate is the engine alone.
+//!
 //! Data flow of a run: [`io::config`] -> [`model::packing`] -> [`simulation::Simulation`]
 //! (a [`protocol`] advances the state with a [`dynamics::integrate`] method and the
 //! [`dynamics::Model`]) -> [`measure`] on every accepted state and
@@ -23,11 +26,13 @@
 // four slices read worse than the index they replace.
 #![allow(clippy::needless_range_loop)]
 
+#[cfg(feature = "cli")]
 pub mod app;
 pub mod dynamics;
 pub mod io;
 pub mod measure;
 pub mod model;
+#[cfg(feature = "cli")]
 pub mod pictures;
 pub mod protocol;
 pub mod simulation;
