@@ -439,3 +439,26 @@ fn analyze_refuses_unfinished_runs_and_repeated_folders() {
     assert!(err.contains("same run folder"), "{err}");
     ok(&analyse(&[&good]));
 }
+
+/// Issue 27: past `ulimit -f` the run was killed by SIGXFSZ without a message; now the
+/// write fails, and the run stops with the reason, its summary saying "failed".
+#[test]
+fn a_file_size_limit_stops_the_run_with_a_message() {
+    let d = tmp();
+    let dir = d.path().join("run");
+    let script = format!(
+        "ulimit -f 100; exec {} run -q --out {} --set shear.strain=2",
+        env!("CARGO_BIN_EXE_foam"),
+        dir.display()
+    );
+    let o = std::process::Command::new("sh")
+        .args(["-c", &script])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("File too large"), "{err}");
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["status"], "failed");
+}

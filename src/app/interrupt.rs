@@ -27,6 +27,11 @@ pub fn install() -> Result<()> {
     for sig in [SIGTERM, SIGINT] {
         signal_hook::flag::register(sig, cancel::flag())?;
     }
+    // past `ulimit -f` the kernel's default for SIGXFSZ kills the process without a word;
+    // with a handler the write fails with EFBIG instead, and the run stops with that error
+    // in its summary (issue 27)
+    let ignored = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    signal_hook::flag::register(signal_hook::consts::SIGXFSZ, ignored)?;
     Ok(())
 }
 

@@ -158,7 +158,7 @@ pub fn resume(out_dir: &Path, strict: bool, progress: &mut dyn Progress) -> Resu
             checkpoint::FILE,
             match run_folder::inspect(out_dir) {
                 Holds::Completed => "the run has finished",
-                Holds::Nothing => "no run here",
+                Holds::Nothing | Holds::Foreign(_) => "no run here",
                 _ => "the run stopped before its first checkpoint; start it again with --force",
             }
         );

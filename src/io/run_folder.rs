@@ -39,12 +39,17 @@ pub enum Holds {
     Interrupted,
     /// A run that stopped before its first checkpoint, or whose summary is unreadable.
     Unfinished,
+    /// No run, but files a run would write (the first of them named): a user's own data.
+    Foreign(&'static str),
 }
 
 /// What `dir` holds, from its files (a running run is found by [`RunLock::acquire`]).
 pub fn inspect(dir: &Path) -> Holds {
     if !dir.join("config.toml").is_file() {
-        return Holds::Nothing;
+        return match RUN_FILES.iter().find(|f| dir.join(f).exists()) {
+            Some(f) => Holds::Foreign(f),
+            None => Holds::Nothing,
+        };
     }
     match summary::read(dir).map(|s| s.status) {
         Ok(summary::Status::Completed) => Holds::Completed,
@@ -59,10 +64,15 @@ pub fn inspect(dir: &Path) -> Holds {
 pub fn prepare_fresh(dir: &Path, force: bool) -> Result<()> {
     let holds = inspect(dir);
     if holds != Holds::Nothing && !force {
+        let foreign;
         let what = match holds {
             Holds::Completed => "a finished run",
             Holds::Failed => "a failed run",
             Holds::Interrupted => "an interrupted run (continue it with `foam run --resume DIR`)",
+            Holds::Foreign(f) => {
+                foreign = format!("{f} but no run (no config.toml), which a run would overwrite");
+                &foreign
+            }
             _ => "an unfinished run",
         };
         bail!(
@@ -175,5 +185,21 @@ mod tests {
         prepare_fresh(d.path(), true).unwrap();
         assert_eq!(inspect(d.path()), Holds::Nothing);
         assert!(d.path().join("notes.txt").is_file(), "other files stay");
+    }
+
+    /// Issue 27: a folder holding only a user's timeseries.csv was overwritten without
+    /// --force.
+    #[test]
+    fn a_users_file_with_a_run_files_name_is_not_overwritten_unless_forced() {
+        let d = tempfile::tempdir().unwrap();
+        std::fs::write(d.path().join("timeseries.csv"), "my data").unwrap();
+        assert_eq!(inspect(d.path()), Holds::Foreign("timeseries.csv"));
+        let e = prepare_fresh(d.path(), false).unwrap_err().to_string();
+        assert!(
+            e.contains("timeseries.csv but no run") && e.contains("--force"),
+            "{e}"
+        );
+        prepare_fresh(d.path(), true).unwrap();
+        assert_eq!(inspect(d.path()), Holds::Nothing);
     }
 }
