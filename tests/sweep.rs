@@ -149,6 +149,11 @@ fn a_changed_sweep_file_does_not_reuse_finished_points() {
         text.contains("shear.transient = 0.1") && text.contains("shear.transient = 0.2"),
         "{text}"
     );
+    // issue 27: `sweep collect` analysed the stale point where `sweep` refused it
+    let o = common::foam_in(Some(d.path()), &["sweep", "collect", "--partial", "s.toml"]);
+    let text = String::from_utf8_lossy(&o.stderr).to_string();
+    assert_eq!(o.status.code(), Some(2), "{text}");
+    assert!(text.contains("ran another configuration"), "{text}");
     // restored, the point is done again
     std::fs::write(d.path().join("s.toml"), sweep(0.1)).unwrap();
     let o = foam(d.path(), &["sweep", "s.toml", "--jobs", "1"]);

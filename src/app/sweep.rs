@@ -844,6 +844,23 @@ pub struct Collected {
 /// `<dir>/analysis/sweep.csv` (one row per group); says which points are missing and which
 /// run folders are no point of the sweep.
 pub fn collect(sweep: &Sweep) -> Result<Collected> {
+    // a finished point of another configuration (the sweep file changed since) would pool
+    // the old parameters under the new name, as `foam sweep` refuses to (issue 27)
+    let stale: Vec<String> = sweep
+        .points
+        .iter()
+        .filter(|p| summary::is_completed(&p.dir))
+        .filter_map(|p| p.check_folder_config(&sweep.base).err())
+        .map(|e| format!("{e:#}"))
+        .collect();
+    if !stale.is_empty() {
+        bail!(
+            "{} finished point(s) ran another configuration than {} now asks for; move them aside or restore the file:\n{}",
+            stale.len(),
+            sweep.file.display(),
+            stale.join("\n")
+        );
+    }
     let root = sweep.dir.join("analysis");
     std::fs::create_dir_all(&root)?;
     let mut table = Vec::new();
