@@ -1,5 +1,5 @@
 //! A mutation fuzzer over everything `foam` reads: configuration files, `--set` values,
-//! start files, checkpoints and GSD trajectories. Every input must give a result or a clean
+//! start files, sweep files, checkpoints and GSD trajectories. Every input must give a result or a clean
 //! error, never a panic. Inputs are mutated from real files with a fixed seed, so a failure
 //! is reproducible; it is saved under `target/fuzz-failures/` with its case number.
 //!
@@ -49,6 +49,17 @@ const TOKENS: &[&str] = &[
     "NaN",
     "9999999999999999999",
     "18446744073709551616",
+    // the classes of issue 27: extreme but finite floats, counts past any allocation
+    "1e300",
+    "1e-300",
+    "1e-17",
+    "1e15",
+    "9223372036854775807",
+    "100000000000",
+    "1000000000",
+    "seeds",
+    "n",
+    "log",
     "0.0",
     "-0",
     "\"",
@@ -250,6 +261,40 @@ fn start_files_give_a_foam_or_a_clean_error() {
                 ran += 1;
                 try_a_few_steps(&cfg, &f);
             }
+        }
+    });
+}
+
+/// Sweep files, from the project's own studies and one with every kind of axis: a sweep
+/// loads (and lists its points) or is refused, never panics, and never builds more than
+/// `MAX_POINTS` points (issue 27: `seeds = 9223372036854775807` panicked, `seeds =
+/// 100000000000` aborted, a range of 10^8 values allocated gigabytes).
+#[test]
+fn sweep_files_load_or_are_refused_cleanly() {
+    use foam::app::sweep::{Sweep, MAX_POINTS};
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/studies");
+    let mut seeds: Vec<Vec<u8>> = [
+        "floor/floor.toml",
+        "quasistatic/rates-144.toml",
+        "aqs_method/local.toml",
+    ]
+    .iter()
+    .map(|f| std::fs::read(root.join(f)).unwrap())
+    .collect();
+    seeds.push(
+        b"dir = \"out\"\nseeds = [1, 5]\n[base]\nsystem.n_bubbles = 36\n[vary]\n\"shear.rate\" = { log = [1e-4, 1e-2], n = 3 }\n\"system.phi\" = { lin = [0.9, 1.0], n = 2 }\n\"dynamics.dissipation\" = [\"mean-field\", \"local\"]\n"
+            .to_vec(),
+    );
+    let d = tempfile::tempdir().unwrap();
+    let file = d.path().join("sweep.toml");
+    fuzz("sweep", &seeds, |input| {
+        std::fs::write(&file, input).unwrap();
+        if let Ok(sweep) = Sweep::load(&file) {
+            assert!(
+                sweep.points.len() <= MAX_POINTS,
+                "{} points",
+                sweep.points.len()
+            );
         }
     });
 }
