@@ -278,7 +278,11 @@ fn describe(e: &csv::Error, row: Option<(&csv::StringRecord, &csv::StringRecord)
         } => {
             format!("{len} fields, the header has {expected_len}")
         }
-        other => format!("{other:?}"),
+        csv::ErrorKind::Utf8 { err, .. } => {
+            format!("field {} is not valid UTF-8 text", err.field() + 1)
+        }
+        csv::ErrorKind::Io(err) => format!("cannot read: {err}"),
+        _ => e.to_string(),
     }
 }
 
@@ -598,6 +602,11 @@ mod tests {
         assert!(e.starts_with("2: 3 fields, the header has 5"), "{e}");
         let e = parse_table::<BubbleRow>(b"").unwrap_err().to_string();
         assert!(e.contains("empty"), "{e}");
+        // issue 27: invalid UTF-8 printed a Rust debug struct
+        let e = parse_table::<BubbleRow>(b"i,x,y,radius,kind\n\xff\xfe,1,2,1,top\n")
+            .unwrap_err()
+            .to_string();
+        assert_eq!(e, "2: field 1 is not valid UTF-8 text");
         // comments and extra columns are fine
         let rows: Vec<BubbleRow> =
             parse_table(b"# lx=1 ly=2\ni,x,y,radius,kind,extra\n0,1,2,1,bottom,9\n").unwrap();
