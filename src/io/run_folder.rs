@@ -116,8 +116,17 @@ impl RunLock {
         match file.try_lock() {
             Ok(()) => {}
             Err(std::fs::TryLockError::WouldBlock) => {
+                // the holder writes its PID just after locking: give it a moment
                 let mut holder = String::new();
-                file.read_to_string(&mut holder).ok();
+                for _ in 0..20 {
+                    holder.clear();
+                    file.rewind().ok();
+                    file.read_to_string(&mut holder).ok();
+                    if !holder.trim().is_empty() {
+                        break;
+                    }
+                    std::thread::sleep(std::time::Duration::from_millis(10));
+                }
                 bail!(
                     "{} is in use by another foam run ({} holds the lock {}); wait for it \
                      to end",
