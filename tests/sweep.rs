@@ -409,3 +409,33 @@ fn an_interrupted_local_sweep_exits_3_and_resumes() {
         (1, 2)
     );
 }
+
+/// Issue 27: two sweeps over one folder both exited 2 although every point finished (each
+/// failed the points the other held). A point another run holds is now waited for.
+#[test]
+fn two_concurrent_sweeps_on_one_folder_both_succeed() {
+    let d = tempfile::tempdir().unwrap();
+    let text = "dir = \"out\"\nseeds = 4\n[base]\nsystem.n_bubbles = 36\nshear.strain = 3.0\n\
+                shear.transient = 0.1\noutput.trajectory_interval = 0.0\n";
+    std::fs::write(d.path().join("s.toml"), text).unwrap();
+    let spawn = || {
+        Command::new(env!("CARGO_BIN_EXE_foam"))
+            .current_dir(d.path())
+            .args(["sweep", "s.toml", "--jobs", "1"])
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let (a, b) = (spawn(), spawn());
+    for child in [a, b] {
+        let o = child.wait_with_output().unwrap();
+        let text =
+            String::from_utf8_lossy(&o.stderr).to_string() + &String::from_utf8_lossy(&o.stdout);
+        assert_eq!(o.status.code(), Some(0), "{text}");
+    }
+    for seed in 1..=4 {
+        let dir = d.path().join(format!("out/base/seed={seed}"));
+        assert!(foam::io::summary::is_completed(&dir), "{}", dir.display());
+    }
+}

@@ -330,9 +330,28 @@ impl Point {
     /// `done`, or runs (fresh, or resumed from a checkpoint; a corrupt checkpoint is set
     /// aside and the point restarted, unless `strict`). Returns what happened.
     pub fn run(&self, base: &toml::Table, strict: bool) -> Result<&'static str> {
+        use crate::io::run_folder::{InUse, RunLock};
+        // another sweep over the same folder may be running this point: wait for it, and
+        // again if it took the lock between our look and our start
+        let mut waited = RunLock::wait_until_free(&self.dir)?;
+        loop {
+            match self.run_once(base, strict, waited) {
+                Err(e) if e.downcast_ref::<InUse>().is_some() => {
+                    waited = RunLock::wait_until_free(&self.dir)? || waited;
+                }
+                r => return r,
+            }
+        }
+    }
+
+    fn run_once(&self, base: &toml::Table, strict: bool, waited: bool) -> Result<&'static str> {
         self.check_folder_config(base)?;
         if summary::is_completed(&self.dir) {
-            return Ok("done already");
+            return Ok(if waited {
+                "done by another run meanwhile"
+            } else {
+                "done already"
+            });
         }
         if self.dir.join(crate::io::checkpoint::FILE).is_file() {
             let r = resume(&self.dir, strict, &mut Silent)?;

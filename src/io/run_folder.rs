@@ -94,6 +94,19 @@ pub fn prepare_fresh(dir: &Path, force: bool) -> Result<()> {
     Ok(())
 }
 
+/// The error of [`RunLock::acquire`] when another process holds the folder, so that a
+/// caller (a sweep) can wait for it rather than fail.
+#[derive(Debug)]
+pub struct InUse(String);
+
+impl std::fmt::Display for InUse {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for InUse {}
+
 /// The lock a run holds on its folder while it runs.
 #[derive(Debug)]
 pub struct RunLock {
@@ -127,7 +140,7 @@ impl RunLock {
                     }
                     std::thread::sleep(std::time::Duration::from_millis(10));
                 }
-                bail!(
+                return Err(InUse(format!(
                     "{} is in use by another foam run ({} holds the lock {}); wait for it \
                      to end",
                     dir.display(),
@@ -136,7 +149,8 @@ impl RunLock {
                         h => format!("process {h}"),
                     },
                     path.display()
-                );
+                ))
+                .into());
             }
             Err(std::fs::TryLockError::Error(e)) => {
                 return Err(e).with_context(|| format!("cannot lock {}", path.display()))
@@ -152,6 +166,41 @@ impl RunLock {
         }
         file.flush()?;
         Ok(RunLock { _file: file })
+    }
+}
+
+impl RunLock {
+    /// Waits while another process holds `dir`'s lock (polling every 50 ms, so that SIGTERM,
+    /// through [`crate::model::cancel`], still stops the wait); whether it had to wait. A
+    /// second sweep over the same folder then takes the points the first one ran as done,
+    /// instead of failing them.
+    pub fn wait_until_free(dir: &Path) -> Result<bool> {
+        let Ok(file) = OpenOptions::new().read(true).open(dir.join(LOCK)) else {
+            return Ok(false);
+        };
+        let mut waited = false;
+        loop {
+            match file.try_lock() {
+                Ok(()) => {
+                    file.unlock()?;
+                    return Ok(waited);
+                }
+                Err(std::fs::TryLockError::WouldBlock) => {
+                    if crate::model::cancel::requested() {
+                        bail!(
+                            "{}: stopped while waiting for another run's lock",
+                            dir.display()
+                        );
+                    }
+                    waited = true;
+                    std::thread::sleep(std::time::Duration::from_millis(50));
+                }
+                Err(std::fs::TryLockError::Error(e)) => {
+                    return Err(e)
+                        .with_context(|| format!("cannot lock {}", dir.join(LOCK).display()))
+                }
+            }
+        }
     }
 }
 
