@@ -469,9 +469,9 @@ pub struct Resources {
 
 /// Seconds per bubble per unit of strain, measured with `foam run` (144 and 400 bubbles,
 /// rates 1e-2 and 1e-3, on one core of a loaded 2-core machine: 2-7 ms mean-field, 8 ms
-/// local; steps per unit strain hardly depend on the rate), rounded up: (rate protocol,
-/// mean-field), (rate, local), and AQS at `aqs_step = 1e-4` (5 s measured; scales as
-/// 1e-4 / aqs_step).
+/// local), rounded up: (rate protocol, mean-field), (rate, local), and AQS at `aqs_step =
+/// 1e-4` (5 s measured; scales as 1e-4 / aqs_step). Below rate 1e-3 the first two grow as
+/// `(1e-3 / rate)^0.5` (measured at 900 bubbles: x10.6 at 1e-5, x96 at 1e-7 mean-field).
 pub const SECONDS_PER_BUBBLE_STRAIN: (f64, f64, f64) = (0.01, 0.025, 6.0);
 
 impl Resources {
@@ -487,10 +487,19 @@ impl Resources {
             // a stress-controlled run's steps per strain are about those at its rate
             crate::protocol::ProtocolKind::Rate
             | crate::protocol::ProtocolKind::Oscillatory
-            | crate::protocol::ProtocolKind::Stress => match cfg.dynamics.dissipation {
-                DissipationForm::MeanField => mean_field,
-                DissipationForm::Local => local,
-            },
+            | crate::protocol::ProtocolKind::Stress => {
+                let form = match cfg.dynamics.dissipation {
+                    DissipationForm::MeanField => mean_field,
+                    DissipationForm::Local => local,
+                };
+                // below 1e-3 the steps per strain grow, as about rate^-0.5 at 900 bubbles
+                // (BENCHMARKS.md, cost against rate: 95x from 1e-3 to 1e-7 mean-field)
+                let slow = match cfg.shear.protocol {
+                    crate::protocol::ProtocolKind::Rate => (1e-3 / cfg.shear.rate).max(1.0).sqrt(),
+                    _ => 1.0,
+                };
+                form * slow
+            }
         };
         let seconds = (3.0 * (60.0 + per * n * strain)).max(600.0).ceil() as u64;
         let bytes =
