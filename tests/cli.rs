@@ -438,6 +438,22 @@ fn analyze_refuses_unfinished_runs_and_repeated_folders() {
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("same run folder"), "{err}");
     ok(&analyse(&[&good]));
+    // issue 27: an --out that cannot be created gave the OS error without the path
+    let file = d.path().join("a_file");
+    std::fs::write(&file, "x").unwrap();
+    let bad_out = file.join("analysis");
+    let o = foam(&[
+        "analyze",
+        good.to_str().unwrap(),
+        "--out",
+        bad_out.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains(&format!("cannot create {}", bad_out.display())),
+        "{err}"
+    );
 }
 
 /// Issue 27: past `ulimit -f` the run was killed by SIGXFSZ without a message; now the

@@ -439,7 +439,7 @@ fn main_with_pool(cli: Cli) -> Result<()> {
                 fit_range: (lo, hi),
                 ..Default::default()
             };
-            std::fs::create_dir_all(&a.out)?;
+            crate::io::files::create_dir(&a.out)?;
             let report = crate::app::analyze::analyze(&a.runs, &a.out, &opts)?;
             print!("{}", report.table());
             Ok(())
@@ -449,12 +449,12 @@ fn main_with_pool(cli: Cli) -> Result<()> {
             let files = match p {
                 PlotCommand::Fig1 { run, out } => {
                     let out = out.unwrap_or_else(|| run.clone());
-                    std::fs::create_dir_all(&out)?;
+                    crate::io::files::create_dir(&out)?;
                     save(&Fig1::load(&run)?, &out.join("fig1"))?
                 }
                 PlotCommand::Dist { analyses, out } => {
                     let out = out.unwrap_or_else(|| analyses[0].clone());
-                    std::fs::create_dir_all(&out)?;
+                    crate::io::files::create_dir(&out)?;
                     let series = analyses
                         .iter()
                         .map(|a| Series::load(a))
@@ -465,7 +465,7 @@ fn main_with_pool(cli: Cli) -> Result<()> {
                     if !["rate", "phi", "n_bubbles"].contains(&by.as_str()) {
                         anyhow::bail!("--by {by}: must be rate, phi or n_bubbles");
                     }
-                    std::fs::create_dir_all(&out)?;
+                    crate::io::files::create_dir(&out)?;
                     save(
                         &Rates::load(&analyses, &by)?,
                         &out.join(format!("rates_{by}")),
@@ -479,7 +479,7 @@ fn main_with_pool(cli: Cli) -> Result<()> {
         }
         Command::Render(r) => {
             let out = r.out.clone().unwrap_or_else(|| r.run.clone());
-            std::fs::create_dir_all(&out)?;
+            crate::io::files::create_dir(&out)?;
             let files = if let Some(pick) = &r.drop {
                 crate::pictures::render::render_drop(&r.run, pick, &out)?
             } else if let Some(k) = r.t1 {
@@ -503,7 +503,7 @@ fn main_with_pool(cli: Cli) -> Result<()> {
             delay,
         } => {
             let out = out.unwrap_or_else(|| run.clone());
-            std::fs::create_dir_all(&out)?;
+            crate::io::files::create_dir(&out)?;
             for f in crate::pictures::movie::movie(&run, &out, stride, delay)? {
                 println!("{}", f.display());
             }

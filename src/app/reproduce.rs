@@ -220,7 +220,7 @@ pub fn reproduce(
 ) -> Result<PathBuf> {
     let clock = std::time::Instant::now();
     let figs_dir = out.join("figures");
-    std::fs::create_dir_all(&figs_dir)?;
+    crate::io::files::create_dir(&figs_dir)?;
     // figures 2-6 come from the runs of 1 and 7
     let mut wanted: Vec<u32> = Vec::new();
     for &f in figures {
@@ -244,7 +244,7 @@ pub fn reproduce(
         let mut groups = Vec::new();
         for spec in specs(fig, mode) {
             let dir = out.join(format!("fig{fig}")).join(&spec.name);
-            std::fs::create_dir_all(&dir)?;
+            crate::io::files::create_dir(&dir)?;
             let file = out
                 .join(format!("fig{fig}"))
                 .join(format!("{}.toml", spec.name));

@@ -812,7 +812,7 @@ pub fn write_slurm(
         .with_context(|| format!("cannot create {}", sweep.dir.join("logs").display()))?;
     let dir = std::fs::canonicalize(&sweep.dir)?;
     let bin = dir.join(".foam-bin");
-    std::fs::create_dir_all(&bin)?;
+    crate::io::files::create_dir(&bin)?;
     let copy = bin.join("foam");
     let tmp = bin.join(format!(".foam.{}", std::process::id()));
     std::fs::copy(exe, &tmp)
@@ -890,7 +890,7 @@ pub fn collect(sweep: &Sweep) -> Result<Collected> {
         );
     }
     let root = sweep.dir.join("analysis");
-    std::fs::create_dir_all(&root)?;
+    crate::io::files::create_dir(&root)?;
     let mut table = Vec::new();
     let mut groups = Vec::new();
     let mut missing = Vec::new();
@@ -902,7 +902,7 @@ pub fn collect(sweep: &Sweep) -> Result<Collected> {
             continue;
         }
         let out = root.join(&group);
-        std::fs::create_dir_all(&out)?;
+        crate::io::files::create_dir(&out)?;
         let r = analyze(&done, &out, &AnalyzeOptions::default())?;
         table.push(SweepRow {
             group: group.clone(),

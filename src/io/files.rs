@@ -7,6 +7,12 @@ use anyhow::{anyhow, bail, Context, Result};
 use std::io::Write;
 use std::path::Path;
 
+/// Creates the folder `dir` and its parents; the error names it (a read-only or missing
+/// parent otherwise says only "Permission denied").
+pub fn create_dir(dir: &Path) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))
+}
+
 /// Writes `contents` to `path` via a temporary file, fsync and rename, so a reader never
 /// sees a half-written file.
 pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<()> {

@@ -79,7 +79,7 @@ pub fn movie(run: &Path, out: &Path, stride: u64, delay_ms: u32) -> Result<Vec<P
     let mut written = vec![gif];
     if which_ffmpeg() {
         let dir = out.join("movie_frames.tmp");
-        std::fs::create_dir_all(&dir)?;
+        crate::io::files::create_dir(&dir)?;
         for (n, &k) in frames.iter().enumerate() {
             let png = dir.join(format!("f{n:06}.png"));
             draw_frame(&BitMapBackend::new(&png, size).into_drawing_area(), &r, k)?;
