@@ -253,7 +253,36 @@ fn start_files_give_a_foam_or_a_clean_error() {
     let d = tempfile::tempdir().unwrap();
     let run = crashed_run(d.path());
     let cfg = Config::load(Some(&run.join("config.toml")), &[]).unwrap();
-    let seeds = vec![std::fs::read(run.join("start.csv")).unwrap()];
+    let start = std::fs::read_to_string(run.join("start.csv")).unwrap();
+    // issue 27's classes among the seeds: a bubble far outside the box in x, and a box far
+    // too small for its bubbles (the mutations then vary them)
+    let mut lines: Vec<String> = start.lines().map(String::from).collect();
+    let mut row: Vec<&str> = lines[2].split(',').collect();
+    row[1] = "1e300";
+    let row = row.join(",");
+    lines[2] = row;
+    let far_out = lines.join("\n");
+    let overdense: Vec<String> = start
+        .lines()
+        .enumerate()
+        .map(|(k, l)| {
+            let mut f: Vec<String> = l.split(',').map(String::from).collect();
+            if k >= 2 {
+                f[3] = (3.0 * f[3].parse::<f64>().unwrap()).to_string();
+            }
+            f.join(",")
+        })
+        .collect();
+    let overdense = overdense.join("\n");
+    for (text, needle) in [(&far_out, "box widths"), (&overdense, "area fraction")] {
+        let e = format!("{:#}", foam::io::files::parse_foam_csv(text).unwrap_err());
+        assert!(e.contains(needle), "{e}");
+    }
+    let seeds = vec![
+        start.clone().into_bytes(),
+        far_out.into_bytes(),
+        overdense.into_bytes(),
+    ];
     let mut ran = 0;
     fuzz("start", &seeds, |input| {
         if let Ok(f) = foam::io::files::parse_foam_csv(&String::from_utf8_lossy(input)) {

@@ -223,6 +223,32 @@ mod tests {
         RunLock::acquire(d.path()).unwrap();
     }
 
+    /// Issue 27: a run that found the lock between its holder's lock and its holder's PID
+    /// write said "a process" without the PID.
+    #[test]
+    fn the_lock_message_names_a_holder_that_writes_its_pid_late() {
+        let d = tempfile::tempdir().unwrap();
+        let path = d.path().join(LOCK);
+        let holder = OpenOptions::new()
+            .write(true)
+            .create(true)
+            .truncate(true)
+            .open(&path)
+            .unwrap();
+        holder.try_lock().unwrap();
+        let writer = std::thread::spawn(move || {
+            std::thread::sleep(std::time::Duration::from_millis(60));
+            let mut h = &holder;
+            write!(h, "4242 on elsewhere").unwrap();
+            h.flush().unwrap();
+            std::thread::sleep(std::time::Duration::from_millis(300));
+            drop(holder);
+        });
+        let e = RunLock::acquire(d.path()).unwrap_err().to_string();
+        assert!(e.contains("process 4242 on elsewhere"), "{e}");
+        writer.join().unwrap();
+    }
+
     #[test]
     fn folders_holding_runs_are_refused_unless_forced() {
         let d = tempfile::tempdir().unwrap();
