@@ -494,11 +494,11 @@ impl Resources {
                 };
                 // below 1e-3 the steps per strain grow, as about rate^-0.5 at 900 bubbles
                 // (BENCHMARKS.md, cost against rate: 95x from 1e-3 to 1e-7 mean-field)
-                let slow = match cfg.shear.protocol {
-                    crate::protocol::ProtocolKind::Rate => (1e-3 / cfg.shear.rate).max(1.0).sqrt(),
-                    _ => 1.0,
-                };
-                form * slow
+                if cfg.shear.protocol == crate::protocol::ProtocolKind::Rate {
+                    form * (1e-3 / cfg.shear.rate).max(1.0).sqrt()
+                } else {
+                    form
+                }
             }
         };
         let seconds = (3.0 * (60.0 + per * n * strain)).max(600.0).ceil() as u64;

@@ -102,10 +102,10 @@ const STEP_SECONDS_PER_BUBBLE: f64 = 2e-8;
 /// [`MAX_OUTPUT_BYTES`] or [`MAX_SECONDS`]: a typo (`output.interval = 1e-9`, `strain =
 /// 1e300`, `rate = 1e-300`) then costs a message, not a full disk or a run that never ends.
 pub fn check_output_and_time(n: usize, cfg: &Config, force: bool) -> Result<()> {
-    let (bytes, seconds) = output_and_time(n, cfg);
     if force {
         return Ok(());
     }
+    let (bytes, seconds) = output_and_time(n, cfg);
     let num = crate::io::config::number;
     if bytes > MAX_OUTPUT_BYTES {
         bail!(
