@@ -18,7 +18,8 @@ pub struct BenchArgs {
     /// Gas fractions for the right-hand-side benchmark.
     #[arg(long, value_delimiter = ',', default_values_t = vec![1.0f64, 0.85])]
     pub phis: Vec<f64>,
-    /// Dissipation forms to benchmark: mean-field, local (= local-cholesky), local-cg.
+    /// Dissipation forms to benchmark: mean-field, local (= local-cholesky), local-cg,
+    /// constant-drag.
     #[arg(long, value_delimiter = ',', default_values = ["mean-field"])]
     pub dissipation: Vec<String>,
     /// Boundaries of the right-hand-side and sheared-run benchmarks: plates, lees-edwards.
@@ -72,11 +73,12 @@ pub struct BenchArgs {
 fn set_form(cfg: &mut Config, name: &str) -> Result<()> {
     let (form, solver) = match name {
         "mean-field" => (DissipationForm::MeanField, cfg.dynamics.local_solver),
+        "constant-drag" => (DissipationForm::ConstantDrag, cfg.dynamics.local_solver),
         "local" | "local-cholesky" => (DissipationForm::Local, LocalSolver::Cholesky),
         "local-cg" => (DissipationForm::Local, LocalSolver::Cg),
         _ => {
             return Err(anyhow!(
-                "--dissipation {name}: must be mean-field, local, local-cholesky or local-cg"
+                "--dissipation {name}: must be mean-field, local, local-cholesky, local-cg or constant-drag"
             ))
         }
     };

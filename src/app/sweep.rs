@@ -455,8 +455,11 @@ pub fn run_to_end(
 ///
 /// Memory: 100 MiB fixed (binary, buffers) plus twice [`memory::estimate`] (an upper
 /// estimate per bubble: about 1 KiB mean-field, 2.5 KiB local). Time: 60 s fixed plus
-/// `n_bubbles * (transient + strain)` times the seconds per bubble per unit strain
-/// ([`SECONDS_PER_BUBBLE_STRAIN`]), three times over, at least 10 minutes.
+/// `n_bubbles * (transient + strain)` times the seconds per bubble per unit strain (the
+/// law's [`Law::seconds_per_bubble_strain`], [`AQS_SECONDS_PER_BUBBLE_STRAIN`] under
+/// AQS), three times over, at least 10 minutes.
+///
+/// [`Law::seconds_per_bubble_strain`]: crate::dynamics::Law::seconds_per_bubble_strain
 ///
 /// [`memory::estimate`]: crate::simulation::memory::estimate
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -467,31 +470,28 @@ pub struct Resources {
     pub mib: u64,
 }
 
-/// Seconds per bubble per unit of strain, measured with `foam run` (144 and 400 bubbles,
-/// rates 1e-2 and 1e-3, on one core of a loaded 2-core machine: 2-7 ms mean-field, 8 ms
-/// local), rounded up: (rate protocol, mean-field), (rate, local), and AQS at `aqs_step =
-/// 1e-4` (5 s measured; scales as 1e-4 / aqs_step). Below rate 1e-3 the first two grow as
+/// Seconds per bubble per unit of strain under AQS at `aqs_step = 1e-4`, measured with
+/// `foam run` (5 s; scales as 1e-4 / aqs_step), rounded up. At a rate, each law's
+/// estimate at 1e-3 (144 and 400 bubbles, rates 1e-2 and 1e-3, on one core of a loaded
+/// 2-core machine: 2-7 ms mean-field, 8 ms local) grows below 1e-3 as
 /// `(1e-3 / rate)^0.5` (measured at 900 bubbles: x10.6 at 1e-5, x96 at 1e-7 mean-field).
-pub const SECONDS_PER_BUBBLE_STRAIN: (f64, f64, f64) = (0.01, 0.025, 6.0);
+pub const AQS_SECONDS_PER_BUBBLE_STRAIN: f64 = 6.0;
 
 impl Resources {
     /// The estimate for one run configuration.
     pub fn estimate(cfg: &Config) -> Resources {
-        use crate::dynamics::DissipationForm;
         let n = cfg.system.n_bubbles as f64;
         let strain = cfg.shear.transient + cfg.shear.strain;
-        let (mean_field, local, aqs) = SECONDS_PER_BUBBLE_STRAIN;
         let per = match cfg.shear.protocol {
-            crate::protocol::ProtocolKind::Aqs => aqs * 1e-4 / cfg.shear.aqs_step(),
+            crate::protocol::ProtocolKind::Aqs => {
+                AQS_SECONDS_PER_BUBBLE_STRAIN * 1e-4 / cfg.shear.aqs_step()
+            }
             // an oscillation's steps per accumulated strain are those of its peak rate or fewer
             // a stress-controlled run's steps per strain are about those at its rate
             crate::protocol::ProtocolKind::Rate
             | crate::protocol::ProtocolKind::Oscillatory
             | crate::protocol::ProtocolKind::Stress => {
-                let form = match cfg.dynamics.dissipation {
-                    DissipationForm::MeanField => mean_field,
-                    DissipationForm::Local => local,
-                };
+                let form = cfg.dynamics.dissipation.law().seconds_per_bubble_strain;
                 // below 1e-3 the steps per strain grow, as about rate^-0.5 at 900 bubbles
                 // (BENCHMARKS.md, cost against rate: 95x from 1e-3 to 1e-7 mean-field)
                 if cfg.shear.protocol == crate::protocol::ProtocolKind::Rate {

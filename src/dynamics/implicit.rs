@@ -47,13 +47,16 @@ use faer::{Conj, Mat, Par, Side};
 /// Interior bubbles from which the factorisation is supernodal.
 const SUPERNODAL_FROM: usize = 500;
 
-/// The drag matrix of a dissipation form: `M (v - v_flow) = F` with `M = D + sum_contacts
+/// The drag matrix of a dissipation law: `M (v - v_flow) = F` with `M = D + sum_contacts
 /// w_ij P_ij + plates`, `P_ij = (e_i - e_j)(e_i - e_j)^T` when the drag acts between the
 /// bubbles (`pairwise`, local) and `e_i e_i^T + e_j e_j^T` when each bubble's acts against
-/// the flow (mean-field), `D` the floor and the background drag.
+/// the flow (mean-field), `D` the floor and the background drag; without `contacts` the
+/// sum is absent and `M = D` (constant drag).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Resistance {
     pub pairwise: bool,
+    /// The contacts' drag weights enter `M`.
+    pub contacts: bool,
     /// `eps` (`dynamics.background_drag`).
     pub background_drag: f64,
     /// `dynamics.drag_floor`.
@@ -232,6 +235,7 @@ impl ImplicitMatrix {
             Mass::Shift { near, .. } => (
                 Resistance {
                     pairwise: false,
+                    contacts: true,
                     background_drag: 0.0,
                     floor: false,
                 },
@@ -260,10 +264,11 @@ impl ImplicitMatrix {
                 normal_block(d[0], d[1], sum_r, k)
             };
             let (b, w) = match block {
-                Some(b) => {
+                Some(b) if law.contacts => {
                     let overlap = sum_r - (d[0] * d[0] + d[1] * d[1]).sqrt();
                     (b, drag_weight(overlap, drag_ramp))
                 }
+                Some(b) => (b, 0.0),
                 None if near > 0.0 => match normal_block(d[0], d[1], sum_r + near, k) {
                     Some(b) => (b, 0.0),
                     None => continue,
@@ -326,7 +331,11 @@ impl ImplicitMatrix {
             if kw > 0.0 && bx.has_plates() {
                 let r = radii[i];
                 let depth = (r - y[i][1]).max(y[i][1] - (bx.ly - r));
-                let w = drag_weight(depth, drag_ramp);
+                let w = if law.contacts {
+                    drag_weight(depth, drag_ramp)
+                } else {
+                    0.0
+                };
                 self.weight[i] += w;
                 self.outside[i] += w;
                 self.k_diag[i][2] += kw;

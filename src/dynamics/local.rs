@@ -20,9 +20,11 @@
 //! vanishing background drag: the component's mean velocity is the mean affine velocity of
 //! its members, the rest solved exactly.
 
-use super::{Dissipation, DynamicsError, Resistance, Shear};
+use super::{
+    integrate, Dissipation, DynamicsError, Evaluation, Law, PlateDrive, Resistance, Shear,
+};
 use crate::model::contacts::NeighbourList;
-use crate::model::forces::{drag_floor, Interactions};
+use crate::model::forces::{drag_floor, Interactions, Want};
 use crate::model::Kind;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::LltError;
@@ -46,6 +48,8 @@ pub enum LocalSolver {
 /// The local drag with its scratch space (sized on first use, reused after).
 pub struct LocalDrag {
     pub method: LocalSolver,
+    /// Velocities with a driven plate at rest (scratch of `evaluate_driven`).
+    at_rest: Vec<[f64; 2]>,
     /// `eps` (`dynamics.background_drag`): a drag `eps b (v_i - v_affine)` on every interior
     /// bubble; with `eps > 0` no component floats.
     pub background_drag: f64,
@@ -640,6 +644,7 @@ impl LocalDrag {
             pinned: Vec::new(),
             comp_sum: Vec::new(),
             direct: None,
+            at_rest: Vec::new(),
         }
     }
 
@@ -690,10 +695,28 @@ fn dot(a: &[[f64; 2]], b: &[[f64; 2]]) -> [f64; 2] {
     })
 }
 
+/// `dynamics.dissipation = "local"`.
+pub const LAW: Law = Law {
+    name: "local",
+    bytes_per_bubble: 1024 + 1536,
+    seconds_per_bubble_strain: 0.025,
+    // each of ROS34PW2's stages is one SPD solve, which one explicit evaluation costs
+    // anyway, and its steps are not bounded by the spectral radius: 1.2-4x cheaper than
+    // RKC per unit strain at 144 and 900 bubbles, rates 1e-3 to 1e-7 (BENCHMARKS.md)
+    method_at_rate: integrate::Method::Ros34pw2,
+    build: |s| {
+        let mut d = LocalDrag::new(s.local_solver, s.solver_tol);
+        d.background_drag = s.background_drag;
+        d.floor = s.floor;
+        Box::new(d)
+    },
+};
+
 impl Dissipation for LocalDrag {
     fn resistance(&self) -> Resistance {
         Resistance {
             pairwise: true,
+            contacts: true,
             background_drag: self.background_drag,
             floor: self.floor,
         }
@@ -717,7 +740,98 @@ impl Dissipation for LocalDrag {
             .map_or(FactorCounts::default(), |d| d.counts)
     }
 
-    fn velocities(
+    fn evaluate(
+        &mut self,
+        ev: &mut Evaluation,
+        pos: &[[f64; 2]],
+        want: Want,
+        vel: &mut [[f64; 2]],
+        observed: bool,
+    ) -> Result<(), DynamicsError> {
+        ev.interactions(pos, want)?;
+        self.velocities(pos, ev.kinds, ev.nlist, ev.inter, ev.shear, vel, observed)
+    }
+
+    /// The velocities are linear in the plate's velocity `V`: `v = v0 + V u`, `v0` with
+    /// the plate at rest, `u` the response to a plate at unit speed (the same matrix: the
+    /// second solve reuses the factor). The plate's balance, with the drag `w (V - v_c,x)`
+    /// of each of its contacts c (its bubbles with interior bubbles, interior bubbles with
+    /// its wall; `b = 1`), `zeta L_x V + sum_c w_c (V - v_c,x) = sigma L_x + sum_top F_x`,
+    /// then fixes `V`.
+    fn evaluate_driven(
+        &mut self,
+        ev: &mut Evaluation,
+        pos: &[[f64; 2]],
+        want: Want,
+        vel: &mut [[f64; 2]],
+        observed: bool,
+        drive: PlateDrive,
+    ) -> Result<f64, DynamicsError> {
+        ev.interactions(pos, want)?;
+        let at = |rate| Shear { rate, ..ev.shear };
+        let (kinds, nlist, inter) = (ev.kinds, &*ev.nlist, &*ev.inter);
+        self.velocities(pos, kinds, nlist, inter, at(0.0), vel, observed)?;
+        let mut v0 = std::mem::take(&mut self.at_rest);
+        v0.clear();
+        v0.extend_from_slice(vel);
+        let unit = at(1.0 / ev.shear.ly);
+        let solved = self.velocities(pos, kinds, nlist, inter, unit, vel, observed);
+        let v = solved.and_then(|()| plate_velocity(kinds, nlist, inter, drive, &v0, vel));
+        if let Ok(v) = v {
+            for (u, r) in vel.iter_mut().zip(&v0) {
+                // u holds v0 + 1 * (response): scale the response by V
+                u[0] = r[0] + v * (u[0] - r[0]);
+                u[1] = r[1] + v * (u[1] - r[1]);
+            }
+        }
+        self.at_rest = v0;
+        v
+    }
+}
+
+/// The driven plate's velocity from its balance ([`LocalDrag`]'s `evaluate_driven`):
+/// `v0` the velocities with the plate at rest, `unit` with the plate at unit speed.
+fn plate_velocity(
+    kinds: &[Kind],
+    nlist: &NeighbourList,
+    inter: &Interactions,
+    drive: PlateDrive,
+    v0: &[[f64; 2]],
+    unit: &[[f64; 2]],
+) -> Result<f64, DynamicsError> {
+    let mut coefficient = drive.drag;
+    let mut applied = drive.force;
+    let mut contact = |c: usize, w: f64| {
+        let u = unit[c][0] - v0[c][0];
+        coefficient += w * (1.0 - u);
+        applied += w * v0[c][0];
+    };
+    for (p, &w) in inter.pair_weights.iter().enumerate() {
+        if w > 0.0 {
+            let (i, j) = nlist.pair(p);
+            let (i, j) = (i as usize, j as usize);
+            match (kinds[i], kinds[j]) {
+                (Kind::Top, Kind::Interior) => contact(j, w),
+                (Kind::Interior, Kind::Top) => contact(i, w),
+                _ => {}
+            }
+        }
+    }
+    for wc in inter.walls.iter().filter(|wc| wc.top) {
+        contact(wc.i as usize, wc.weight);
+    }
+    let v = (applied + PlateDrive::foam_force(kinds, &inter.force)) / coefficient;
+    if !v.is_finite() {
+        return Err(DynamicsError::NonFinite("velocity of the top plate".into()));
+    }
+    Ok(v)
+}
+
+impl LocalDrag {
+    /// The local velocities at the flow `shear` from the interactions `inter` computed on
+    /// `nlist` (paper eqs. 3, 5).
+    #[allow(clippy::too_many_arguments)]
+    pub fn velocities(
         &mut self,
         pos: &[[f64; 2]],
         kinds: &[Kind],

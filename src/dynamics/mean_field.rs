@@ -1,8 +1,8 @@
 //! Mean-field dissipation (paper eq. 4, MODEL.md §4): drag against the affine flow.
 
-use super::{Dissipation, DynamicsError, Resistance, Shear};
+use super::{integrate, Dissipation, DynamicsError, Evaluation, Law, Resistance, Shear};
 use crate::model::contacts::NeighbourList;
-use crate::model::forces::{drag_floor, Interactions};
+use crate::model::forces::{drag_floor, Want};
 use crate::model::geometry::SimBox;
 use crate::model::{hessian, Kind};
 
@@ -15,23 +15,36 @@ use crate::model::{hessian, Kind};
 /// shallower than `delta_w` is `k delta_w` (times a unit vector) however shallow they are,
 /// so it jumps by that at touching, whatever the ramp; with the floor it is `F_i / b -> 0`
 /// there, and with `eps > 0` `(k delta) / (eps + delta / delta_w) -> 0`.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct MeanField {
     /// `eps` (`dynamics.background_drag`), in units of the drag of one full contact.
     pub background_drag: f64,
     /// `dynamics.drag_floor`: `N_i -> max(1, N_i)` ([`drag_floor`]).
     pub floor: bool,
+    /// Scratch of [`spectral_bound`].
+    pub(crate) bound_scratch: BoundScratch,
 }
+
+/// Per bubble the diagonal block of the Jacobian, the off-diagonal absolute row sums and
+/// the inverse drag ([`spectral_bound`]).
+pub type BoundScratch = Vec<(Block, [f64; 2], f64)>;
 
 impl Default for MeanField {
     /// The model's defaults: no background drag, the drag floor on.
     fn default() -> MeanField {
-        MeanField {
-            background_drag: 0.0,
-            floor: true,
-        }
+        MeanField::new(0.0, true)
     }
 }
+
+/// `dynamics.dissipation = "mean-field"`.
+pub const LAW: Law = Law {
+    name: "mean-field",
+    bytes_per_bubble: 1024,
+    seconds_per_bubble_strain: 0.01,
+    // RKC's evaluations are cheap enough to win at 900 bubbles at every rate
+    method_at_rate: integrate::Method::Rkc,
+    build: |s| Box::new(MeanField::new(s.background_drag, s.floor)),
+};
 
 /// `N~_i + eps` for a bubble of weighted neighbour count `n` ([`MeanField`]).
 #[inline(always)]
@@ -41,6 +54,15 @@ pub fn resistance(n: f64, floor: bool, background_drag: f64) -> f64 {
 }
 
 impl MeanField {
+    /// The law with background drag `eps` and the floor on or off.
+    pub fn new(background_drag: f64, floor: bool) -> MeanField {
+        MeanField {
+            background_drag,
+            floor,
+            bound_scratch: Vec::new(),
+        }
+    }
+
     /// The mean-field velocity of one bubble of kind `kind` at height `y` with total force
     /// `f` and weighted neighbour count `n`; boundary bubbles move with their plates.
     #[inline(always)]
@@ -66,29 +88,40 @@ impl Dissipation for MeanField {
     fn resistance(&self) -> Resistance {
         Resistance {
             pairwise: false,
+            contacts: true,
             background_drag: self.background_drag,
             floor: self.floor,
         }
     }
 
-    fn as_mean_field(&self) -> Option<MeanField> {
-        Some(*self)
-    }
-
-    fn velocities(
+    /// Each velocity follows from that bubble's force and drag count alone, so it is made
+    /// in the force pass ([`Evaluation::pointwise`]).
+    fn evaluate(
         &mut self,
+        ev: &mut Evaluation,
         pos: &[[f64; 2]],
-        kinds: &[Kind],
-        _nlist: &NeighbourList,
-        inter: &Interactions,
-        shear: Shear,
+        want: Want,
         vel: &mut [[f64; 2]],
         _observed: bool,
     ) -> Result<(), DynamicsError> {
-        for i in 0..pos.len() {
-            vel[i] = self.velocity(kinds[i], pos[i][1], inter.force[i], inter.drag[i], shear);
-        }
-        super::check_finite(vel)
+        let (kinds, shear, law) = (ev.kinds, ev.shear, &*self);
+        ev.pointwise(pos, want, vel, |i, f, n| {
+            law.velocity(kinds[i], pos[i][1], f, n, shear)
+        })
+    }
+
+    fn has_spectral_bound(&self) -> bool {
+        true
+    }
+
+    fn spectral_bound(&mut self, ev: &Evaluation, pos: &[[f64; 2]]) -> Option<f64> {
+        let jac = ev.jacobian_inputs(
+            &ev.inter.drag,
+            ev.drag_ramp,
+            self.background_drag,
+            self.floor,
+        );
+        Some(spectral_bound(pos, ev.nlist, &jac, &mut self.bound_scratch))
     }
 }
 
@@ -231,7 +264,7 @@ pub fn spectral_bound(
     pos: &[[f64; 2]],
     list: &NeighbourList,
     jac: &JacobianInputs,
-    scratch: &mut Vec<(Block, [f64; 2], f64)>,
+    scratch: &mut BoundScratch,
 ) -> f64 {
     let n = pos.len();
     scratch.clear();
@@ -279,7 +312,7 @@ pub fn spectral_bound(
 mod tests {
     use super::*;
     use crate::model::forces::tests::{random_foam, sheared_foam};
-    use crate::model::forces::{compute, Want};
+    use crate::model::forces::{compute, Interactions};
     use crate::model::geometry::Boundary;
 
     struct Case {
@@ -322,7 +355,7 @@ mod tests {
     fn velocities(
         c: &Case,
         pos: &[[f64; 2]],
-        law: MeanField,
+        law: &MeanField,
         ramp: f64,
         rate: f64,
     ) -> (Vec<[f64; 2]>, Interactions) {
@@ -395,7 +428,7 @@ mod tests {
     }
 
     /// Central differences of the velocities; every interior row, every column.
-    fn finite_differences(c: &Case, law: MeanField, ramp: f64, rate: f64) -> Vec<Vec<f64>> {
+    fn finite_differences(c: &Case, law: &MeanField, ramp: f64, rate: f64) -> Vec<Vec<f64>> {
         let n = c.pos.len();
         let h = 1e-7;
         let mut j = vec![vec![0.0; 2 * n]; 2 * n];
@@ -426,10 +459,7 @@ mod tests {
             for (ramp, eps) in SETTINGS {
                 for floor in [false, true] {
                     let rate = 0.1;
-                    let law = MeanField {
-                        background_drag: eps,
-                        floor,
-                    };
+                    let law = &MeanField::new(eps, floor);
                     let (_, inter) = velocities(c, &c.pos, law, ramp, rate);
                     let fd = finite_differences(c, law, ramp, rate);
                     let label = format!("case {k}, ramp {ramp}, eps {eps}, floor {floor}");

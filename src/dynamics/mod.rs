@@ -1,13 +1,16 @@
 //! Dynamics: how a foam moves. Overdamped equations of motion (MODEL.md §4), velocities from
 //! forces, and the integrators that advance them in time ([`integrate`]).
 //!
-//! [`Model`] is the right-hand side `dr/dt = v(t, r)` the integrators advance: it refreshes
-//! the neighbour list, evaluates the interactions ([`forces::compute`]) and hands them to a
-//! [`Dissipation`], the seam between the two drag forms ([`mean_field`], [`local`]).
+//! [`Model`] is the right-hand side `dr/dt = v(t, r)` the integrators advance. It hands
+//! each evaluation to a [`Dissipation`], the seam between the drag laws ([`mean_field`],
+//! [`local`], [`constant_drag`]): the law computes the interactions on the model's
+//! neighbour list ([`Evaluation`]) and the velocities from them, and gives the integrators
+//! its drag matrix and spectral bound.
 //! Boundary bubbles always move with their plates: bottom at rest, top at
 //! `V = gamma_dot L_y` in +x. Under Lees–Edwards there are none, and the time places the
 //! images ([`Model::at_time`]). Uses the model layer only.
 
+pub mod constant_drag;
 pub mod implicit;
 pub mod integrate;
 pub mod local;
@@ -20,28 +23,80 @@ use crate::model::{Foam, Kind};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
+pub use constant_drag::ConstantDrag;
 pub use implicit::Resistance;
 pub use local::{FactorCounts, LocalDrag, LocalSolver};
 pub use mean_field::MeanField;
 
-/// Form of the viscous drag (MODEL.md §4).
+/// The law of the viscous drag (`dynamics.dissipation`, MODEL.md §4): a name for each
+/// [`Law`]. Adding one is a module with its [`Dissipation`] and [`Law`] and an arm here.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum DissipationForm {
-    /// Paper eq. 4: drag against the affine flow.
+    /// Paper eq. 4: drag against the affine flow, in proportion to the contacts.
     #[default]
     MeanField,
     /// Paper eqs. 3, 5: drag against the overlapping neighbours (sparse solve).
     Local,
+    /// Olsson & Teitel's RD0: a constant drag against the affine flow.
+    ConstantDrag,
+}
+
+impl DissipationForm {
+    /// Every form, in the order of the enum.
+    pub const ALL: [DissipationForm; 3] = [
+        DissipationForm::MeanField,
+        DissipationForm::Local,
+        DissipationForm::ConstantDrag,
+    ];
+
+    /// What is known of the law before it is built.
+    pub fn law(self) -> &'static Law {
+        match self {
+            DissipationForm::MeanField => &mean_field::LAW,
+            DissipationForm::Local => &local::LAW,
+            DissipationForm::ConstantDrag => &constant_drag::LAW,
+        }
+    }
+
+    /// The law itself, with its settings.
+    pub fn build(self, settings: &DragSettings) -> Box<dyn Dissipation> {
+        (self.law().build)(settings)
+    }
 }
 
 impl fmt::Display for DissipationForm {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            DissipationForm::MeanField => "mean-field",
-            DissipationForm::Local => "local",
-        })
+        f.write_str(self.law().name)
     }
+}
+
+/// A drag law as the rest of the program sees it before a run: its name, the estimates of
+/// its cost and memory, the integrator it runs best with, and its constructor.
+pub struct Law {
+    /// `dynamics.dissipation`'s value for it.
+    pub name: &'static str,
+    /// Bytes per bubble of a run with it, an upper estimate (positions, integrator stages,
+    /// interactions, neighbour list, detectors, the law's own scratch and factor).
+    pub bytes_per_bubble: u64,
+    /// Seconds per bubble per unit strain at rate 1e-3 (cluster time estimates), rounded
+    /// up from `foam run` on one core of a loaded 2-core machine.
+    pub seconds_per_bubble_strain: f64,
+    /// `integrator.method` by default at a constant rate (other protocols take RKC).
+    pub method_at_rate: integrate::Method,
+    pub build: fn(&DragSettings) -> Box<dyn Dissipation>,
+}
+
+/// The settings of `[dynamics]` a law is built with (the drag ramp belongs to the
+/// interactions); a law ignores those that do not enter it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DragSettings {
+    /// `eps`, in units of the drag of one full contact.
+    pub background_drag: f64,
+    /// `N_i -> max(1, N_i)`.
+    pub floor: bool,
+    pub local_solver: LocalSolver,
+    pub solver_tol: f64,
 }
 
 /// Why a right-hand side could not be evaluated.
@@ -163,38 +218,214 @@ pub fn nonaffine_power(
     }));
 }
 
-/// A form of the viscous drag: velocities from the interactions. Sets every bubble's
-/// velocity (boundary bubbles move with their plates) and fails on a non-finite one.
-pub trait Dissipation {
+/// What a law's evaluation works on: the model's bubbles and box (read), its neighbour
+/// list and interactions (written), and the imposed flow of this evaluation.
+pub struct Evaluation<'a> {
+    pub radii: &'a [f64],
+    pub kinds: &'a [Kind],
+    pub bx: &'a SimBox,
+    /// `delta_w` (`dynamics.drag_ramp`).
+    pub drag_ramp: f64,
+    pub shear: Shear,
+    /// A bubble glued to the top plate ([`Model::shear_since`]).
+    plate_probe: Option<usize>,
+    pub nlist: &'a mut NeighbourList,
+    /// The interactions at the evaluated point, on return.
+    pub inter: &'a mut Interactions,
+}
+
+impl Evaluation<'_> {
+    /// [`Model::shear_since`] the neighbour list's build.
+    fn shear_since_build(&self, pos: &[[f64; 2]]) -> f64 {
+        let list = &*self.nlist;
+        imposed_shear(
+            self.bx,
+            list.reference_tilt(),
+            self.plate_probe,
+            pos,
+            list.reference(),
+        )
+    }
+
+    /// The interactions at `pos` into [`Evaluation::inter`], the neighbour list refreshed
+    /// first; an observed point (`want.overlaps`) is checked for a runaway overlap.
+    pub fn interactions(&mut self, pos: &[[f64; 2]], want: Want) -> Result<(), DynamicsError> {
+        let shift = self.shear_since_build(pos);
+        self.nlist.update_sheared(pos, self.radii, self.bx, shift);
+        forces::compute(
+            pos,
+            self.radii,
+            self.kinds,
+            self.bx,
+            self.nlist,
+            self.drag_ramp,
+            want,
+            self.inter,
+        );
+        self.checked(want)
+    }
+
+    /// The interactions and, in the same pass, each bubble's velocity
+    /// `law(i, F_i, N_i)` for a law in which it follows from that bubble's force and drag
+    /// count alone, applied while the bubble's data are still in cache. The list's
+    /// staleness test ([`NeighbourList::update`]) is made in the pass: when it fails, the
+    /// list is rebuilt and the pass made again.
+    pub fn pointwise(
+        &mut self,
+        pos: &[[f64; 2]],
+        want: Want,
+        vel: &mut [[f64; 2]],
+        law: impl Fn(usize, [f64; 2], f64) -> [f64; 2] + Sync,
+    ) -> Result<(), DynamicsError> {
+        if self.nlist.reference().len() != pos.len() {
+            self.nlist.build(pos, self.radii, self.bx);
+        }
+        let pass = loop {
+            let shift = self.shear_since_build(pos);
+            let pass = forces::compute_into(
+                pos,
+                self.radii,
+                self.kinds,
+                self.bx,
+                self.nlist,
+                self.drag_ramp,
+                want,
+                self.inter,
+                vel,
+                Some(&law),
+                Some(shift),
+            );
+            if !pass.stale {
+                break pass;
+            }
+            self.nlist.build(pos, self.radii, self.bx);
+        };
+        if !pass.finite {
+            check_finite(vel)?;
+        }
+        self.checked(want)
+    }
+
+    fn checked(&self, want: Want) -> Result<(), DynamicsError> {
+        if want.overlaps && self.inter.max_overlap_ratio > MAX_OVERLAP_RATIO {
+            return Err(DynamicsError::RunawayOverlap(self.inter.max_overlap_ratio));
+        }
+        Ok(())
+    }
+
+    /// The mean-field bound's inputs ([`mean_field::spectral_bound`]) at the evaluated
+    /// point, for a law whose drag is `1 / (resistance(N_i) + eps)` per bubble.
+    pub fn jacobian_inputs<'b>(
+        &'b self,
+        drag: &'b [f64],
+        drag_ramp: f64,
+        background_drag: f64,
+        floor: bool,
+    ) -> mean_field::JacobianInputs<'b> {
+        mean_field::JacobianInputs {
+            radii: self.radii,
+            kinds: self.kinds,
+            bx: self.bx,
+            force: &self.inter.force,
+            drag,
+            drag_ramp,
+            background_drag,
+            floor,
+            rate: self.shear.rate,
+        }
+    }
+}
+
+/// The simple shear imposed between `reference` and `pos` ([`Model::shear_since`]);
+/// `reference_tilt` is the images' offset when the neighbour list was built.
+fn imposed_shear(
+    bx: &SimBox,
+    reference_tilt: f64,
+    plate_probe: Option<usize>,
+    pos: &[[f64; 2]],
+    reference: &[[f64; 2]],
+) -> f64 {
+    if bx.periodic_y() {
+        return (bx.tilt - reference_tilt) / bx.ly;
+    }
+    match plate_probe {
+        Some(k) if reference.len() == pos.len() => (pos[k][0] - reference[k][0]) / bx.ly,
+        _ => 0.0,
+    }
+}
+
+/// A law of the viscous drag (MODEL.md §4): velocities from the interactions, and what the
+/// integrators need of it. Sets every bubble's velocity (boundary bubbles move with their
+/// plates) and fails on a non-finite one. The laws are named by [`DissipationForm`]; each
+/// lives in its own module with its [`Law`] description.
+pub trait Dissipation: Send {
     /// Whether it needs [`Interactions::pair_weights`].
     fn needs_pair_weights(&self) -> bool {
         false
     }
 
-    /// Its drag matrix, for the linearly implicit integrators ([`implicit`]).
+    /// Its drag matrix `M` of `M (v - v_flow) = F`, for the linearly implicit integrators'
+    /// `W` ([`implicit`]).
     fn resistance(&self) -> Resistance;
 
-    /// The mean-field law, if this is it: each velocity follows from that bubble's force and
-    /// drag count alone, so [`Model`] applies it inside the force pass, while the bubble's
-    /// data are still in cache, instead of calling [`Dissipation::velocities`].
-    fn as_mean_field(&self) -> Option<MeanField> {
-        None
-    }
-
-    /// `nlist` is the candidate list `inter` was computed from. `observed`: the point may
-    /// become an accepted (and checkpointed) state, so its velocities must not depend on
-    /// the evaluations before it (a resumed run repeats them bit for bit).
-    #[allow(clippy::too_many_arguments)]
-    fn velocities(
+    /// The interactions at `pos` (into `ev.inter`, with [`Evaluation::interactions`] or
+    /// [`Evaluation::pointwise`]) and the velocities `vel` at the flow `ev.shear`.
+    /// `observed`: the point may become an accepted (and checkpointed) state, so its
+    /// velocities must not depend on the evaluations before it (a resumed run repeats them
+    /// bit for bit).
+    fn evaluate(
         &mut self,
+        ev: &mut Evaluation,
         pos: &[[f64; 2]],
-        kinds: &[Kind],
-        nlist: &NeighbourList,
-        inter: &Interactions,
-        shear: Shear,
+        want: Want,
         vel: &mut [[f64; 2]],
         observed: bool,
     ) -> Result<(), DynamicsError>;
+
+    /// As [`Dissipation::evaluate`] with a force-driven top plate (`ev.shear` with the
+    /// plates at rest); returns the plate's velocity `V` (units ⟨R⟩/tau_d) and leaves
+    /// `vel` at the flow `gamma_dot = V / L_y`. This default is that of a law in which
+    /// each velocity is the affine flow plus a function of the bubble's force: linear in
+    /// the reference flow, so the plate's rate adds `gamma_dot y` to every interior
+    /// bubble, and the plate's balance holds its own drag and the foam's force alone.
+    fn evaluate_driven(
+        &mut self,
+        ev: &mut Evaluation,
+        pos: &[[f64; 2]],
+        want: Want,
+        vel: &mut [[f64; 2]],
+        observed: bool,
+        drive: PlateDrive,
+    ) -> Result<f64, DynamicsError> {
+        self.evaluate(ev, pos, want, vel, observed)?;
+        let v = (drive.force + PlateDrive::foam_force(ev.kinds, &ev.inter.force)) / drive.drag;
+        if !v.is_finite() {
+            return Err(DynamicsError::NonFinite("velocity of the top plate".into()));
+        }
+        let shear = Shear {
+            rate: v / ev.shear.ly,
+            ..ev.shear
+        };
+        for ((u, p), k) in vel.iter_mut().zip(pos).zip(ev.kinds) {
+            match k {
+                Kind::Interior => u[0] += shear.affine(p[1]),
+                Kind::Top => u[0] = v,
+                Kind::Bottom => {}
+            }
+        }
+        Ok(v)
+    }
+
+    /// Whether it has a bound on the spectral radius of `dv/dr` cheaper than RKC's power
+    /// iteration (MODEL.md §6): [`Dissipation::spectral_bound`] is asked only then.
+    fn has_spectral_bound(&self) -> bool {
+        false
+    }
+
+    /// That bound at `pos`, the point `ev` was last evaluated at.
+    fn spectral_bound(&mut self, _ev: &Evaluation, _pos: &[[f64; 2]]) -> Option<f64> {
+        None
+    }
 
     /// The factorisations and solves of a direct solver so far (zero for none).
     fn factor_counts(&self) -> FactorCounts {
@@ -249,7 +480,7 @@ pub struct Model {
     pub nlist: NeighbourList,
     /// The interactions of the last evaluation (after an accepted step: at its end point).
     pub inter: Interactions,
-    dissipation: Box<dyn Dissipation + Send>,
+    dissipation: Box<dyn Dissipation>,
     /// Changes of the contact network seen at observed evaluations, and the last network's
     /// hash: with the neighbour-list builds, what [`Model::structure_version`] counts.
     contact_changes: u64,
@@ -264,11 +495,8 @@ pub struct Model {
     plate_probe: Option<usize>,
     /// A force-driven top plate: each evaluation sets `shear.rate` from the forces.
     pub plate_drive: Option<PlateDrive>,
-    /// Velocities with the driven plate at rest (scratch of the local form's solve).
+    /// Velocities of an evaluation made for the spectral bound alone (scratch).
     at_rest: Vec<[f64; 2]>,
-    /// Scratch of [`Model::spectral_bound`]: per bubble the diagonal block of the Jacobian
-    /// and the off-diagonal absolute row sums.
-    bound_scratch: Vec<(mean_field::Block, [f64; 2], f64)>,
 }
 
 impl Model {
@@ -302,7 +530,6 @@ impl Model {
             plate_probe: foam.kinds.iter().position(|&k| k == Kind::Top),
             plate_drive: None,
             at_rest: Vec::new(),
-            bound_scratch: Vec::new(),
         }
     }
 
@@ -313,13 +540,25 @@ impl Model {
     /// so affine motion alone does not rebuild them: under shear at rate 1e-3 the
     /// lab-frame test rebuilt every few steps.
     pub fn shear_since(&self, pos: &[[f64; 2]], reference: &[[f64; 2]]) -> f64 {
-        if self.bx.periodic_y() {
-            return (self.bx.tilt - self.nlist.reference_tilt()) / self.bx.ly;
-        }
-        match self.plate_probe {
-            Some(k) if reference.len() == pos.len() => (pos[k][0] - reference[k][0]) / self.bx.ly,
-            _ => 0.0,
-        }
+        let tilt = self.nlist.reference_tilt();
+        imposed_shear(&self.bx, tilt, self.plate_probe, pos, reference)
+    }
+
+    /// The law and what its evaluation works on, borrowed apart.
+    fn split(&mut self, shear: Shear) -> (&mut dyn Dissipation, Evaluation<'_>) {
+        (
+            self.dissipation.as_mut(),
+            Evaluation {
+                radii: &self.radii,
+                kinds: &self.kinds,
+                bx: &self.bx,
+                drag_ramp: self.drag_ramp,
+                shear,
+                plate_probe: self.plate_probe,
+                nlist: &mut self.nlist,
+                inter: &mut self.inter,
+            },
+        )
     }
 
     /// Places the images for time `t` ([`Model::clock`]); nothing between plates, where
@@ -347,13 +586,11 @@ impl Model {
         self.nlist.builds() + self.contact_changes
     }
 
-    /// A bound on the spectral radius of `dv/dr` at `pos` ([`mean_field::spectral_bound`])
-    /// for the mean-field form at an imposed rate; `None` for the local form or a
-    /// force-driven plate. Evaluates the interactions at `pos` unless `evaluated` says the
-    /// last evaluation was there.
+    /// A bound on the spectral radius of `dv/dr` at `pos` ([`Dissipation::spectral_bound`])
+    /// at an imposed rate; `None` for a law without one or a force-driven plate. Evaluates
+    /// the interactions at `pos` unless `evaluated` says the last evaluation was there.
     pub fn spectral_bound(&mut self, pos: &[[f64; 2]], evaluated: bool) -> Option<f64> {
-        let law = self.dissipation.as_mean_field()?;
-        if self.plate_drive.is_some() {
+        if !self.dissipation.has_spectral_bound() || self.plate_drive.is_some() {
             return None;
         }
         if !evaluated {
@@ -365,23 +602,9 @@ impl Model {
                 return None;
             }
         }
-        let jac = mean_field::JacobianInputs {
-            radii: &self.radii,
-            kinds: &self.kinds,
-            bx: &self.bx,
-            force: &self.inter.force,
-            drag: &self.inter.drag,
-            drag_ramp: self.drag_ramp,
-            background_drag: law.background_drag,
-            floor: law.floor,
-            rate: self.shear.rate,
-        };
-        Some(mean_field::spectral_bound(
-            pos,
-            &self.nlist,
-            &jac,
-            &mut self.bound_scratch,
-        ))
+        let shear = self.shear;
+        let (law, ev) = self.split(shear);
+        law.spectral_bound(&ev, pos)
     }
 
     /// What a checkpoint needs to make the next evaluation bit-identical: the positions the
@@ -451,102 +674,33 @@ impl Model {
     ) -> Result<(), DynamicsError> {
         // a stage's NaN shows in its velocities; an observed state checks the positions too
         if observed {
-            if let Some(i) = pos
-                .iter()
-                .position(|p| !(p[0].is_finite() && p[1].is_finite()))
-            {
-                return Err(DynamicsError::NonFinite(format!("position of bubble {i}")));
-            }
-        }
-        if self.plate_drive.is_some() {
-            // velocities relative to a plate at rest first; the plate's own rate after
-            self.shear.rate = 0.0;
+            check_positions(pos)?;
         }
         let want = Want {
             pair_weights: self.dissipation.needs_pair_weights(),
             energy: observed,
             overlaps: observed,
         };
-        let (kinds, shear) = (&self.kinds, self.shear);
-        let pointwise = self.dissipation.as_mean_field();
-        if let Some(law) = pointwise {
-            // the list's staleness test (NeighbourList::update) made in the force pass:
-            // when it fails, the list is rebuilt and the pass made again
-            if self.nlist.reference().len() != pos.len() {
-                self.nlist.build(pos, &self.radii, &self.bx);
+        let drive = self.plate_drive;
+        let mut shear = self.shear;
+        if drive.is_some() {
+            // velocities relative to a plate at rest first; the plate's own rate after
+            shear.rate = 0.0;
+        }
+        let (law, mut ev) = self.split(shear);
+        match drive {
+            None => law.evaluate(&mut ev, pos, want, vel, observed)?,
+            Some(drive) => {
+                let v = law.evaluate_driven(&mut ev, pos, want, vel, observed, drive)?;
+                self.shear.rate = v / self.shear.ly;
             }
-            let pass = loop {
-                let shift = self.shear_since(pos, self.nlist.reference());
-                let pass = forces::compute_into(
-                    pos,
-                    &self.radii,
-                    kinds,
-                    &self.bx,
-                    &self.nlist,
-                    self.drag_ramp,
-                    want,
-                    &mut self.inter,
-                    vel,
-                    Some(|i: usize, f: [f64; 2], n: f64| {
-                        law.velocity(kinds[i], pos[i][1], f, n, shear)
-                    }),
-                    Some(shift),
-                );
-                if !pass.stale {
-                    break pass;
-                }
-                self.nlist.build(pos, &self.radii, &self.bx);
-            };
-            if !pass.finite {
-                check_finite(vel)?;
-            }
-        } else {
-            self.interactions(pos, want);
         }
         if observed {
-            self.check_overlap()?;
             let h = contact_hash(&self.inter.overlaps);
             if h != self.contact_hash {
                 self.contact_hash = h;
                 self.contact_changes += 1;
             }
-        }
-        match (pointwise, self.plate_drive) {
-            (None, None) => self.dissipation.velocities(
-                pos,
-                &self.kinds,
-                &self.nlist,
-                &self.inter,
-                self.shear,
-                vel,
-                observed,
-            )?,
-            (None, Some(drive)) => self.driven_local(pos, vel, observed, drive)?,
-            (Some(_), Some(drive)) => self.driven_mean_field(pos, vel, drive)?,
-            (Some(_), None) => {}
-        }
-        Ok(())
-    }
-
-    /// The interactions at `pos` into [`Model::inter`], the neighbour list refreshed first.
-    fn interactions(&mut self, pos: &[[f64; 2]], want: Want) {
-        let shift = self.shear_since(pos, self.nlist.reference());
-        self.nlist.update_sheared(pos, &self.radii, &self.bx, shift);
-        forces::compute(
-            pos,
-            &self.radii,
-            &self.kinds,
-            &self.bx,
-            &self.nlist,
-            self.drag_ramp,
-            want,
-            &mut self.inter,
-        );
-    }
-
-    fn check_overlap(&self) -> Result<(), DynamicsError> {
-        if self.inter.max_overlap_ratio > MAX_OVERLAP_RATIO {
-            return Err(DynamicsError::RunawayOverlap(self.inter.max_overlap_ratio));
         }
         Ok(())
     }
@@ -554,95 +708,21 @@ impl Model {
     /// Forces, energies and contacts at `pos` without velocities (no drag solve), at the
     /// images' place for the clock's time 0: what a minimiser of `E + E_wall` needs.
     pub fn forces_at(&mut self, pos: &[[f64; 2]]) -> Result<(), DynamicsError> {
-        if let Some(i) = pos
-            .iter()
-            .position(|p| !(p[0].is_finite() && p[1].is_finite()))
-        {
-            return Err(DynamicsError::NonFinite(format!("position of bubble {i}")));
-        }
+        check_positions(pos)?;
         self.at_time(0.0);
-        self.interactions(pos, Want::OBSERVED);
-        self.check_overlap()
+        let shear = self.shear;
+        self.split(shear).1.interactions(pos, Want::OBSERVED)
     }
+}
 
-    /// The mean-field velocities with a force-driven plate, from those of the force pass
-    /// (made with the plate at rest): the law is linear in the reference flow, so the
-    /// plate's rate adds `gamma_dot y` to every interior bubble.
-    fn driven_mean_field(
-        &mut self,
-        pos: &[[f64; 2]],
-        vel: &mut [[f64; 2]],
-        drive: PlateDrive,
-    ) -> Result<(), DynamicsError> {
-        let v = (drive.force + PlateDrive::foam_force(&self.kinds, &self.inter.force)) / drive.drag;
-        if !v.is_finite() {
-            return Err(DynamicsError::NonFinite("velocity of the top plate".into()));
-        }
-        self.shear.rate = v / self.shear.ly;
-        for ((u, p), k) in vel.iter_mut().zip(pos).zip(&self.kinds) {
-            match k {
-                Kind::Interior => u[0] += self.shear.affine(p[1]),
-                Kind::Top => u[0] = v,
-                Kind::Bottom => {}
-            }
-        }
-        Ok(())
-    }
-
-    /// The local velocities with a force-driven plate. They are linear in the plate's
-    /// velocity `V`: `v = v0 + V u`, `v0` with the plate at rest, `u` the response to a
-    /// plate at unit speed (the same matrix: the second solve reuses the factor). The
-    /// plate's balance, with the drag `w (V - v_c,x)` of each of its contacts c (its
-    /// bubbles with interior bubbles, interior bubbles with its wall; `b = 1`),
-    /// `zeta L_x V + sum_c w_c (V - v_c,x) = sigma L_x + sum_top F_x`, then fixes `V`.
-    fn driven_local(
-        &mut self,
-        pos: &[[f64; 2]],
-        vel: &mut [[f64; 2]],
-        observed: bool,
-        drive: PlateDrive,
-    ) -> Result<(), DynamicsError> {
-        let ly = self.shear.ly;
-        let at = |rate| Shear { rate, ..self.shear };
-        let (kinds, nlist, inter) = (&self.kinds, &self.nlist, &self.inter);
-        let d = &mut self.dissipation;
-        d.velocities(pos, kinds, nlist, inter, at(0.0), vel, observed)?;
-        self.at_rest.clear();
-        self.at_rest.extend_from_slice(vel);
-        d.velocities(pos, kinds, nlist, inter, at(1.0 / ly), vel, observed)?;
-        let v0 = &self.at_rest;
-        let mut coefficient = drive.drag;
-        let mut applied = drive.force;
-        let mut contact = |c: usize, w: f64| {
-            let u = vel[c][0] - v0[c][0];
-            coefficient += w * (1.0 - u);
-            applied += w * v0[c][0];
-        };
-        for (p, &w) in inter.pair_weights.iter().enumerate() {
-            if w > 0.0 {
-                let (i, j) = nlist.pair(p);
-                let (i, j) = (i as usize, j as usize);
-                match (kinds[i], kinds[j]) {
-                    (Kind::Top, Kind::Interior) => contact(j, w),
-                    (Kind::Interior, Kind::Top) => contact(i, w),
-                    _ => {}
-                }
-            }
-        }
-        for wc in inter.walls.iter().filter(|wc| wc.top) {
-            contact(wc.i as usize, wc.weight);
-        }
-        let v = (applied + PlateDrive::foam_force(kinds, &inter.force)) / coefficient;
-        if !v.is_finite() {
-            return Err(DynamicsError::NonFinite("velocity of the top plate".into()));
-        }
-        for (u, r) in vel.iter_mut().zip(v0) {
-            // u holds v0 + 1 * (response): scale the response by V
-            u[0] = r[0] + v * (u[0] - r[0]);
-            u[1] = r[1] + v * (u[1] - r[1]);
-        }
-        self.shear.rate = v / ly;
-        Ok(())
+/// The first bubble whose position is not finite, as an error.
+fn check_positions(pos: &[[f64; 2]]) -> Result<(), DynamicsError> {
+    match pos
+        .iter()
+        .position(|p| !(p[0].is_finite() && p[1].is_finite()))
+    {
+        Some(i) => Err(DynamicsError::NonFinite(format!("position of bubble {i}"))),
+        None => Ok(()),
     }
 }
 

@@ -350,7 +350,7 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     (
         "dynamics",
         "dissipation",
-        "mean-field (paper eq. 4) | local (paper eqs. 3, 5)",
+        "mean-field (paper eq. 4) | local (paper eqs. 3, 5) | constant-drag (Olsson & Teitel's RD0: b (v - v_affine) = F; drag_floor and background_drag do not enter)",
     ),
     (
         "dynamics",
@@ -735,18 +735,17 @@ pub const MIN_AQS_FORCE_TOL: f64 = 1e-12;
 /// steps. The drag changes relaxation paths, not the minima.
 pub const AQS_BACKGROUND_DRAG: f64 = 1e-3;
 
-/// `integrator.method` when not given. Under local dissipation at a constant rate ROS34PW2
-/// costs 1.2-2x less than RKC per unit strain (144 and 900 bubbles, rates 1e-3 to 1e-7,
-/// BENCHMARKS.md): each stage is one SPD solve, which one explicit evaluation costs anyway,
-/// and its steps are not bounded by the spectral radius. Under mean-field dissipation RKC's
-/// evaluations are cheap enough to win at 900 bubbles at every rate. AQS relaxations stall
+/// `integrator.method` when not given: the law's at a constant rate
+/// ([`crate::dynamics::Law::method_at_rate`]: ROS34PW2 for local drag, whose stages each
+/// cost one SPD solve that an explicit evaluation costs anyway, RKC for the pointwise
+/// laws, whose evaluations are cheap), RKC under the other protocols. AQS relaxations stall
 /// under ROS34PW2 (the prediction of contacts ahead holds a bubble), the stress protocol's
 /// moving plate has no W-matrix, and oscillatory shear is non-autonomous, which a W-method
-/// without a time derivative handles at reduced order: RKC for all three.
+/// without a time derivative handles at reduced order.
 pub fn default_method(form: DissipationForm, protocol: ProtocolKind) -> Method {
-    match (form, protocol) {
-        (DissipationForm::Local, ProtocolKind::Rate) => Method::Ros34pw2,
-        _ => Method::Rkc,
+    match protocol {
+        ProtocolKind::Rate => form.law().method_at_rate,
+        ProtocolKind::Aqs | ProtocolKind::Oscillatory | ProtocolKind::Stress => Method::Rkc,
     }
 }
 

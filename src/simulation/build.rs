@@ -1,7 +1,7 @@
 //! The parts of a simulation as a configuration describes them.
 
 use crate::dynamics::integrate::{Settings, Tolerance};
-use crate::dynamics::{Dissipation, DissipationForm, LocalDrag, MeanField, Model};
+use crate::dynamics::{DragSettings, Model};
 use crate::io::config::Config;
 use crate::model::Foam;
 use crate::protocol::aqs::Aqs;
@@ -15,18 +15,13 @@ use crate::protocol::{Protocol, ProtocolKind};
 /// the pairs that may touch (T1 neighbours beyond contact have their own list, kept by
 /// the simulation).
 pub fn model(foam: &Foam, cfg: &Config) -> Model {
-    let dissipation: Box<dyn Dissipation + Send> = match cfg.dynamics.dissipation {
-        DissipationForm::MeanField => Box::new(MeanField {
-            background_drag: cfg.dynamics.background_drag,
-            floor: cfg.dynamics.drag_floor,
-        }),
-        DissipationForm::Local => {
-            let mut d = LocalDrag::new(cfg.dynamics.local_solver, cfg.dynamics.solver_tol);
-            d.background_drag = cfg.dynamics.background_drag;
-            d.floor = cfg.dynamics.drag_floor;
-            Box::new(d)
-        }
-    };
+    let d = &cfg.dynamics;
+    let dissipation = d.dissipation.build(&DragSettings {
+        background_drag: d.background_drag,
+        floor: d.drag_floor,
+        local_solver: d.local_solver,
+        solver_tol: d.solver_tol,
+    });
     // quasistatic steps relax at fixed strain: no imposed flow; an oscillation sets its
     // rate piece by piece (Protocol::prepare)
     let rate = match cfg.shear.protocol {

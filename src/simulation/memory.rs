@@ -1,18 +1,13 @@
 //! How much memory a run needs, estimated before anything is allocated, so a size that
 //! cannot fit is refused with the estimate instead of aborting on a failed allocation.
 
-use crate::dynamics::DissipationForm;
 use crate::io::config::Config;
 use anyhow::{bail, Result};
 
 /// Bytes per bubble of a run (positions, integrator stages, interactions, neighbour list,
 /// detectors; the sparse factor of local dissipation), an upper estimate.
 pub fn bytes_per_bubble(cfg: &Config) -> u64 {
-    let base = 1024;
-    match cfg.dynamics.dissipation {
-        DissipationForm::MeanField => base,
-        DissipationForm::Local => base + 1536,
-    }
+    cfg.dynamics.dissipation.law().bytes_per_bubble
 }
 
 /// Bytes a run of `n` bubbles needs.
