@@ -150,7 +150,7 @@ fn main() {
                     let mut vel = vec![[0.0; 2]; foam.len()];
                     let mut pos = foam.pos.clone();
                     // checksum: an observed and a stage evaluation, a shear rate
-                    model.shear.rate = 1e-3;
+                    model.set_drive(foam::dynamics::Drive::rate(1e-3));
                     let mut h = 0xcbf2_9ce4_8422_2325u64;
                     model.eval_observed(&pos, &mut vel).unwrap();
                     let it = &model.inter;
@@ -177,7 +177,7 @@ fn main() {
                     }
                     model.eval(&pos, &mut vel).unwrap();
                     hash(&mut h, vel.iter().flatten().copied());
-                    model.shear.rate = 0.0;
+                    model.set_drive(foam::dynamics::Drive::rate(0.0));
                     if evals > 0 {
                         for _ in 0..evals {
                             pos[0][0] += 1e-9;

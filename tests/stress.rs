@@ -57,7 +57,7 @@ fn with_the_plates_alone_the_plate_moves_as_the_force_balance_says() {
     assert_eq!(pos[0], [3.0, 0.5]);
     // affine: x grows by gamma y
     assert!((pos[3][0] - 6.0 - 0.3 * 4.0).abs() < 1e-9, "{:?}", pos[3]);
-    assert!((sim.model.shear.rate - v / bx.ly).abs() < 1e-15);
+    assert!((sim.model.shear().rate - v / bx.ly).abs() < 1e-15);
     // to a duration: the run ends there, short of its strain
     let cfg = stress_config(sigma, zeta, 100.0, 10.0);
     let mut sim = Simulation::new(&foam, &cfg).unwrap();

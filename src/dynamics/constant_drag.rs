@@ -87,7 +87,7 @@ impl Dissipation for ConstantDrag {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dynamics::{DissipationForm, Model, PlateDrive};
+    use crate::dynamics::{DissipationForm, Drive, Model, PlateDrive};
     use crate::model::forces::tests::random_foam;
     use crate::model::geometry::SimBox;
     use crate::model::{Foam, Kind};
@@ -271,7 +271,7 @@ mod tests {
             drag: 2.0,
         };
         let mut m = model(&foam, 0.0, 1e-3);
-        m.plate_drive = Some(drive);
+        m.set_drive(Drive::plate(drive));
         let mut v = vec![[0.0; 2]; foam.len()];
         m.eval_observed(&foam.pos, &mut v).unwrap();
         let plate = (drive.force + PlateDrive::foam_force(&foam.kinds, &m.inter.force)) / 2.0;

@@ -569,7 +569,7 @@ impl LinearlyImplicit for Model {
     }
 
     fn prepare(&mut self, t: f64, y: &[V2], ahead: &[V2], c: f64) -> Result<(), DynamicsError> {
-        if self.plate_drive.is_some() {
+        if self.drive().plate.is_some() {
             return Err(DynamicsError::Solver(
                 "the linearly implicit integrators have no Jacobian for a force-driven plate"
                     .into(),

@@ -1122,7 +1122,7 @@ mod tests {
         let mut res: Vec<[f64; 2]> = (0..v.len())
             .map(|i| {
                 let (f, c) = (inter.force[i], drag_floor(inter.drag[i]));
-                let a = m.shear.affine(pos[i][1]);
+                let a = m.shear().affine(pos[i][1]);
                 [c * (v[i][0] - a) - f[0], c * v[i][1] - f[1]]
             })
             .collect();
@@ -1134,7 +1134,7 @@ mod tests {
         }
         for wc in &inter.walls {
             let i = wc.i as usize;
-            res[i][0] += wc.weight * (v[i][0] - m.shear.plate_velocity(wc.top));
+            res[i][0] += wc.weight * (v[i][0] - m.shear().plate_velocity(wc.top));
             res[i][1] += wc.weight * v[i][1];
         }
         res.iter()
@@ -1343,7 +1343,7 @@ mod tests {
         for i in 0..n {
             a[i][i] = m.inter.drag[i] + eps;
             b[i] = [
-                m.inter.force[i][0] + eps * m.shear.affine(pos[i][1]),
+                m.inter.force[i][0] + eps * m.shear().affine(pos[i][1]),
                 m.inter.force[i][1],
             ];
         }

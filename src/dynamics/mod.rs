@@ -451,6 +451,38 @@ pub struct Clock {
     pub strain0: f64,
 }
 
+/// How the foam is driven, as its protocol sets it ([`Model::set_drive`]): the plates'
+/// shear rate, the clock of the imposed strain, or a force on the top plate. The model
+/// reads it and never writes it; under a plate drive the rate that follows from the
+/// plate's balance is the evaluation's result ([`Model::shear`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Drive {
+    /// The imposed shear rate `gamma_dot` (units 1/tau_d): 0 at fixed strain (AQS) and
+    /// under a plate drive.
+    pub rate: f64,
+    pub clock: Clock,
+    /// A force-driven top plate instead of an imposed rate.
+    pub plate: Option<PlateDrive>,
+}
+
+impl Drive {
+    /// Constant-rate shear from time 0.
+    pub fn rate(rate: f64) -> Drive {
+        Drive {
+            rate,
+            ..Drive::default()
+        }
+    }
+
+    /// A top plate driven by a force.
+    pub fn plate(plate: PlateDrive) -> Drive {
+        Drive {
+            plate: Some(plate),
+            ..Drive::default()
+        }
+    }
+}
+
 /// The saved state of a [`Model`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ModelState {
@@ -470,9 +502,10 @@ pub struct Model {
     pub kinds: Vec<Kind>,
     /// The box; under Lees–Edwards its offset is that of the last evaluation's time.
     pub bx: SimBox,
-    pub shear: Shear,
-    /// The imposed strain in time, for the images' offset.
-    pub clock: Clock,
+    /// Set by the protocol alone.
+    drive: Drive,
+    /// The flow of the last evaluation: the drive's rate, or the driven plate's.
+    shear: Shear,
     /// The strain the foam's images had when the model was built (a Lees–Edwards start
     /// taken from a sheared configuration): the clock's strain counts from it.
     start_strain: f64,
@@ -493,13 +526,15 @@ pub struct Model {
     /// A bubble glued to the top plate: its displacement over `L_y` is the strain imposed
     /// since a neighbour list was built.
     plate_probe: Option<usize>,
-    /// A force-driven top plate: each evaluation sets `shear.rate` from the forces.
-    pub plate_drive: Option<PlateDrive>,
     /// Velocities of an evaluation made for the spectral bound alone (scratch).
     at_rest: Vec<[f64; 2]>,
 }
 
 impl Model {
+    /// The right-hand side for `foam` with the drag law `dissipation` (MODEL.md §3, 4):
+    /// contacts within `reach` times `R_i + R_j` on a neighbour list of skin `skin`
+    /// (units ⟨R⟩), sheared at `rate` from time 0 until a protocol sets another
+    /// [`Drive`].
     pub fn new(
         foam: &Foam,
         rate: f64,
@@ -512,12 +547,12 @@ impl Model {
             radii: foam.radii.clone(),
             kinds: foam.kinds.clone(),
             bx: foam.bx,
+            drive: Drive::rate(rate),
             shear: Shear {
                 rate,
                 ly: foam.bx.ly,
                 lees_edwards: foam.bx.periodic_y(),
             },
-            clock: Clock::default(),
             start_strain: foam.bx.tilt / foam.bx.ly,
             drag_ramp,
             nlist: NeighbourList::new(skin, reach),
@@ -528,7 +563,6 @@ impl Model {
             implicit: None,
             hessian: None,
             plate_probe: foam.kinds.iter().position(|&k| k == Kind::Top),
-            plate_drive: None,
             at_rest: Vec::new(),
         }
     }
@@ -561,13 +595,31 @@ impl Model {
         )
     }
 
-    /// Places the images for time `t` ([`Model::clock`]); nothing between plates, where
+    /// The drive its protocol set.
+    pub fn drive(&self) -> Drive {
+        self.drive
+    }
+
+    /// Drives the foam as `drive` says from the next evaluation on (protocols call it, on
+    /// every change of rate, clock or plate).
+    pub fn set_drive(&mut self, drive: Drive) {
+        self.drive = drive;
+        self.shear.rate = drive.rate;
+    }
+
+    /// The imposed flow of the last evaluation: the drive's rate, or under a plate drive
+    /// the rate `V / L_y` that the plate's balance gave.
+    pub fn shear(&self) -> Shear {
+        self.shear
+    }
+
+    /// Places the images for time `t` ([`Drive::clock`]); nothing between plates, where
     /// the plate bubbles' positions carry the strain.
     #[inline]
     pub fn at_time(&mut self, t: f64) {
-        let c = self.clock;
+        let Drive { rate, clock, .. } = self.drive;
         self.bx
-            .set_strain(self.start_strain + c.strain0 + self.shear.rate * (t - c.t0));
+            .set_strain(self.start_strain + clock.strain0 + rate * (t - clock.t0));
     }
 
     /// The top plate's velocity in `vel` (`None` without plate bubbles).
@@ -590,7 +642,7 @@ impl Model {
     /// at an imposed rate; `None` for a law without one or a force-driven plate. Evaluates
     /// the interactions at `pos` unless `evaluated` says the last evaluation was there.
     pub fn spectral_bound(&mut self, pos: &[[f64; 2]], evaluated: bool) -> Option<f64> {
-        if !self.dissipation.has_spectral_bound() || self.plate_drive.is_some() {
+        if !self.dissipation.has_spectral_bound() || self.drive.plate.is_some() {
             return None;
         }
         if !evaluated {
@@ -681,17 +733,18 @@ impl Model {
             energy: observed,
             overlaps: observed,
         };
-        let drive = self.plate_drive;
-        let mut shear = self.shear;
-        if drive.is_some() {
-            // velocities relative to a plate at rest first; the plate's own rate after
-            shear.rate = 0.0;
-        }
+        let drive = self.drive.plate;
+        // under a plate drive, velocities relative to a plate at rest first; the plate's
+        // own rate after
+        let shear = Shear {
+            rate: self.drive.rate,
+            ..self.shear
+        };
         let (law, mut ev) = self.split(shear);
         match drive {
             None => law.evaluate(&mut ev, pos, want, vel, observed)?,
-            Some(drive) => {
-                let v = law.evaluate_driven(&mut ev, pos, want, vel, observed, drive)?;
+            Some(plate) => {
+                let v = law.evaluate_driven(&mut ev, pos, want, vel, observed, plate)?;
                 self.shear.rate = v / self.shear.ly;
             }
         }
@@ -781,13 +834,13 @@ mod tests {
         // the pair off the centre line, so the affine flow differs between the bubbles
         let (mut m, mut pos) = pair(1.0, 0.5, 1.2, 0.0);
         pos[1] = [pos[1][0] - 0.1, 20.7];
-        m.shear.rate = 0.01;
+        m.set_drive(Drive::rate(0.01));
         let mut v = vec![[0.0; 2]; 2];
         m.eval_observed(&pos, &mut v).unwrap();
         let mut p = Vec::new();
-        nonaffine_power(&pos, &v, &m.inter.force, &m.kinds, m.shear, &mut p);
+        nonaffine_power(&pos, &v, &m.inter.force, &m.kinds, m.shear(), &mut p);
         for i in 0..2 {
-            let dv = [v[i][0] - m.shear.affine(pos[i][1]), v[i][1]];
+            let dv = [v[i][0] - m.shear().affine(pos[i][1]), v[i][1]];
             let rate = m.inter.drag[i] * (dv[0] * dv[0] + dv[1] * dv[1]);
             assert!(
                 rate > 1e-4 && (p[i] - rate).abs() < 1e-14,
@@ -796,8 +849,8 @@ mod tests {
             );
         }
         // the affine motion alone releases nothing
-        let affine: Vec<[f64; 2]> = pos.iter().map(|q| [m.shear.affine(q[1]), 0.0]).collect();
-        nonaffine_power(&pos, &affine, &m.inter.force, &m.kinds, m.shear, &mut p);
+        let affine: Vec<[f64; 2]> = pos.iter().map(|q| [m.shear().affine(q[1]), 0.0]).collect();
+        nonaffine_power(&pos, &affine, &m.inter.force, &m.kinds, m.shear(), &mut p);
         assert_eq!(p, [0.0, 0.0]);
     }
 
@@ -853,7 +906,7 @@ mod tests {
             force: 0.004 * 30.0,
             drag: 0.05 * 30.0,
         };
-        m.plate_drive = Some(drive);
+        m.set_drive(Drive::plate(drive));
         let mut v = vec![[0.0; 2]; 3];
         m.eval_observed(&foam.pos, &mut v).unwrap();
         // F on the top bubble: k (2 - d) along (top - interior), k = 1/2
@@ -865,7 +918,7 @@ mod tests {
         assert_eq!(v[1][1], 0.0);
         assert_eq!(v[0], [0.0, 0.0]);
         let rate = plate / 20.0;
-        assert!((m.shear.rate - rate).abs() < 1e-17);
+        assert!((m.shear().rate - rate).abs() < 1e-17);
         // one contact: v = -F + rate y (mean-field, one neighbour)
         let expect = [-f * dx + rate * 18.0, -f * dy];
         assert!(
@@ -899,20 +952,20 @@ mod tests {
         };
         let foam = stack(15.0);
         let mut m = Model::new(&foam, 0.0, 0.0, 0.3, 1.0, local());
-        m.plate_drive = Some(drive);
+        m.set_drive(Drive::plate(drive));
         let mut v = vec![[0.0; 2]; 3];
         m.eval_observed(&foam.pos, &mut v).unwrap();
         let plate = drive.force / (drive.drag + 0.5);
         assert!((v[2][0] - plate).abs() < 1e-14, "{} vs {plate}", v[2][0]);
         assert!((v[1][0] - plate / 2.0).abs() < 1e-14, "{:?}", v[1]);
         assert!(v[1][1].abs() < 1e-14 && v[0] == [0.0, 0.0]);
-        assert!((m.shear.rate - plate / 5.6).abs() < 1e-15);
+        assert!((m.shear().rate - plate / 5.6).abs() < 1e-15);
 
         let foam = stack(14.3);
         let mut m = Model::new(&foam, 0.0, 0.0, 0.3, 1.0, local());
-        m.plate_drive = Some(drive);
+        m.set_drive(Drive::plate(drive));
         m.eval_observed(&foam.pos, &mut v).unwrap();
-        let mut rated = Model::new(&foam, m.shear.rate, 0.0, 0.3, 1.0, local());
+        let mut rated = Model::new(&foam, m.shear().rate, 0.0, 0.3, 1.0, local());
         let mut w = vec![[0.0; 2]; 3];
         rated.eval_observed(&foam.pos, &mut w).unwrap();
         for (a, b) in v.iter().zip(&w) {
@@ -1067,7 +1120,7 @@ mod tests {
             let mut m = Model::new(&foam, rate, 0.0, 0.3, 1.0, drag);
             let mut v = vec![[0.0; 2]; 2];
             m.eval(&foam.pos, &mut v).unwrap();
-            let jump = m.shear.image_velocity(foam.pos[0][1], foam.pos[1][1]);
+            let jump = m.shear().image_velocity(foam.pos[0][1], foam.pos[1][1]);
             assert_eq!(jump != 0.0, across);
             // relative to the mean affine flow of the pair (the whole network floats)
             let mean_affine = rate * (foam.pos[0][1] + foam.pos[1][1]) / 2.0;

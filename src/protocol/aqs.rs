@@ -16,7 +16,7 @@
 use super::continuation::{energy, shear_affine, Branch, BranchState, Followed};
 use super::{Advance, Protocol, ProtocolError, ProtocolKind, Relaxation, State};
 use crate::dynamics::integrate::{IntegrationError, Integrator, Tolerance};
-use crate::dynamics::{Clock, Model};
+use crate::dynamics::{Clock, Drive, Model};
 use crate::model::cancel;
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -258,7 +258,7 @@ impl Aqs {
                         // what the dynamics makes of the step: if the foam stays on the
                         // branch, Newton met a kink; if not, the instability is located
                         self.origin.clone_from(&state.pos);
-                        let clock = model.clock;
+                        let drive = model.drive();
                         shear_affine(&mut state.pos, model, tried - strain);
                         state.strain = tried;
                         self.prepare(state, model);
@@ -281,7 +281,7 @@ impl Aqs {
                         state.t -= r.time;
                         time.0 -= r.time;
                         state.pos.clone_from(&self.origin);
-                        model.clock = clock;
+                        model.set_drive(drive);
                         let (lo, hi) = self
                             .branch
                             .locate(model, &mut state.pos, strain, tried)
@@ -345,10 +345,14 @@ impl Protocol for Aqs {
 
     /// Relaxation runs at the state's strain: the Lees–Edwards images stay where it puts them.
     fn prepare(&self, state: &State, model: &mut Model) {
-        model.clock = Clock {
-            t0: 0.0,
-            strain0: state.strain,
-        };
+        model.set_drive(Drive {
+            rate: 0.0,
+            clock: Clock {
+                t0: 0.0,
+                strain0: state.strain,
+            },
+            plate: None,
+        });
     }
 
     fn advance(
@@ -358,7 +362,7 @@ impl Protocol for Aqs {
         integrator: &mut dyn Integrator,
         limit: f64,
     ) -> Result<Advance, ProtocolError> {
-        debug_assert_eq!(model.shear.rate, 0.0, "relaxation at fixed strain");
+        debug_assert_eq!(model.drive().rate, 0.0, "relaxation at fixed strain");
         self.prepare(state, model);
         let target = (state.strain + self.step).min(limit);
         let relaxation = match self.method {

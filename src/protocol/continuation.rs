@@ -145,7 +145,9 @@ pub fn shear_affine(y: &mut [V2], model: &mut Model, d: f64) {
             Kind::Bottom => {}
         }
     }
-    model.clock.strain0 += d;
+    let mut drive = model.drive();
+    drive.clock.strain0 += d;
+    model.set_drive(drive);
 }
 
 impl Branch {
@@ -421,11 +423,11 @@ impl Branch {
         let mut probe = std::mem::take(&mut self.probe);
         probe.clear();
         probe.extend_from_slice(y);
-        let clock = model.clock;
+        let drive = model.drive();
         shear_affine(&mut probe, model, eta);
         let moved = self.evaluate(model, &probe);
         self.probe = probe;
-        model.clock = clock;
+        model.set_drive(drive);
         if !moved? {
             return Err(DynamicsError::NonFinite("the tangent's probe".into()));
         }
@@ -447,7 +449,7 @@ impl Branch {
     fn step(&mut self, model: &mut Model, y: &mut [V2], d: f64) -> Result<bool, DynamicsError> {
         self.origin.clear();
         self.origin.extend_from_slice(y);
-        let clock = model.clock;
+        let drive = model.drive();
         for (p, t) in y.iter_mut().zip(&self.tangent) {
             p[0] += d * t[0];
             p[1] += d * t[1];
@@ -459,13 +461,13 @@ impl Branch {
         // the tangent may point past a kink of the branch (a contact made or broken on
         // the way): from the minimum itself, sheared affinely
         y.copy_from_slice(&self.origin);
-        model.clock = clock;
+        model.set_drive(drive);
         shear_affine(y, model, d);
         if self.newton(model, y, false)? {
             return Ok(true);
         }
         y.copy_from_slice(&self.origin);
-        model.clock = clock;
+        model.set_drive(drive);
         Ok(false)
     }
 
@@ -664,14 +666,14 @@ mod tests {
         // another dynamics agrees: from the minimum at lo, sheared to 20 resolutions before
         // it, the foam stays; 20 resolutions past hi it goes
         let at_lo = y.clone();
-        let clock = model.clock;
+        let drive = model.drive();
         let d = 20.0 * resolution;
         for (shift, leaves) in [(-d, false), (hi - lo + d, true)] {
             let mut z = at_lo.clone();
-            model.clock = clock;
+            model.set_drive(drive);
             shear_affine(&mut z, &mut model, shift);
             let mut predicted = at_lo.clone();
-            model.clock = clock;
+            model.set_drive(drive);
             shear_affine(&mut predicted, &mut model, shift);
             descend(&mut model, &mut z, 2e4);
             let moved = z

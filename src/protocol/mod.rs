@@ -56,6 +56,18 @@ pub struct State {
     pub steps: u64,
 }
 
+impl State {
+    /// The state a run starts from: `foam`'s positions at time and strain 0.
+    pub fn start(foam: &crate::model::Foam) -> State {
+        State {
+            t: 0.0,
+            strain: 0.0,
+            pos: foam.pos.clone(),
+            steps: 0,
+        }
+    }
+}
+
 /// What one advance did.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Advance {

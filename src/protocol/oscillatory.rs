@@ -14,7 +14,7 @@
 
 use super::{Advance, Protocol, ProtocolError, ProtocolKind, State};
 use crate::dynamics::integrate::{Integrator, Tolerance};
-use crate::dynamics::{Clock, Model};
+use crate::dynamics::{Clock, Drive, Model};
 use std::f64::consts::PI;
 
 /// Pieces of the drive polygon per period (a multiple of 4).
@@ -90,11 +90,14 @@ impl Oscillatory {
     /// Drives the model on piece `k`: its rate, and the strain in time that places
     /// Lees–Edwards images.
     fn drive(&self, k: u64, model: &mut Model) {
-        model.shear.rate = self.rate_on(k);
-        model.clock = Clock {
-            t0: self.start(k),
-            strain0: self.at(k),
-        };
+        model.set_drive(Drive {
+            rate: self.rate_on(k),
+            clock: Clock {
+                t0: self.start(k),
+                strain0: self.at(k),
+            },
+            plate: None,
+        });
     }
 
     /// The progress variable at `t`: the accumulated strain.

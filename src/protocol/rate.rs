@@ -2,7 +2,7 @@
 
 use super::{Advance, Protocol, ProtocolError, ProtocolKind, State};
 use crate::dynamics::integrate::{Integrator, Tolerance};
-use crate::dynamics::Model;
+use crate::dynamics::{Drive, Model};
 
 /// Constant-rate shear: one accepted integration step per advance.
 pub struct Rate {
@@ -14,6 +14,10 @@ pub struct Rate {
 impl Protocol for Rate {
     fn kind(&self) -> super::ProtocolKind {
         ProtocolKind::Rate
+    }
+
+    fn prepare(&self, _state: &State, model: &mut Model) {
+        model.set_drive(Drive::rate(self.rate));
     }
 
     fn progress_at(&self, t: f64) -> Option<f64> {

@@ -22,7 +22,7 @@
 
 use super::{Advance, Protocol, ProtocolError, ProtocolKind, State};
 use crate::dynamics::integrate::{Integrator, Tolerance, V2};
-use crate::dynamics::{Model, PlateDrive};
+use crate::dynamics::{Drive, Model, PlateDrive};
 
 /// Shear under a constant applied stress.
 pub struct Stress {
@@ -46,7 +46,7 @@ impl Protocol for Stress {
     }
 
     fn prepare(&self, _state: &State, model: &mut Model) {
-        model.plate_drive = Some(self.drive);
+        model.set_drive(Drive::plate(self.drive));
     }
 
     fn ended(&self, state: &State) -> bool {

@@ -9,12 +9,18 @@ use crate::protocol::continuation::Branch;
 use crate::protocol::oscillatory::Oscillatory;
 use crate::protocol::rate::Rate;
 use crate::protocol::stress::Stress;
-use crate::protocol::{Protocol, ProtocolKind};
+use crate::protocol::{Protocol, ProtocolKind, State};
 
-/// The right-hand side for `foam`: its dissipation form, drag ramp, and a neighbour list of
+/// The right-hand side for `foam`: its dissipation law, drag ramp, and a neighbour list of
 /// the pairs that may touch (T1 neighbours beyond contact have their own list, kept by
-/// the simulation).
+/// the simulation), driven as `cfg`'s protocol drives it at the start ([`driven`]).
 pub fn model(foam: &Foam, cfg: &Config) -> Model {
+    driven(foam, cfg).0
+}
+
+/// The model and the protocol of `cfg`, the model's drive set by the protocol for the
+/// state at time 0.
+pub fn driven(foam: &Foam, cfg: &Config) -> (Model, Box<dyn Protocol>) {
     let d = &cfg.dynamics;
     let dissipation = d.dissipation.build(&DragSettings {
         background_drag: d.background_drag,
@@ -22,20 +28,17 @@ pub fn model(foam: &Foam, cfg: &Config) -> Model {
         local_solver: d.local_solver,
         solver_tol: d.solver_tol,
     });
-    // quasistatic steps relax at fixed strain: no imposed flow; an oscillation sets its
-    // rate piece by piece (Protocol::prepare)
-    let rate = match cfg.shear.protocol {
-        ProtocolKind::Rate => cfg.shear.rate,
-        ProtocolKind::Aqs | ProtocolKind::Oscillatory | ProtocolKind::Stress => 0.0,
-    };
-    Model::new(
+    let mut model = Model::new(
         foam,
-        rate,
-        cfg.dynamics.drag_ramp,
+        0.0,
+        d.drag_ramp,
         cfg.integrator.skin,
         1.0,
         dissipation,
-    )
+    );
+    let protocol = protocol(cfg, foam.bx.lx);
+    protocol.prepare(&State::start(foam), &mut model);
+    (model, protocol)
 }
 
 pub fn integrator_settings(cfg: &Config) -> Settings {

@@ -170,15 +170,8 @@ impl Simulation {
                 "shear.protocol = \"stress\" drives the top plate, and this configuration has no top-plate bubbles"
             ));
         }
-        let mut model = build::model(foam, cfg);
-        let protocol = build::protocol(cfg, foam.bx.lx);
-        let state = State {
-            t: 0.0,
-            strain: 0.0,
-            pos: foam.pos.clone(),
-            steps: 0,
-        };
-        protocol.prepare(&state, &mut model);
+        let (model, protocol) = build::driven(foam, cfg);
+        let state = State::start(foam);
         let mut measurements = Measurements::new(
             foam.len(),
             (cfg.shear.transient, cfg.shear.transient + cfg.shear.strain),

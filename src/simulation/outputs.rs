@@ -310,7 +310,7 @@ impl Output for Trajectory {
                 s.vel,
                 &inter.force,
                 &m.kinds,
-                m.shear,
+                m.shear(),
                 &mut self.scratch,
             );
             self.power.extend(self.scratch.iter().map(|&p| p as f32));
