@@ -39,8 +39,7 @@ fn main() -> anyhow::Result<()> {
         if let Some(t) = tol {
             cfg.integrator.tol = t;
         }
-        let (foam, _) = packing::generate(&cfg.packing_spec(), &mut |_, _, _| {})
-            .map_err(anyhow::Error::msg)?;
+        let (foam, _) = packing::generate(&cfg.packing_spec(), &mut |_, _, _| {})?;
         let mut sim = Simulation::new(&foam, &cfg)?;
         sim.run_until(warmup)?;
         let before = sim.counters();

@@ -13,8 +13,7 @@ fn main() -> anyhow::Result<()> {
     cfg.system.n_bubbles = 100;
     cfg.shear.rate = 1e-2;
     cfg.shear.transient = 0.2;
-    let (foam, eq) =
-        packing::generate(&cfg.packing_spec(), &mut |_, _, _| {}).map_err(anyhow::Error::msg)?;
+    let (foam, eq) = packing::generate(&cfg.packing_spec(), &mut |_, _, _| {})?;
     println!(
         "packed {} bubbles in a {:.2} x {:.2} box ({} FIRE iterations)",
         foam.len(),

@@ -36,8 +36,7 @@ fn main() -> anyhow::Result<()> {
     cfg.system.n_bubbles = n;
     cfg.shear.rate = rate;
     cfg.shear.transient = 0.0;
-    let (foam, _) =
-        packing::generate(&cfg.packing_spec(), &mut |_, _, _| {}).map_err(anyhow::Error::msg)?;
+    let (foam, _) = packing::generate(&cfg.packing_spec(), &mut |_, _, _| {})?;
     let mut sim = Simulation::new(&foam, &cfg)?;
     sim.run_until(0.2)?;
     let mut model = build::model(&foam, &cfg);

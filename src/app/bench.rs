@@ -90,8 +90,7 @@ fn set_form(cfg: &mut Config, name: &str) -> Result<()> {
 /// Nanoseconds per bubble of one right-hand-side evaluation (contacts, forces, velocities)
 /// on an equilibrated, boundary-assigned packing.
 pub fn rhs_ns_per_bubble(cfg: &Config, seconds: f64) -> Result<RhsBench> {
-    let (foam, _) =
-        packing::generate(&cfg.packing_spec(), &mut |_, _, _| {}).map_err(|e| anyhow!(e))?;
+    let (foam, _) = packing::generate(&cfg.packing_spec(), &mut |_, _, _| {})?;
     rhs_ns_per_bubble_on(&foam, cfg, seconds)
 }
 
@@ -170,13 +169,9 @@ pub fn run(args: &BenchArgs) -> Result<()> {
                 cfg.system.boundary = boundary;
                 cfg.packing.force_tol = 1e-4;
                 set_form(&mut cfg, d)?;
-                let (foam, _) = packing::generate(&cfg.packing_spec(), &mut |_, _, _| {})
-                    .map_err(|e| anyhow!(e))?;
+                let (foam, _) = packing::generate(&cfg.packing_spec(), &mut |_, _, _| {})?;
                 for &t in &args.threads {
-                    let pool = rayon::ThreadPoolBuilder::new()
-                        .num_threads(t)
-                        .build()
-                        .map_err(|e| anyhow!(e))?;
+                    let pool = rayon::ThreadPoolBuilder::new().num_threads(t).build()?;
                     let b = pool.install(|| rhs_ns_per_bubble_on(&foam, &cfg, args.seconds))?;
                     println!(
                         "| {n} | {phi} | {boundary} | {d} | {t} | {:.1} | {:.3e} | {} | {:.2} | {:.2} |",
@@ -212,14 +207,10 @@ fn packings(args: &BenchArgs) -> Result<()> {
             cfg.system.phi = phi;
             cfg.validate()?;
             for &t in &args.threads {
-                let pool = rayon::ThreadPoolBuilder::new()
-                    .num_threads(t)
-                    .build()
-                    .map_err(|e| anyhow!(e))?;
+                let pool = rayon::ThreadPoolBuilder::new().num_threads(t).build()?;
                 let clock = Instant::now();
-                let (_, eq) = pool
-                    .install(|| packing::generate(&cfg.packing_spec(), &mut |_, _, _| {}))
-                    .map_err(|e| anyhow!(e))?;
+                let (_, eq) =
+                    pool.install(|| packing::generate(&cfg.packing_spec(), &mut |_, _, _| {}))?;
                 let wall = clock.elapsed().as_secs_f64();
                 println!(
                     "| {n} | {phi} | {t} | {wall:.2} | {} | {:.1} |",
@@ -323,8 +314,7 @@ struct RunCost {
 }
 
 fn one_run(cfg: &Config, warmup: f64, strain: f64) -> Result<RunCost> {
-    let (foam, _) =
-        packing::generate(&cfg.packing_spec(), &mut |_, _, _| {}).map_err(|e| anyhow!(e))?;
+    let (foam, _) = packing::generate(&cfg.packing_spec(), &mut |_, _, _| {})?;
     let mut sim = Simulation::new(&foam, cfg)?;
     sim.run_until(warmup)?;
     let before = sim.counters();

@@ -14,7 +14,7 @@ use crate::measure::stats::event_rate;
 use crate::model::{packing, Foam, Kind};
 use crate::protocol::{ProtocolError, ProtocolKind};
 use crate::simulation::outputs::{aqs_row, timeseries_row, CsvOutput, Trajectory};
-use crate::simulation::{Output, Saved, Simulation, StepView, Trigger};
+use crate::simulation::{Error, Output, Saved, Simulation, StepView, Trigger};
 use anyhow::{anyhow, bail, Context, Result};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -196,8 +196,7 @@ pub fn resume(out_dir: &Path, strict: bool, progress: &mut dyn Progress) -> Resu
             let begin = if foam.len() == cfg.system.n_bubbles {
                 let (packed, eq) = packing::generate(&cfg.packing_spec(), &mut |it, e, fm| {
                     progress.packing(it, e, fm)
-                })
-                .map_err(|e| anyhow!(e))?;
+                })?;
                 if foam_csv(&packed)? == std::fs::read(out_dir.join("start.csv"))? {
                     Begin::Packed(packed, eq.iterations)
                 } else {
@@ -345,13 +344,13 @@ fn shear(
         .then_some(sim.state.strain);
     while !sim.done(total) {
         if let Err(e) = sim.step(total) {
-            return Err(match e.downcast_ref::<ProtocolError>() {
-                Some(ProtocolError::Interrupted { .. }) => Interrupted {
+            return Err(match e {
+                Error::Protocol(ProtocolError::Interrupted { .. }) => Interrupted {
                     dir: out_dir.to_path_buf(),
                     at: Stopped::InsideStep(last_checkpoint),
                 }
                 .into(),
-                _ => e,
+                e => e.into(),
             });
         }
         abort.step();
@@ -440,7 +439,7 @@ fn finish(
     result: Result<()>,
 ) -> Result<Summary> {
     let finished = sim.finish();
-    let result = result.and(finished);
+    let result = result.and(finished.map_err(anyhow::Error::from));
     let n = start.len();
     let counters = sim.counters();
     let e_b = sim.e_b();

@@ -19,6 +19,7 @@ pub mod mean_field;
 use crate::model::contacts::NeighbourList;
 use crate::model::forces::{self, Interactions, Want};
 use crate::model::geometry::SimBox;
+use crate::model::StateError;
 use crate::model::{Foam, Kind};
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -674,7 +675,7 @@ impl Model {
     }
 
     /// Restores a saved state, refusing one that does not fit this model.
-    pub fn restore(&mut self, s: ModelState) -> Result<(), String> {
+    pub fn restore(&mut self, s: ModelState) -> Result<(), StateError> {
         let n = self.radii.len();
         let finite = |v: &[[f64; 2]]| v.iter().all(|p| p[0].is_finite() && p[1].is_finite());
         if s.nlist_reference.len() != n || !finite(&s.nlist_reference) {
@@ -682,13 +683,15 @@ impl Model {
                 "neighbour-list reference of {} positions (finite: {}), the model has {n} bubbles",
                 s.nlist_reference.len(),
                 finite(&s.nlist_reference)
-            ));
+            )
+            .into());
         }
         if !(s.dissipation.is_empty() || s.dissipation.len() == n) || !finite(&s.dissipation) {
             return Err(format!(
                 "dissipation state of {} entries, the model has {n} bubbles",
                 s.dissipation.len()
-            ));
+            )
+            .into());
         }
         let at_build = SimBox {
             tilt: s.nlist_tilt,

@@ -192,24 +192,26 @@ impl Default for Config {
 
 impl Default for System {
     fn default() -> Self {
+        let p = PackingSpec::default();
         System {
-            n_bubbles: 144,
-            phi: 1.0,
-            radii: RadiusDistribution::Flat,
-            radius_half_width: 0.8,
-            radius_sigma: 0.4,
-            aspect: 1.0,
-            seed: 1,
-            boundary: Boundary::Plates,
+            n_bubbles: p.n_bubbles,
+            phi: p.phi,
+            radii: p.radii,
+            radius_half_width: p.radius_half_width,
+            radius_sigma: p.radius_sigma,
+            aspect: p.aspect,
+            seed: p.seed,
+            boundary: p.boundary,
         }
     }
 }
 
 impl Default for Packing {
     fn default() -> Self {
+        let p = PackingSpec::default();
         Packing {
-            force_tol: 1e-7,
-            max_iterations: 2_000_000,
+            force_tol: p.force_tol,
+            max_iterations: p.max_iterations,
         }
     }
 }
@@ -250,15 +252,16 @@ impl Default for Dynamics {
 
 impl Default for Integrator {
     fn default() -> Self {
+        let s = crate::dynamics::integrate::Settings::default();
         Integrator {
             method: Method::Rkc,
             tol: Method::Rkc.default_tol(),
             tol_strain: 0.0,
-            h_init: 1e-2,
-            h_min: 1e-12,
-            h_max: 1e7,
-            max_steps: 100_000_000,
-            skin: 0.3,
+            h_init: s.h_init,
+            h_min: s.h_min,
+            h_max: s.h_max,
+            max_steps: s.max_steps,
+            skin: crate::model::contacts::DEFAULT_SKIN,
         }
     }
 }

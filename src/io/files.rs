@@ -169,7 +169,7 @@ pub fn parse_foam_csv(text: &str) -> Result<Foam> {
         );
     }
     let r_max = foam.radii.iter().cloned().fold(0.0, f64::max);
-    foam.bx.check_width(r_max).map_err(anyhow::Error::msg)?;
+    foam.bx.check_width(r_max)?;
     Ok(foam)
 }
 

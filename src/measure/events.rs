@@ -5,6 +5,7 @@
 //! bounded by the system size (a few copies of a pair list) plus the events found, never by
 //! the length of the run.
 
+use crate::model::StateError;
 use std::cmp::Ordering;
 
 /// A pair of bubble indices `(i, j)` with `i < j`.
@@ -164,15 +165,14 @@ impl Turnover {
         })
     }
 
-    pub fn validate(&self, n: usize) -> Result<(), String> {
+    pub fn validate(&self, n: usize) -> Result<(), StateError> {
         if self.marks.len() != n
             || self.marks.iter().any(|&c| c)
             || self.levels.len() != TURNOVER_LEVELS
         {
-            return Err(format!(
-                "turnover: marks for {} bubbles, not {n}",
-                self.marks.len()
-            ));
+            return Err(
+                format!("turnover: marks for {} bubbles, not {n}", self.marks.len()).into(),
+            );
         }
         for l in &self.levels {
             if let Some((_, p)) = &l.last {
@@ -359,12 +359,13 @@ impl DropDetector {
     }
 
     /// Checks a detector read back from a checkpoint against a system of `n` bubbles.
-    pub fn validate(&self, n: usize) -> Result<(), String> {
+    pub fn validate(&self, n: usize) -> Result<(), StateError> {
         if self.changed.len() != n || self.changed.iter().any(|&c| c) {
             return Err(format!(
                 "drop detector: marks for {} bubbles, not {n}",
                 self.changed.len()
-            ));
+            )
+            .into());
         }
         for e in [&self.start, &self.end] {
             valid_pairs(&e.overlaps, n).map_err(|m| format!("drop detector: {m}"))?;
@@ -374,12 +375,12 @@ impl DropDetector {
 }
 
 /// A pair list as the detectors keep it: sorted pairs `i < j < n`.
-fn valid_pairs(pairs: &[Pair], n: usize) -> Result<(), String> {
+fn valid_pairs(pairs: &[Pair], n: usize) -> Result<(), StateError> {
     if !is_sorted_pairs(pairs) {
         return Err("a pair list is not sorted pairs i < j".into());
     }
     match pairs.iter().find(|&&(_, j)| j as usize >= n) {
-        Some(p) => Err(format!("pair {p:?} names a bubble beyond {n}")),
+        Some(p) => Err(format!("pair {p:?} names a bubble beyond {n}").into()),
         None => Ok(()),
     }
 }
@@ -552,9 +553,9 @@ impl T1Detector {
     }
 
     /// Checks a detector read back from a checkpoint against a system of `n` bubbles.
-    pub fn validate(&self, n: usize) -> Result<(), String> {
-        let bad = |m: String| format!("T1 detector: {m}");
-        valid_pairs(&self.prev, n).map_err(bad)?;
+    pub fn validate(&self, n: usize) -> Result<(), StateError> {
+        let bad = |m: String| StateError(format!("T1 detector: {m}"));
+        valid_pairs(&self.prev, n).map_err(|e| bad(e.0))?;
         if self.adjacency.len() > n {
             return Err(bad(format!(
                 "adjacency of {} bubbles, not {n}",
@@ -577,7 +578,7 @@ impl T1Detector {
             if p.i >= p.j || p.j as usize >= n || !p.begin.is_finite() {
                 return Err(bad(format!("pending event ({}, {}) is invalid", p.i, p.j)));
             }
-            valid_pairs(&p.candidates, n).map_err(bad)?;
+            valid_pairs(&p.candidates, n).map_err(|e| bad(e.0))?;
         }
         Ok(())
     }

@@ -11,6 +11,7 @@ pub mod rearrangements;
 pub mod rheology;
 pub mod stats;
 
+use crate::model::StateError;
 use energy::{BlockMean, TrapezoidMean};
 use events::{DropDetector, Frame, T1Detector, Turnover};
 use rearrangements::{RearrangementDetector, Snapshot};
@@ -96,7 +97,7 @@ impl Measurements {
     }
 
     /// Checks measurements read back from a checkpoint against `n_bubbles`.
-    pub fn validate(&self, n_bubbles: usize) -> Result<(), String> {
+    pub fn validate(&self, n_bubbles: usize) -> Result<(), StateError> {
         self.drops.validate(n_bubbles)?;
         if let Some(t) = &self.turnover {
             t.validate(n_bubbles)?;

@@ -20,6 +20,7 @@
 
 use super::events::T1;
 use crate::model::geometry::SimBox;
+use crate::model::StateError;
 use serde::{Deserialize, Serialize};
 
 /// Events involving fewer bubbles than this are not counted (a single T1 involves four).
@@ -204,7 +205,7 @@ impl RearrangementDetector {
     }
 
     /// Checks a detector read back from a checkpoint against `n` bubbles.
-    pub fn validate(&self, n: usize) -> Result<(), String> {
+    pub fn validate(&self, n: usize) -> Result<(), StateError> {
         let ok = self.open.iter().all(|c| {
             c.bubbles
                 .iter()

@@ -11,6 +11,9 @@
 //! pairs not overlapping contribute exact zeros, every sum over the list is bit-identical
 //! whenever the list happens to be rebuilt (runs are reproducible and resumable).
 
+/// The neighbour lists' skin by default (`integrator.skin`, units ⟨R⟩).
+pub const DEFAULT_SKIN: f64 = 0.3;
+
 use super::geometry::SimBox;
 use super::Kind;
 use std::ops::Range;

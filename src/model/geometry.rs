@@ -9,6 +9,7 @@
 //! and a bubble's image one row up moves `gamma_dot L_y` faster than it, as the affine flow
 //! `gamma_dot y x_hat` says.
 
+use crate::model::StateError;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -173,19 +174,19 @@ impl SimBox {
 
     /// The minimum image is unique only if `L_x > 4 R_max` (MODEL.md §2), and under Lees–Edwards
     /// also `L_y > 4 R_max`.
-    pub fn check_width(&self, r_max: f64) -> Result<(), String> {
+    pub fn check_width(&self, r_max: f64) -> Result<(), StateError> {
         if self.lx <= 4.0 * r_max {
             Err(format!(
                 "box too narrow for the minimum image: L_x = {} <= 4 R_max = {}; use more bubbles or a larger system.aspect",
                 self.lx,
                 4.0 * r_max
-            ))
+            ).into())
         } else if self.periodic_y() && self.ly <= 4.0 * r_max {
             Err(format!(
                 "box too low for the Lees–Edwards minimum image: L_y = {} <= 4 R_max = {}; use more bubbles or a smaller system.aspect",
                 self.ly,
                 4.0 * r_max
-            ))
+            ).into())
         } else {
             Ok(())
         }
@@ -276,7 +277,7 @@ mod tests {
         }
         assert!(b.check_width(1.8).is_ok());
         let low = SimBox::new(10.0, 6.0).with_boundary(Boundary::LeesEdwards);
-        assert!(low.check_width(1.8).unwrap_err().contains("L_y"));
+        assert!(low.check_width(1.8).unwrap_err().0.contains("L_y"));
         assert!(SimBox::new(10.0, 6.0).check_width(1.8).is_ok());
     }
 }

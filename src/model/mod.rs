@@ -14,3 +14,22 @@ pub mod packing;
 
 mod foam;
 pub use foam::{Foam, Kind};
+
+/// A state that does not fit the system it is given to: a checkpoint's part, a start
+/// configuration or a packing that cannot be made. The message names the part and what
+/// was expected.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct StateError(pub String);
+
+impl From<String> for StateError {
+    fn from(s: String) -> StateError {
+        StateError(s)
+    }
+}
+
+impl From<&str> for StateError {
+    fn from(s: &str) -> StateError {
+        StateError(s.to_string())
+    }
+}

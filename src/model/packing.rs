@@ -7,6 +7,7 @@ use super::contacts::{spatial_order, NeighbourList};
 use super::forces::{self, Interactions, Want};
 use super::geometry::{Boundary, SimBox};
 use super::{Foam, Kind};
+use crate::model::StateError;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal, Triangular};
@@ -47,6 +48,26 @@ pub struct PackingSpec {
     pub skin: f64,
 }
 
+impl Default for PackingSpec {
+    /// The default run's packing (`foam config`): 144 bubbles at phi = 1 between plates,
+    /// flat radii in `[0.2, 1.8]`, relaxed to forces below 1e-7.
+    fn default() -> PackingSpec {
+        PackingSpec {
+            n_bubbles: 144,
+            phi: 1.0,
+            radii: RadiusDistribution::Flat,
+            radius_half_width: 0.8,
+            radius_sigma: 0.4,
+            aspect: 1.0,
+            boundary: Boundary::Plates,
+            seed: 1,
+            force_tol: 1e-7,
+            max_iterations: 2_000_000,
+            skin: super::contacts::DEFAULT_SKIN,
+        }
+    }
+}
+
 /// Radii i.i.d. from the configured distribution, all with mean 1 (MODEL.md §2).
 pub fn draw_radii(spec: &PackingSpec, rng: &mut ChaCha8Rng) -> Vec<f64> {
     let w = spec.radius_half_width;
@@ -75,7 +96,7 @@ pub fn draw_radii(spec: &PackingSpec, rng: &mut ChaCha8Rng) -> Vec<f64> {
 }
 
 /// Radii, box and uniformly random centres from the run's seed; every bubble interior.
-pub fn random_foam(spec: &PackingSpec) -> Result<Foam, String> {
+pub fn random_foam(spec: &PackingSpec) -> Result<Foam, StateError> {
     let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
     let radii = draw_radii(spec, &mut rng);
     let bx = SimBox::from_phi(&radii, spec.phi, spec.aspect).with_boundary(spec.boundary);
@@ -332,7 +353,7 @@ fn reorder(foam: &mut Foam, vel: &mut Vec<[f64; 2]>) {
 pub fn generate(
     spec: &PackingSpec,
     on_iter: &mut dyn FnMut(u64, f64, f64),
-) -> Result<(Foam, Equilibration), String> {
+) -> Result<(Foam, Equilibration), StateError> {
     let mut foam = random_foam(spec)?;
     let eq = equilibrate(
         &mut foam,
@@ -345,13 +366,14 @@ pub fn generate(
         return Err(format!(
             "the packing was interrupted after {} iterations",
             eq.iterations
-        ));
+        )
+        .into());
     }
     if !eq.converged {
         return Err(format!(
             "equilibration did not reach packing.force_tol = {} within packing.max_iterations = {} (largest force {:.3e}); raise max_iterations or force_tol",
             spec.force_tol, spec.max_iterations, eq.max_force
-        ));
+        ).into());
     }
     if foam.bx.has_plates() {
         foam.assign_boundaries();
@@ -470,6 +492,6 @@ mod tests {
     #[test]
     fn too_narrow_box_is_refused() {
         let e = random_foam(&test_spec(4)).unwrap_err();
-        assert!(e.contains("too narrow"), "{e}");
+        assert!(e.0.contains("too narrow"), "{e}");
     }
 }

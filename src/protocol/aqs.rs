@@ -18,6 +18,7 @@ use super::{Advance, Protocol, ProtocolError, ProtocolKind, Relaxation, State};
 use crate::dynamics::integrate::{IntegrationError, Integrator, Tolerance};
 use crate::dynamics::{Clock, Drive, Model};
 use crate::model::cancel;
+use crate::model::StateError;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -389,7 +390,7 @@ impl Protocol for Aqs {
         }
     }
 
-    fn restore(&mut self, state: serde_json::Value) -> Result<(), String> {
+    fn restore(&mut self, state: serde_json::Value) -> Result<(), StateError> {
         if self.method == AqsMethod::Dynamics || state.is_null() {
             return Ok(());
         }

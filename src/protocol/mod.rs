@@ -14,6 +14,7 @@ pub mod stress;
 
 use crate::dynamics::integrate::{IntegrationError, Integrator, V2};
 use crate::dynamics::Model;
+use crate::model::StateError;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -154,6 +155,11 @@ pub trait Protocol: Send {
     /// built.
     fn prepare(&self, _state: &State, _model: &mut Model) {}
 
+    /// `(gamma_0, omega)` of an oscillatory drive, whose moduli the run measures.
+    fn oscillation(&self) -> Option<(f64, f64)> {
+        None
+    }
+
     /// The progress variable a state at time `t` must have, for protocols on a clock
     /// (checks a checkpoint); `None` when it does not follow from the time (AQS).
     fn progress_at(&self, _t: f64) -> Option<f64> {
@@ -171,7 +177,7 @@ pub trait Protocol: Send {
         serde_json::Value::Null
     }
 
-    fn restore(&mut self, _state: serde_json::Value) -> Result<(), String> {
+    fn restore(&mut self, _state: serde_json::Value) -> Result<(), StateError> {
         Ok(())
     }
 }

@@ -116,6 +116,10 @@ impl Protocol for Oscillatory {
         self.drive(self.piece_of(state.t), model);
     }
 
+    fn oscillation(&self) -> Option<(f64, f64)> {
+        Some((self.amplitude, self.omega))
+    }
+
     fn progress_at(&self, t: f64) -> Option<f64> {
         Some(Oscillatory::progress_at(self, t))
     }

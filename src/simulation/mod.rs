@@ -20,8 +20,12 @@
 //! ```
 
 pub mod build;
+mod error;
 pub mod memory;
 pub mod outputs;
+pub mod recorder;
+
+pub use error::{Error, Result};
 
 use crate::dynamics::integrate::{Counters, Integrator};
 use crate::dynamics::{Model, ModelState};
@@ -32,9 +36,8 @@ use crate::measure::rearrangements::Snapshot;
 use crate::measure::{Measurements, Mechanics};
 use crate::model::contacts::{pairs_within, NeighbourList};
 use crate::model::forces::bubble_energies;
-use crate::model::Foam;
+use crate::model::{Foam, StateError};
 use crate::protocol::{Protocol, Relaxation, State};
-use anyhow::{anyhow, Result};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -70,22 +73,23 @@ pub enum Trigger {
     Every(f64),
 }
 
-/// An operation on accepted states: a writer, a progress report, a user's observer.
-pub trait Output {
+/// An operation on accepted states: a writer, a progress report, a user's observer. After
+/// a run, [`Simulation::output`] hands an added output back by its type.
+pub trait Output: std::any::Any {
     /// The key of its saved state in a checkpoint (unique within a simulation).
     fn name(&self) -> &'static str;
 
     fn trigger(&self) -> Trigger;
 
-    fn write(&mut self, s: &StepView) -> Result<()>;
+    fn write(&mut self, s: &StepView) -> anyhow::Result<()>;
 
     /// Flushes what it buffered; returns what a checkpoint needs to continue it.
-    fn save(&mut self) -> Result<serde_json::Value> {
+    fn save(&mut self) -> anyhow::Result<serde_json::Value> {
         Ok(serde_json::Value::Null)
     }
 
     /// Called once at the end of a run, also after a failure, with the last state.
-    fn finish(&mut self, _s: &StepView) -> Result<()> {
+    fn finish(&mut self, _s: &StepView) -> anyhow::Result<()> {
         Ok(())
     }
 }
@@ -153,61 +157,122 @@ pub struct Simulation {
     bubble_energy: Vec<f64>,
 }
 
+/// What a run measures and where its states land, apart from the physics: the strain
+/// window, the output grid and the settings of the event detectors (MODEL.md §5, 7).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plan {
+    /// Strain sheared before the measured part (`shear.transient`).
+    pub transient: f64,
+    /// Strain of the measured part (`shear.strain`).
+    pub strain: f64,
+    /// States land on every multiple of this strain (`output.interval`), whatever outputs
+    /// are attached, so a re-run with other outputs takes the same steps.
+    pub interval: f64,
+    /// T1 proximity coefficient `a` (`analysis.proximity`, resolved).
+    pub proximity: f64,
+    /// Skin of the T1 neighbour list when `proximity > 1` (units ⟨R⟩).
+    pub skin: f64,
+    /// `analysis.t1_max_duration`.
+    pub t1_max_duration: f64,
+    /// `analysis.event_link_distance` and `event_link_strain`.
+    pub event_link: (f64, f64),
+}
+
+impl Plan {
+    /// The plan of a configuration.
+    pub fn of(cfg: &Config) -> Plan {
+        Plan {
+            transient: cfg.shear.transient,
+            strain: cfg.shear.strain,
+            interval: cfg.output.interval,
+            proximity: cfg.proximity(),
+            skin: cfg.integrator.skin,
+            t1_max_duration: cfg.analysis.t1_max_duration,
+            event_link: (
+                cfg.analysis.event_link_distance,
+                cfg.analysis.event_link_strain,
+            ),
+        }
+    }
+}
+
+impl Default for Plan {
+    /// The default configuration's.
+    fn default() -> Plan {
+        Plan::of(&Config::default())
+    }
+}
+
 impl Simulation {
     /// A simulation of `foam` as `cfg` describes it, at strain 0 (no output yet).
     pub fn new(foam: &Foam, cfg: &Config) -> Result<Simulation> {
         if foam.bx.boundary != cfg.system.boundary {
-            return Err(anyhow!(
+            return Err(Error::Setup(format!(
                 "the starting configuration has {} boundaries, and system.boundary = \"{}\"",
-                foam.bx.boundary,
-                cfg.system.boundary
-            ));
-        }
-        if cfg.shear.protocol == crate::protocol::ProtocolKind::Stress
-            && !foam.kinds.contains(&crate::model::Kind::Top)
-        {
-            return Err(anyhow!(
-                "shear.protocol = \"stress\" drives the top plate, and this configuration has no top-plate bubbles"
-            ));
+                foam.bx.boundary, cfg.system.boundary
+            )));
         }
         let (model, protocol) = build::driven(foam, cfg);
-        let state = State::start(foam);
-        let mut measurements = Measurements::new(
-            foam.len(),
-            (cfg.shear.transient, cfg.shear.transient + cfg.shear.strain),
-            cfg.analysis.t1_max_duration,
-            (
-                cfg.analysis.event_link_distance,
-                cfg.analysis.event_link_strain,
-            ),
-        );
-        if cfg.shear.protocol == crate::protocol::ProtocolKind::Oscillatory {
-            // whole cycles from the first cycle boundary after the transient
-            let (g0, w) = (cfg.shear.amplitude(), cfg.shear.frequency());
-            let first = (cfg.shear.transient / (4.0 * g0) - 1e-9).ceil().max(0.0);
-            let t_from = first * 2.0 * std::f64::consts::PI / w;
-            measurements.moduli = Some(crate::measure::rheology::Moduli::new(g0, w, t_from));
-        }
         let integrator = crate::dynamics::integrate::new(
             cfg.integrator.method,
             build::integrator_settings(cfg),
             foam.len(),
         );
+        Simulation::from_parts(foam, model, protocol, integrator, Plan::of(cfg))
+    }
+
+    /// A simulation of `foam` from its parts, without a configuration: the right-hand side
+    /// `model` (built for `foam`), the `protocol` that drives it (it sets the model's drive
+    /// here), the `integrator` and the `plan`. At strain 0, no output yet.
+    pub fn from_parts(
+        foam: &Foam,
+        mut model: Model,
+        protocol: Box<dyn Protocol>,
+        integrator: Box<dyn Integrator>,
+        plan: Plan,
+    ) -> Result<Simulation> {
+        if model.radii.len() != foam.len() {
+            return Err(Error::Setup(format!(
+                "the model has {} bubbles, the foam {}",
+                model.radii.len(),
+                foam.len()
+            )));
+        }
+        if protocol.kind() == crate::protocol::ProtocolKind::Stress
+            && !foam.kinds.contains(&crate::model::Kind::Top)
+        {
+            return Err(Error::Setup(
+                "shear.protocol = \"stress\" drives the top plate, and this configuration has no top-plate bubbles".into(),
+            ));
+        }
+        let state = State::start(foam);
+        protocol.prepare(&state, &mut model);
+        let mut measurements = Measurements::new(
+            foam.len(),
+            (plan.transient, plan.transient + plan.strain),
+            plan.t1_max_duration,
+            plan.event_link,
+        );
+        if let Some((g0, w)) = protocol.oscillation() {
+            // whole cycles from the first cycle boundary after the transient
+            let first = (plan.transient / (4.0 * g0) - 1e-9).ceil().max(0.0);
+            let t_from = first * 2.0 * std::f64::consts::PI / w;
+            measurements.moduli = Some(crate::measure::rheology::Moduli::new(g0, w, t_from));
+        }
         Ok(Simulation {
             state,
             model,
             integrator,
             protocol,
             measurements,
-            proximity: cfg.proximity(),
-            transient: cfg.shear.transient,
-            grid: cfg.output.interval,
+            proximity: plan.proximity,
+            transient: plan.transient,
+            grid: plan.interval,
             outputs: Vec::new(),
             saved_outputs: None,
             started: false,
             neighbours: Vec::new(),
-            t1_list: (cfg.proximity() > 1.0)
-                .then(|| NeighbourList::new(cfg.integrator.skin, cfg.proximity())),
+            t1_list: (plan.proximity > 1.0).then(|| NeighbourList::new(plan.skin, plan.proximity)),
             bubble_energy: Vec::new(),
         })
     }
@@ -218,10 +283,11 @@ impl Simulation {
         let n = foam.len();
         let st = &saved.state;
         if st.pos.len() != n {
-            return Err(anyhow!(
+            return Err(StateError(format!(
                 "the checkpoint has {} bubbles, the start configuration {n}",
                 st.pos.len()
-            ));
+            ))
+            .into());
         }
         if !(st.t.is_finite() && st.strain.is_finite() && st.t >= 0.0 && st.strain >= 0.0)
             || st
@@ -229,7 +295,7 @@ impl Simulation {
                 .iter()
                 .any(|p| !(p[0].is_finite() && p[1].is_finite()))
         {
-            return Err(anyhow!("the checkpoint's state is not finite"));
+            return Err(StateError::from("the checkpoint's state is not finite").into());
         }
         // a protocol on a clock fixes the strain by the time (to round-off); no protocol
         // passes the run's total strain
@@ -240,7 +306,7 @@ impl Simulation {
             .progress_at(st.t)
             .is_none_or(|p| (p - st.strain).abs() <= 1e-9 * (1.0 + st.strain));
         if !on_clock || st.strain > total * (1.0 + 1e-12) {
-            return Err(anyhow!(
+            return Err(StateError(format!(
                 "the checkpoint's time {} and strain {} do not fit shear.protocol = \"{}\" ({}) and a total strain of {total}",
                 st.t,
                 st.strain,
@@ -258,20 +324,17 @@ impl Simulation {
                     ),
                     _ => format!("shear.rate = {}", cfg.shear.rate),
                 }
-            ));
+            ))
+            .into());
         }
-        saved.measurements.validate(n).map_err(|e| anyhow!(e))?;
+        saved.measurements.validate(n)?;
         sim.protocol.prepare(&saved.state, &mut sim.model);
-        sim.model.restore(saved.model).map_err(|e| anyhow!(e))?;
+        sim.model.restore(saved.model)?;
         sim.integrator
             .refresh(&mut sim.model, saved.state.t, &saved.state.pos)
-            .map_err(|e| anyhow!("cannot restart the integration: {e}"))?;
-        sim.integrator
-            .restore(saved.integrator)
-            .map_err(|e| anyhow!(e))?;
-        sim.protocol
-            .restore(saved.protocol)
-            .map_err(|e| anyhow!(e))?;
+            .map_err(Error::Start)?;
+        sim.integrator.restore(saved.integrator)?;
+        sim.protocol.restore(saved.protocol)?;
         sim.measurements = saved.measurements;
         sim.state = saved.state;
         sim.saved_outputs = Some(saved.outputs);
@@ -290,12 +353,21 @@ impl Simulation {
         self.outputs.push(Scheduled { output, next });
     }
 
+    /// The first added output of type `T`, to read what it kept after a run (a
+    /// [`recorder::Recorder`], a user's observer).
+    pub fn output<T: Output>(&self) -> Option<&T> {
+        self.outputs.iter().find_map(|s| {
+            let any: &dyn std::any::Any = s.output.as_ref();
+            any.downcast_ref::<T>()
+        })
+    }
+
     /// The outputs' states a checkpoint saved, by name, after [`Simulation::restore`].
     pub fn saved_outputs(&self) -> Result<BTreeMap<String, serde_json::Value>> {
         let saved = self
             .saved_outputs
             .as_ref()
-            .ok_or_else(|| anyhow!("not a restored simulation"))?;
+            .ok_or_else(|| Error::Setup("not a restored simulation".into()))?;
         Ok(saved
             .iter()
             .map(|(k, (_, v))| (k.clone(), v.clone()))
@@ -434,7 +506,7 @@ impl Simulation {
             self.started = true;
             self.integrator
                 .refresh(&mut self.model, self.state.t, &self.state.pos)
-                .map_err(|e| anyhow!("cannot start the integration: {e}"))?;
+                .map_err(Error::Start)?;
             self.observe(0.0, None)?;
         }
         Ok(())
@@ -505,7 +577,7 @@ impl Simulation {
                 first_error.get_or_insert(e);
             }
         }
-        first_error.map_or(Ok(()), Err)
+        first_error.map_or(Ok(()), |e| Err(Error::Output(e)))
     }
 }
 

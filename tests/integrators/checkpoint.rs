@@ -130,7 +130,7 @@ fn g_rosw_refuses_another_methods_state() {
     let ros2 = Rosw::new(rosw::ROS2, 6, rosw::Settings::default());
     let other = Rosw::new(rosw::ROS34PW2, 6, rosw::Settings::default());
     let e = other.check_restorable(&ros2.state()).unwrap_err();
-    assert!(e.contains("ros2") && e.contains("ros34pw2"), "{e}");
+    assert!(e.0.contains("ros2") && e.0.contains("ros34pw2"), "{e}");
 }
 
 #[test]

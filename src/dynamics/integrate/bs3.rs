@@ -10,6 +10,7 @@
 
 use super::{axpy_into, Counters, IntegrationError, Integrator, Settings, Tolerance, V2};
 use crate::dynamics::{DynamicsError, Model};
+use crate::model::StateError;
 use serde::{Deserialize, Serialize};
 
 // Bogacki–Shampine tableau
@@ -85,7 +86,7 @@ impl Integrator for Bs3 {
         .expect("state serialises")
     }
 
-    fn restore(&mut self, v: serde_json::Value) -> Result<(), String> {
+    fn restore(&mut self, v: serde_json::Value) -> Result<(), StateError> {
         let s: State = serde_json::from_value(v).map_err(|e| format!("bs3 state: {e}"))?;
         self.h = s.h;
         self.last_h = s.last_h;

@@ -14,6 +14,7 @@ pub mod rkc;
 pub mod rosw;
 
 use super::{DynamicsError, Model};
+use crate::model::StateError;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -133,6 +134,20 @@ pub struct Settings {
     pub h_max: f64,
     /// Limit on accepted plus rejected steps.
     pub max_steps: u64,
+}
+
+impl Default for Settings {
+    /// `integrator.h_init`, `h_min`, `h_max` and `max_steps` by default (units tau_d):
+    /// `h_max` far above any step the foam allows, so the error control alone sets the
+    /// steps (1e7 took 23% fewer evaluations than 1e3 at rate 1e-7, VALIDATION.md).
+    fn default() -> Settings {
+        Settings {
+            h_init: 1e-2,
+            h_min: 1e-12,
+            h_max: 1e7,
+            max_steps: 100_000_000,
+        }
+    }
 }
 
 /// Work done so far. Evaluations spent on spectral-radius estimates are included in
@@ -327,7 +342,7 @@ pub trait Integrator: Send {
     /// What a checkpoint needs to continue bit-identically (stages are recomputed).
     fn save(&self) -> serde_json::Value;
 
-    fn restore(&mut self, state: serde_json::Value) -> Result<(), String>;
+    fn restore(&mut self, state: serde_json::Value) -> Result<(), StateError>;
 }
 
 impl Integrator for rkc::Rkc {
@@ -364,7 +379,7 @@ impl Integrator for rkc::Rkc {
         serde_json::to_value(self.state()).expect("state serialises")
     }
 
-    fn restore(&mut self, state: serde_json::Value) -> Result<(), String> {
+    fn restore(&mut self, state: serde_json::Value) -> Result<(), StateError> {
         let s: rkc::State = serde_json::from_value(state).map_err(|e| format!("rkc state: {e}"))?;
         self.check_restorable(&s)?;
         rkc::Rkc::restore(self, &s);
@@ -405,7 +420,7 @@ impl Integrator for rosw::Rosw {
         serde_json::to_value(self.state()).expect("state serialises")
     }
 
-    fn restore(&mut self, state: serde_json::Value) -> Result<(), String> {
+    fn restore(&mut self, state: serde_json::Value) -> Result<(), StateError> {
         let s: rosw::State =
             serde_json::from_value(state).map_err(|e| format!("{self} state: {e}"))?;
         self.check_restorable(&s)?;

@@ -61,6 +61,7 @@
 
 use super::control::Control;
 use super::{max_abs, Counters, StepError, System, Tolerance, V2};
+use crate::model::StateError;
 
 /// The damping `ε` of the RKC code: shrinks `β(s)` by about 2% but bounds the stability
 /// polynomial away from 1 in magnitude, so stiff components are damped and the internal
@@ -395,13 +396,10 @@ impl Rkc {
     }
 
     /// Whether `state` fits this integrator (a checkpoint read back may not).
-    pub fn check_restorable(&self, state: &State) -> Result<(), String> {
+    pub fn check_restorable(&self, state: &State) -> Result<(), StateError> {
         let finite = |v: &[V2]| v.iter().all(|p| p[0].is_finite() && p[1].is_finite());
         if state.velocity.len() != self.n || state.eigenvector.len() != self.n {
-            return Err(format!(
-                "rkc state for another size than {} bubbles",
-                self.n
-            ));
+            return Err(format!("rkc state for another size than {} bubbles", self.n).into());
         }
         let c = &state.control;
         if !(finite(&state.velocity)

@@ -49,6 +49,7 @@
 
 use super::control::Control;
 use super::{Counters, LinearlyImplicit, StepError, Tolerance, V2};
+use crate::model::StateError;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -437,14 +438,11 @@ impl Rosw {
     }
 
     /// Whether `state` fits this integrator (a checkpoint read back may not).
-    pub fn check_restorable(&self, state: &State) -> Result<(), String> {
+    pub fn check_restorable(&self, state: &State) -> Result<(), StateError> {
         let name = self.tableau.name;
         // checkpoints written before the methods shared this code name none: ros2's
         if state.method != name && !(state.method.is_empty() && name == ROS2.name) {
-            return Err(format!(
-                "a {} state, this integrator is {name}",
-                state.method
-            ));
+            return Err(format!("a {} state, this integrator is {name}", state.method).into());
         }
         let finite = |v: &[V2]| v.iter().all(|p| p[0].is_finite() && p[1].is_finite());
         let sized = |v: &[V2]| v.is_empty() || v.len() == self.n;
@@ -454,10 +452,7 @@ impl Rosw {
             || !sized(&state.ahead_factorized)
             || !sized(trial)
         {
-            return Err(format!(
-                "{name} state for another size than {} bubbles",
-                self.n
-            ));
+            return Err(format!("{name} state for another size than {} bubbles", self.n).into());
         }
         let c = &state.control;
         if !(finite(&state.velocity)
@@ -469,7 +464,7 @@ impl Rosw {
             && c.h_next.is_finite()
             && c.h_next > 0.0)
         {
-            return Err(format!("{name} state is not finite"));
+            return Err(format!("{name} state is not finite").into());
         }
         Ok(())
     }
