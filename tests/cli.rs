@@ -3,6 +3,7 @@
 mod common;
 
 use common::{comparable, foam, ok};
+use foam::io::run_folder;
 use std::path::{Path, PathBuf};
 use std::process::Output;
 
@@ -27,13 +28,13 @@ fn small_run(dir: &Path, extra: &[&str]) -> Output {
 }
 
 const FILES: [&str; 7] = [
-    "config.toml",
-    "start.csv",
-    "final.csv",
-    "timeseries.csv",
-    "drops.csv",
-    "t1.csv",
-    "summary.json",
+    run_folder::CONFIG,
+    run_folder::START,
+    run_folder::FINAL,
+    run_folder::TIMESERIES,
+    run_folder::DROPS,
+    run_folder::T1S,
+    foam::io::summary::FILE,
 ];
 
 fn read(dir: &Path, name: &str) -> String {
@@ -61,7 +62,7 @@ fn run_folder_has_the_contracted_files_and_columns() {
     };
     for col in ["t", "strain", "energy", "stress_xy", "contacts"] {
         assert!(
-            header("timeseries.csv").split(',').any(|c| c == col),
+            header(run_folder::TIMESERIES).split(',').any(|c| c == col),
             "timeseries lacks {col}"
         );
     }
@@ -73,7 +74,7 @@ fn run_folder_has_the_contracted_files_and_columns() {
         "n_changed",
         "counted",
     ] {
-        assert!(header("drops.csv").split(',').any(|c| c == col));
+        assert!(header(run_folder::DROPS).split(',').any(|c| c == col));
     }
     for col in [
         "i",
@@ -86,9 +87,9 @@ fn run_folder_has_the_contracted_files_and_columns() {
         "duration",
         "counted",
     ] {
-        assert!(header("t1.csv").split(',').any(|c| c == col));
+        assert!(header(run_folder::T1S).split(',').any(|c| c == col));
     }
-    let s: serde_json::Value = serde_json::from_str(&read(&dir, "summary.json")).unwrap();
+    let s: serde_json::Value = serde_json::from_str(&read(&dir, foam::io::summary::FILE)).unwrap();
     for key in [
         "n_bubbles",
         "phi",
@@ -114,7 +115,7 @@ fn run_folder_has_the_contracted_files_and_columns() {
     assert!(s["e_b"].as_f64().unwrap() > 0.0);
     // the same-plate pairs move rigidly: their energy at the end (the summary's) is that
     // of the start, and a part of E_b
-    let start = foam::io::files::read_foam_csv(&dir.join("start.csv")).unwrap();
+    let start = foam::io::files::read_foam_csv(&dir.join(run_folder::START)).unwrap();
     let at_start =
         foam::model::forces::same_plate_energy(&start.pos, &start.radii, &start.kinds, &start.bx)
             / start.len() as f64;
@@ -128,7 +129,7 @@ fn run_folder_has_the_contracted_files_and_columns() {
         "{plates} vs {at_start}"
     );
     // the time series sits on the strain grid 0, 0.01, ..., 0.4
-    let rows: Vec<String> = read(&dir, "timeseries.csv")
+    let rows: Vec<String> = read(&dir, run_folder::TIMESERIES)
         .lines()
         .skip(1)
         .map(String::from)
@@ -144,9 +145,9 @@ fn run_folder_has_the_contracted_files_and_columns() {
         let measured = if v[1] >= transient - 1e-12 { 1.0 } else { 0.0 };
         assert_eq!(v[v.len() - 1], measured, "{r}");
     }
-    assert_eq!(s["units"]["timeseries.csv"]["t"], "tau_d");
+    assert_eq!(s["units"][run_folder::TIMESERIES]["t"], "tau_d");
     // the resolved config is complete and loads back
-    let cfg = foam::io::config::Config::load(Some(&dir.join("config.toml")), &[]).unwrap();
+    let cfg = foam::io::config::Config::load(Some(&dir.join(run_folder::CONFIG)), &[]).unwrap();
     assert_eq!(cfg.system.n_bubbles, 36);
 }
 
@@ -164,7 +165,7 @@ fn same_seed_gives_identical_files_and_another_seed_differs() {
             "{f} differs between identical runs"
         );
     }
-    for f in ["start.csv", "final.csv", "timeseries.csv"] {
+    for f in [run_folder::START, run_folder::FINAL, run_folder::TIMESERIES] {
         assert_ne!(read(&a, f), read(&c, f), "{f} equal for different seeds");
     }
 }
@@ -174,14 +175,14 @@ fn start_from_a_written_configuration_reproduces_the_run() {
     let d = tmp();
     let (a, b) = (d.path().join("a"), d.path().join("b"));
     ok(&small_run(&a, &[]));
-    let start = a.join("start.csv");
+    let start = a.join(run_folder::START);
     ok(&small_run(&b, &["--start", start.to_str().unwrap()]));
     for f in [
-        "start.csv",
-        "final.csv",
-        "timeseries.csv",
-        "drops.csv",
-        "t1.csv",
+        run_folder::START,
+        run_folder::FINAL,
+        run_folder::TIMESERIES,
+        run_folder::DROPS,
+        run_folder::T1S,
     ] {
         assert_eq!(read(&a, f), read(&b, f), "{f}");
     }
@@ -292,7 +293,7 @@ fn analyze_aggregates_runs() {
 fn a_blow_up_stops_with_a_diagnosis_and_keeps_the_files() {
     let d = tmp();
     // two bubbles almost on top of each other: a runaway overlap at the first evaluation
-    let start = d.path().join("start.csv");
+    let start = d.path().join(run_folder::START);
     std::fs::write(
         &start,
         "# lx=30 ly=30\ni,x,y,radius,kind\n0,10,15,1,interior\n1,10.05,15,1,interior\n2,20,0.5,1,bottom\n3,20,29.5,1,top\n",
@@ -310,20 +311,20 @@ fn a_blow_up_stops_with_a_diagnosis_and_keeps_the_files() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(err.contains("runaway overlap"), "{err}");
-    let s: serde_json::Value = serde_json::from_str(&read(&dir, "summary.json")).unwrap();
+    let s: serde_json::Value = serde_json::from_str(&read(&dir, foam::io::summary::FILE)).unwrap();
     assert_eq!(s["status"], "failed");
     assert!(s["error"].as_str().unwrap().contains("runaway overlap"));
     for f in [
-        "config.toml",
-        "start.csv",
-        "final.csv",
-        "timeseries.csv",
-        "drops.csv",
-        "t1.csv",
+        run_folder::CONFIG,
+        run_folder::START,
+        run_folder::FINAL,
+        run_folder::TIMESERIES,
+        run_folder::DROPS,
+        run_folder::T1S,
     ] {
         assert!(dir.join(f).is_file(), "{f} missing after the failure");
     }
-    assert!(!read(&dir, "timeseries.csv").contains("NaN"));
+    assert!(!read(&dir, run_folder::TIMESERIES).contains("NaN"));
 }
 
 #[test]
@@ -331,7 +332,7 @@ fn a_folder_holding_a_run_is_not_overwritten_without_force() {
     let d = tmp();
     let dir = d.path().join("run");
     ok(&small_run(&dir, &[]));
-    let before = read(&dir, "summary.json");
+    let before = read(&dir, foam::io::summary::FILE);
     let out = small_run(&dir, &["--set", "system.seed=2"]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
@@ -342,12 +343,12 @@ fn a_folder_holding_a_run_is_not_overwritten_without_force() {
         "{err}"
     );
     assert_eq!(
-        read(&dir, "summary.json"),
+        read(&dir, foam::io::summary::FILE),
         before,
         "the old run was touched"
     );
     ok(&small_run(&dir, &["--set", "system.seed=2", "--force"]));
-    let s: serde_json::Value = serde_json::from_str(&read(&dir, "summary.json")).unwrap();
+    let s: serde_json::Value = serde_json::from_str(&read(&dir, foam::io::summary::FILE)).unwrap();
     assert_eq!(s["seed"], 2);
     // a finished run has nothing to resume
     let out = foam(&["run", "--resume", dir.to_str().unwrap()]);
@@ -395,7 +396,10 @@ fn a_folder_locked_by_another_run_is_refused_at_once() {
         "{err}"
     );
     assert!(started.elapsed().as_secs() < 10, "the refusal waited");
-    assert!(!dir.join("config.toml").exists(), "the refused run wrote");
+    assert!(
+        !dir.join(run_folder::CONFIG).exists(),
+        "the refused run wrote"
+    );
     drop(lock);
     ok(&small_run(&dir, &[]));
 }
@@ -420,10 +424,10 @@ fn analyze_refuses_unfinished_runs_and_repeated_folders() {
             let f = f.unwrap().path();
             std::fs::copy(&f, other.join(f.file_name().unwrap())).unwrap();
         }
-        let text = std::fs::read_to_string(other.join("summary.json"))
+        let text = std::fs::read_to_string(other.join(foam::io::summary::FILE))
             .unwrap()
             .replace("\"completed\"", &format!("\"{status}\""));
-        std::fs::write(other.join("summary.json"), text).unwrap();
+        std::fs::write(other.join(foam::io::summary::FILE), text).unwrap();
         let o = analyse(&[&good, &other]);
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{err}");
@@ -475,6 +479,7 @@ fn a_file_size_limit_stops_the_run_with_a_message() {
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("File too large"), "{err}");
     let s: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+        serde_json::from_str(&std::fs::read_to_string(dir.join(foam::io::summary::FILE)).unwrap())
+            .unwrap();
     assert_eq!(s["status"], "failed");
 }

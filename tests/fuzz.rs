@@ -10,6 +10,7 @@
 mod common;
 
 use foam::io::config::{commented_default, Config};
+use foam::io::run_folder;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::{Path, PathBuf};
 
@@ -244,7 +245,7 @@ fn crashed_run(dir: &Path) -> PathBuf {
         .output()
         .unwrap();
     assert!(!o.status.success());
-    assert!(run.join("checkpoint.json").is_file());
+    assert!(run.join(foam::io::checkpoint::FILE).is_file());
     run
 }
 
@@ -252,8 +253,8 @@ fn crashed_run(dir: &Path) -> PathBuf {
 fn start_files_give_a_foam_or_a_clean_error() {
     let d = tempfile::tempdir().unwrap();
     let run = crashed_run(d.path());
-    let cfg = Config::load(Some(&run.join("config.toml")), &[]).unwrap();
-    let start = std::fs::read_to_string(run.join("start.csv")).unwrap();
+    let cfg = Config::load(Some(&run.join(run_folder::CONFIG)), &[]).unwrap();
+    let start = std::fs::read_to_string(run.join(run_folder::START)).unwrap();
     // issue 27's classes among the seeds: a bubble far outside the box in x, and a box far
     // too small for its bubbles (the mutations then vary them)
     let mut lines: Vec<String> = start.lines().map(String::from).collect();
@@ -332,7 +333,7 @@ fn sweep_files_load_or_are_refused_cleanly() {
 fn checkpoints_resume_or_are_refused_cleanly() {
     let d = tempfile::tempdir().unwrap();
     let run = crashed_run(d.path());
-    let text = std::fs::read_to_string(run.join("checkpoint.json")).unwrap();
+    let text = std::fs::read_to_string(run.join(foam::io::checkpoint::FILE)).unwrap();
     let body: serde_json::Value = serde_json::from_str(text.split_once('\n').unwrap().1).unwrap();
     let mut rng = Rng(7);
     let scratch = d.path().join("scratch");
@@ -347,22 +348,22 @@ fn checkpoints_resume_or_are_refused_cleanly() {
         copy_dir(&run, &scratch);
         if case % 4 == 0 {
             let bytes = mutate(&mut rng, text.as_bytes());
-            std::fs::write(scratch.join("checkpoint.json"), bytes).unwrap();
+            std::fs::write(scratch.join(foam::io::checkpoint::FILE), bytes).unwrap();
         } else {
             let mut v = body.clone();
             for _ in 0..1 + rng.below(3) {
                 edit_value(&mut rng, &mut v);
             }
-            foam::io::checkpoint::write(&scratch.join("checkpoint.json"), &v).unwrap();
+            foam::io::checkpoint::write(&scratch.join(foam::io::checkpoint::FILE), &v).unwrap();
         }
         let r = catch_unwind(AssertUnwindSafe(|| {
-            foam::app::run::resume(&scratch, true, &mut foam::app::run::Silent)
+            foam::app::run::resume(&scratch, true, Box::new(foam::app::run::Silent))
         }));
         if let Err(e) = r {
             let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/fuzz-failures");
             std::fs::create_dir_all(&dir).unwrap();
             let keep = dir.join(format!("checkpoint-{case}.json"));
-            std::fs::copy(scratch.join("checkpoint.json"), &keep).unwrap();
+            std::fs::copy(scratch.join(foam::io::checkpoint::FILE), &keep).unwrap();
             failure = Some(format!(
                 "checkpoint case {case} panicked ({}); checkpoint in {}",
                 panic_message(&e),
@@ -428,7 +429,7 @@ fn copy_dir(from: &Path, to: &Path) {
 fn trajectories_read_or_are_refused_cleanly() {
     let d = tempfile::tempdir().unwrap();
     let run = crashed_run(d.path());
-    let seeds = vec![std::fs::read(run.join("trajectory.gsd")).unwrap()];
+    let seeds = vec![std::fs::read(run.join(run_folder::TRAJECTORY)).unwrap()];
     fuzz("gsd", &seeds, |input| {
         foam::io::gsd::fuzz_read(input);
         foam::io::gsd::fuzz_append(input);

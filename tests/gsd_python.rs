@@ -8,6 +8,7 @@
 //! reports them as ignored where those are missing, and `.ci/run`, which installs them,
 //! runs them with `cargo test --release --test gsd_python -- --ignored`.
 
+use foam::io::run_folder;
 use std::process::{Command, Stdio};
 
 fn python(args: &[&str]) -> std::process::Output {
@@ -61,8 +62,8 @@ fn trajectory_round_trips_through_the_python_gsd_reader() {
         .status()
         .unwrap();
     assert!(status.success());
-    let first = foam::io::files::read_foam_csv(&out.join("start.csv")).unwrap();
-    let last = foam::io::files::read_foam_csv(&out.join("final.csv")).unwrap();
+    let first = foam::io::files::read_foam_csv(&out.join(run_folder::START)).unwrap();
+    let last = foam::io::files::read_foam_csv(&out.join(run_folder::FINAL)).unwrap();
     let expected = serde_json::json!({
         "frames": 11,
         "N": 36,
@@ -70,7 +71,7 @@ fn trajectory_round_trips_through_the_python_gsd_reader() {
         "first": frame_json(&first, 0.0),
         "last": frame_json(&last, 0.5),
     });
-    check_trajectory(&out.join("trajectory.gsd"), &expected, dir.path());
+    check_trajectory(&out.join(run_folder::TRAJECTORY), &expected, dir.path());
 }
 
 /// Lees–Edwards: the box has HOOMD's tilt factor `xy` (the images' offset over `L_y`),
@@ -103,8 +104,8 @@ fn a_lees_edwards_trajectory_has_the_tilted_box() {
             "log": { "foam/strain": strain },
         })
     };
-    let first = foam::io::files::read_foam_csv(&out.join("start.csv")).unwrap();
-    let last = foam::io::files::read_foam_csv(&out.join("final.csv")).unwrap();
+    let first = foam::io::files::read_foam_csv(&out.join(run_folder::START)).unwrap();
+    let last = foam::io::files::read_foam_csv(&out.join(run_folder::FINAL)).unwrap();
     // strain 0.7 of a square box: the offset is past half the width and wraps
     assert!(hoomd_tilt(&last.bx) < 0.0 && last.bx.tilt > 0.0);
     let expected = serde_json::json!({
@@ -114,7 +115,7 @@ fn a_lees_edwards_trajectory_has_the_tilted_box() {
         "first": frame(&first, 0.0),
         "last": frame(&last, 0.7),
     });
-    check_trajectory(&out.join("trajectory.gsd"), &expected, dir.path());
+    check_trajectory(&out.join(run_folder::TRAJECTORY), &expected, dir.path());
 }
 
 #[test]
@@ -122,7 +123,7 @@ fn a_lees_edwards_trajectory_has_the_tilted_box() {
 fn a_killed_run_leaves_a_readable_trajectory() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
-    let traj = out.join("trajectory.gsd");
+    let traj = out.join(run_folder::TRAJECTORY);
     let mut child = Command::new(env!("CARGO_BIN_EXE_foam"))
         .args(["run", "-q", "--out", out.to_str().unwrap()])
         .args([
@@ -179,7 +180,7 @@ fn freud_finds_the_contacts_and_no_pair_across_the_plates() {
         .unwrap();
     assert!(status.success());
     let checker = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/python/check_freud.py");
-    let o = python(&[checker, out.join("trajectory.gsd").to_str().unwrap()]);
+    let o = python(&[checker, out.join(run_folder::TRAJECTORY).to_str().unwrap()]);
     assert!(
         o.status.success(),
         "{}{}",

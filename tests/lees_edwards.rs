@@ -5,12 +5,14 @@
 mod common;
 
 use common::{foam, ok, run_args};
+use foam::io::run_folder;
 use std::path::Path;
 
 const LE: &str = "system.boundary=lees-edwards";
 
 fn summary(dir: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+    serde_json::from_str(&std::fs::read_to_string(dir.join(foam::io::summary::FILE)).unwrap())
+        .unwrap()
 }
 
 #[test]
@@ -53,7 +55,7 @@ fn rate_aqs_and_oscillation_run_without_plates() {
         assert!(stress.is_finite(), "{name}: {stress}");
         assert!(name == "oscillatory" || stress > 0.0, "{name}: {stress}");
         // the final state is in the primary cell, with the images' offset
-        let fin = foam::io::files::read_foam_csv(&out.join("final.csv")).unwrap();
+        let fin = foam::io::files::read_foam_csv(&out.join(run_folder::FINAL)).unwrap();
         assert!(fin.bx.periodic_y(), "{name}");
         assert!(fin.pos.iter().all(|p| p[1] >= 0.0 && p[1] < fin.bx.ly));
         if name != "oscillatory" {
@@ -96,14 +98,14 @@ fn a_killed_and_resumed_lees_edwards_run_equals_an_uninterrupted_one() {
         &a,
         &b,
         &[
-            "start.csv",
-            "final.csv",
-            "timeseries.csv",
-            "drops.csv",
-            "t1.csv",
-            "events.csv",
-            "trajectory.gsd",
-            "summary.json",
+            run_folder::START,
+            run_folder::FINAL,
+            run_folder::TIMESERIES,
+            run_folder::DROPS,
+            run_folder::T1S,
+            run_folder::EVENTS,
+            run_folder::TRAJECTORY,
+            foam::io::summary::FILE,
         ],
     );
 }

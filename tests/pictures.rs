@@ -1,5 +1,6 @@
 //! `foam plot`, `foam render` and `foam movie` on small runs made here.
 
+use foam::io::run_folder;
 use foam::model::geometry::SimBox;
 use foam::model::Foam;
 use foam::model::Kind;
@@ -115,7 +116,7 @@ fn drop_render_shows_the_changed_bubbles(run: &Path) {
         .trim_end_matches(".png")
         .parse()
         .unwrap();
-    let rows = read_table::<DropRow>(&run.join("drops.csv")).unwrap();
+    let rows = read_table::<DropRow>(&run.join(run_folder::DROPS)).unwrap();
     let drop = &rows[k];
     assert!(drop.counted);
     let largest = rows
@@ -125,8 +126,8 @@ fn drop_render_shows_the_changed_bubbles(run: &Path) {
         .fold(0.0, f64::max);
     assert_eq!(drop.delta_e_over_eb, largest, "not the largest drop");
     // the states at the drop's start and end, from the library
-    let cfg = foam::io::config::Config::load(Some(&run.join("config.toml")), &[]).unwrap();
-    let start = foam::io::files::read_foam_csv(&run.join("start.csv")).unwrap();
+    let cfg = foam::io::config::Config::load(Some(&run.join(run_folder::CONFIG)), &[]).unwrap();
+    let start = foam::io::files::read_foam_csv(&run.join(run_folder::START)).unwrap();
     let mut sim = foam::simulation::Simulation::new(&start, &cfg).unwrap();
     sim.start().unwrap();
     let end = cfg.shear.transient + cfg.shear.strain;
@@ -191,7 +192,7 @@ fn rendered_disks_sit_where_the_bubbles_are() {
     };
     let d = tempfile::tempdir().unwrap();
     std::fs::write(
-        d.path().join("start.csv"),
+        d.path().join(run_folder::START),
         foam::io::files::foam_csv(&foam_cfg).unwrap(),
     )
     .unwrap();

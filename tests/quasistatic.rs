@@ -7,6 +7,7 @@ mod common;
 use common::{comparable as read, foam, run_args};
 use foam::dynamics::integrate::Method;
 use foam::io::config::Config;
+use foam::io::run_folder;
 use foam::model::packing;
 use foam::model::Foam;
 use foam::protocol::ProtocolKind;
@@ -136,12 +137,12 @@ fn aqs_relaxes_every_step_and_resumes_exactly() {
         let (a, b) = (d.path().join("a"), d.path().join("b"));
         let o = foam(&aqs_args(&a, method));
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        let forces = column(&a.join("aqs.csv"), "max_force");
+        let forces = column(&a.join(run_folder::AQS), "max_force");
         // the continuation lets a rattler (outside the rigid network) keep up to ten
         // times the tolerance
         let limit = if method == "dynamics" { 1e-6 } else { 1e-5 };
         assert!(forces.iter().all(|&f| f < limit), "{method}: {forces:?}");
-        assert!(column(&a.join("aqs.csv"), "relax_time")
+        assert!(column(&a.join(run_folder::AQS), "relax_time")
             .iter()
             .all(|&t| t >= 0.0));
         // one row per strain step (transient 0.05 + strain 0.3); the continuation adds
@@ -161,14 +162,14 @@ fn aqs_relaxes_every_step_and_resumes_exactly() {
         let o = foam(&["run", "-q", "--resume", b.to_str().unwrap()]);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         for file in [
-            "final.csv",
-            "timeseries.csv",
-            "drops.csv",
-            "t1.csv",
-            "aqs.csv",
-            "events.csv",
-            "trajectory.gsd",
-            "summary.json",
+            run_folder::FINAL,
+            run_folder::TIMESERIES,
+            run_folder::DROPS,
+            run_folder::T1S,
+            run_folder::AQS,
+            run_folder::EVENTS,
+            run_folder::TRAJECTORY,
+            foam::io::summary::FILE,
         ] {
             assert!(
                 read(&a, file) == read(&b, file),
@@ -204,8 +205,8 @@ fn continuation_finds_the_minima_and_events_of_dynamics_aqs() {
     };
     let (dynamics, continuation) = (run("dynamics"), run("continuation"));
     let drops = |dir: &Path| {
-        let start = column(&dir.join("drops.csv"), "start_strain");
-        let de = column(&dir.join("drops.csv"), "delta_e");
+        let start = column(&dir.join(run_folder::DROPS), "start_strain");
+        let de = column(&dir.join(run_folder::DROPS), "delta_e");
         start.into_iter().zip(de).collect::<Vec<_>>()
     };
     let (a, b) = (drops(&dynamics), drops(&continuation));
@@ -218,8 +219,8 @@ fn continuation_finds_the_minima_and_events_of_dynamics_aqs() {
     assert!((ea - eb).abs() < 2.0 * 0.4 * 1e-5 + 1e-6 * ea, "{ea} {eb}");
     // the same minima: on the common strains, before the event and at the end
     let series = |dir: &Path| {
-        let s = column(&dir.join("aqs.csv"), "strain");
-        let e = column(&dir.join("aqs.csv"), "energy");
+        let s = column(&dir.join(run_folder::AQS), "strain");
+        let e = column(&dir.join(run_folder::AQS), "energy");
         s.into_iter().zip(e).collect::<Vec<_>>()
     };
     let (sa_rows, sb_rows) = (series(&dynamics), series(&continuation));
@@ -260,7 +261,7 @@ fn an_aqs_relaxation_does_not_settle_on_an_orbit() {
         ],
     ));
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let mut rows = csv::Reader::from_path(out.join("aqs.csv")).unwrap();
+    let mut rows = csv::Reader::from_path(out.join(run_folder::AQS)).unwrap();
     let headers = rows.headers().unwrap().clone();
     let relax = headers.iter().position(|h| h == "relax_time").unwrap();
     let longest = rows

@@ -4,6 +4,7 @@
 //! next accepted step, whatever the checkpoint grid). A corrupt checkpoint is refused with
 //! `--strict-checkpoint`, else set aside while the run restarts from its start.
 
+use foam::io::run_folder;
 use std::path::Path;
 mod common;
 
@@ -11,14 +12,14 @@ use common::{comparable as read, foam, run_args};
 use std::process::Command;
 
 const FILES: [&str; 8] = [
-    "config.toml",
-    "start.csv",
-    "final.csv",
-    "timeseries.csv",
-    "drops.csv",
-    "t1.csv",
-    "trajectory.gsd",
-    "summary.json",
+    run_folder::CONFIG,
+    run_folder::START,
+    run_folder::FINAL,
+    run_folder::TIMESERIES,
+    run_folder::DROPS,
+    run_folder::T1S,
+    run_folder::TRAJECTORY,
+    foam::io::summary::FILE,
 ];
 
 fn args(out: &Path) -> Vec<String> {
@@ -42,7 +43,7 @@ fn killed_and_resumed_run_equals_an_uninterrupted_one() {
     let o = foam(&args(&a));
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(
-        !a.join("checkpoint.json").exists(),
+        !a.join(foam::io::checkpoint::FILE).exists(),
         "a finished run keeps no checkpoint"
     );
 
@@ -55,22 +56,22 @@ fn killed_and_resumed_run_equals_an_uninterrupted_one() {
         .unwrap();
     assert!(!o.status.success(), "the run was not aborted");
     assert!(
-        !b.join("summary.json").exists(),
+        !b.join(foam::io::summary::FILE).exists(),
         "an aborted run wrote its summary"
     );
-    let text = std::fs::read_to_string(b.join("checkpoint.json")).unwrap();
+    let text = std::fs::read_to_string(b.join(foam::io::checkpoint::FILE)).unwrap();
     let state: serde_json::Value = serde_json::from_str(text.split_once('\n').unwrap().1).unwrap();
     let saved_frames = state["simulation"]["outputs"]["trajectory"][1]["frames"]
         .as_u64()
         .unwrap();
-    let on_disk = foam::io::gsd::GsdReader::open(&b.join("trajectory.gsd"))
+    let on_disk = foam::io::gsd::GsdReader::open(&b.join(run_folder::TRAJECTORY))
         .unwrap()
         .frames();
     assert!(
         on_disk > saved_frames,
         "no frame past the checkpoint ({on_disk} on disk, {saved_frames} saved)"
     );
-    let saved = std::fs::read(b.join("checkpoint.json")).unwrap();
+    let saved = std::fs::read(b.join(foam::io::checkpoint::FILE)).unwrap();
 
     let o = foam(&[
         "run".into(),
@@ -108,7 +109,7 @@ fn killed_and_resumed_run_equals_an_uninterrupted_one() {
         ),
     ];
     for (what, bytes, needle) in cases {
-        std::fs::write(b.join("checkpoint.json"), &bytes).unwrap();
+        std::fs::write(b.join(foam::io::checkpoint::FILE), &bytes).unwrap();
         let o = foam(&[
             "run".into(),
             "--resume".into(),
@@ -124,7 +125,7 @@ fn killed_and_resumed_run_equals_an_uninterrupted_one() {
     // without --strict-checkpoint a corrupt checkpoint is set aside with its reason and the
     // run restarts from its start, to the files of the uninterrupted run
     let truncated = &saved[..saved.len() / 2];
-    std::fs::write(b.join("checkpoint.json"), truncated).unwrap();
+    std::fs::write(b.join(foam::io::checkpoint::FILE), truncated).unwrap();
     let o = foam(&["run", "-q", "--resume", b.to_str().unwrap()]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{err}");
@@ -134,7 +135,7 @@ fn killed_and_resumed_run_equals_an_uninterrupted_one() {
     );
     let aside = b.join("corrupt/1");
     assert_eq!(
-        std::fs::read(aside.join("checkpoint.json")).unwrap(),
+        std::fs::read(aside.join(foam::io::checkpoint::FILE)).unwrap(),
         truncated
     );
     let reason = std::fs::read_to_string(aside.join("reason.txt")).unwrap();
@@ -142,9 +143,13 @@ fn killed_and_resumed_run_equals_an_uninterrupted_one() {
     for f in FILES {
         assert!(read(&a, f) == read(&b, f), "{f} differs after the restart");
     }
-    std::fs::write(b.join("checkpoint.json"), &saved).unwrap();
-    let cfg = std::fs::read_to_string(b.join("config.toml")).unwrap();
-    std::fs::write(b.join("config.toml"), cfg.replace("seed = 1", "seed = 2")).unwrap();
+    std::fs::write(b.join(foam::io::checkpoint::FILE), &saved).unwrap();
+    let cfg = std::fs::read_to_string(b.join(run_folder::CONFIG)).unwrap();
+    std::fs::write(
+        b.join(run_folder::CONFIG),
+        cfg.replace("seed = 1", "seed = 2"),
+    )
+    .unwrap();
     let o = foam(&["run".into(), "--resume".into(), b.display().to_string()]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
@@ -167,7 +172,7 @@ fn interrupted_by_sigterm_and_resumed(a: &Path, c: &Path) {
         .spawn()
         .unwrap();
     let started = std::time::Instant::now();
-    while !c.join("checkpoint.json").is_file() {
+    while !c.join(foam::io::checkpoint::FILE).is_file() {
         assert!(
             started.elapsed().as_secs() < 120,
             "no checkpoint after 2 minutes"
@@ -185,9 +190,9 @@ fn interrupted_by_sigterm_and_resumed(a: &Path, c: &Path) {
         "{err}"
     );
     let summary: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(c.join("summary.json")).unwrap()).unwrap();
+        serde_json::from_slice(&std::fs::read(c.join(foam::io::summary::FILE)).unwrap()).unwrap();
     assert_eq!(summary["status"], "interrupted");
-    let text = std::fs::read_to_string(c.join("checkpoint.json")).unwrap();
+    let text = std::fs::read_to_string(c.join(foam::io::checkpoint::FILE)).unwrap();
     let state: serde_json::Value = serde_json::from_str(text.split_once('\n').unwrap().1).unwrap();
     let strain = state["simulation"]["state"]["strain"].as_f64().unwrap();
     assert!(
@@ -203,7 +208,7 @@ fn interrupted_by_sigterm_and_resumed(a: &Path, c: &Path) {
             "{f} differs after SIGTERM and resume"
         );
     }
-    assert!(!c.join("checkpoint.json").exists());
+    assert!(!c.join(foam::io::checkpoint::FILE).exists());
 }
 
 /// A wet foam with the paper's T1 proximity a = 1/phi keeps its T1 neighbours in a list
@@ -230,7 +235,8 @@ fn a_wet_foam_with_its_own_t1_list_resumes_exactly() {
     let o = foam(&wet(&a));
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let s: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(a.join("summary.json")).unwrap()).unwrap();
+        serde_json::from_str(&std::fs::read_to_string(a.join(foam::io::summary::FILE)).unwrap())
+            .unwrap();
     assert!(s["t1_total"].as_u64().unwrap() > 10, "{s}");
     let o = Command::new(env!("CARGO_BIN_EXE_foam"))
         .args(wet(&b))
@@ -241,11 +247,11 @@ fn a_wet_foam_with_its_own_t1_list_resumes_exactly() {
     let o = foam(&["run", "-q", "--resume", b.to_str().unwrap()]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     for f in [
-        "t1.csv",
-        "events.csv",
-        "drops.csv",
-        "final.csv",
-        "summary.json",
+        run_folder::T1S,
+        run_folder::EVENTS,
+        run_folder::DROPS,
+        run_folder::FINAL,
+        foam::io::summary::FILE,
     ] {
         assert!(read(&a, f) == read(&b, f), "{f} differs after resume");
     }
@@ -304,14 +310,14 @@ fn sigterm_stops_a_relaxation_and_the_packing() {
             "shear.transient=0",
             "output.trajectory_interval=0",
         ],
-        Some("start.csv"),
+        Some(run_folder::START),
     );
     assert_eq!(code, Some(3), "{err}");
     // between steps it would have written a checkpoint and said so
     assert!(err.contains("before the run's first checkpoint"), "{err}");
     let run = d.path().join("run");
     let summary: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(run.join("summary.json")).unwrap()).unwrap();
+        serde_json::from_slice(&std::fs::read(run.join(foam::io::summary::FILE)).unwrap()).unwrap();
     assert_eq!(summary["status"], "interrupted");
 
     let (code, err, d) = terminated_when(&["system.n_bubbles=40000"], None);

@@ -2,6 +2,8 @@
 //! invocation reuses the runs, and bad input is refused with the option named; likewise
 //! the oscillation, jamming, creep and critical-scaling commands.
 
+use foam::io::run_folder;
+
 mod common;
 
 #[test]
@@ -176,7 +178,8 @@ fn oscillation(out: &std::path::Path, omega: &str) -> Vec<String> {
 }
 
 fn summary(dir: &std::path::Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+    serde_json::from_str(&std::fs::read_to_string(dir.join(foam::io::summary::FILE)).unwrap())
+        .unwrap()
 }
 
 /// An elastic solid with a viscous part: G' stays, G'' vanishes with the frequency.
@@ -218,10 +221,10 @@ fn an_oscillation_resumes_exactly_and_its_keys_belong_to_it() {
         &a,
         &b,
         &[
-            "final.csv",
-            "timeseries.csv",
-            "trajectory.gsd",
-            "summary.json",
+            run_folder::FINAL,
+            run_folder::TIMESERIES,
+            run_folder::TRAJECTORY,
+            foam::io::summary::FILE,
         ],
     );
     // keys of another protocol, and bad values, are refused with the key named
@@ -371,7 +374,7 @@ fn jamming_measures_a_modulus_that_matches_the_quasistatic_stress_slope() {
         "--set",
         "output.trajectory_interval=0",
     ]));
-    let mut rows = csv::Reader::from_path(aqs.join("aqs.csv")).unwrap();
+    let mut rows = csv::Reader::from_path(aqs.join(run_folder::AQS)).unwrap();
     let stress: Vec<f64> = rows
         .records()
         .map(|r| r.unwrap()[2].parse::<f64>().unwrap())

@@ -4,6 +4,7 @@
 mod common;
 
 use foam::io::config::Config;
+use foam::io::run_folder;
 use foam::model::geometry::SimBox;
 use foam::model::{Foam, Kind};
 use foam::simulation::Simulation;
@@ -15,7 +16,8 @@ fn run_under_stress(out: &std::path::Path, stress: f64, sets: &[&str]) -> serde_
     let mut all = vec!["shear.protocol=stress", stress.as_str()];
     all.extend_from_slice(sets);
     common::ok(&common::foam(&common::run_args(out, &all)));
-    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
+    serde_json::from_str(&std::fs::read_to_string(out.join(foam::io::summary::FILE)).unwrap())
+        .unwrap()
 }
 
 fn stress_config(stress: f64, drag: f64, duration: f64, strain: f64) -> Config {
@@ -90,7 +92,7 @@ fn a_foam_creeps_and_stops_below_the_yield_stress_and_flows_above_it() {
     let (creep, out) = run("creep", 1e-3);
     assert_eq!(creep["protocol"], "stress");
     assert_eq!(creep["time_end"].as_f64(), Some(2e4));
-    let ts = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
+    let ts = std::fs::read_to_string(out.join(run_folder::TIMESERIES)).unwrap();
     let rows: Vec<Vec<f64>> = ts
         .lines()
         .skip(1)
@@ -146,7 +148,12 @@ fn a_stress_controlled_run_resumes_exactly() {
     common::same_files(
         &a,
         &b,
-        &["final.csv", "timeseries.csv", "drops.csv", "summary.json"],
+        &[
+            run_folder::FINAL,
+            run_folder::TIMESERIES,
+            run_folder::DROPS,
+            foam::io::summary::FILE,
+        ],
     );
 }
 

@@ -3,6 +3,7 @@
 //! script is valid bash that runs one point from anywhere, refuses a changed sweep file,
 //! and `collect` fails on a missing point and reports extra ones.
 
+use foam::io::run_folder;
 use std::path::Path;
 mod common;
 
@@ -38,13 +39,13 @@ fn sweep_runs_skips_reruns_and_writes_a_slurm_array() {
     let o = foam(d.path(), &["sweep", "s.toml", "--jobs", "2"]);
     assert_eq!(lines_with(&o, ": ran"), 8);
     let point = d.path().join("out/rate=0.01_phi=0.9/seed=2");
-    let summary = std::fs::read_to_string(point.join("summary.json")).unwrap();
+    let summary = std::fs::read_to_string(point.join(foam::io::summary::FILE)).unwrap();
     assert!(summary.contains("\"seed\": 2") && summary.contains("\"phi\": 0.9"));
 
     let o = foam(d.path(), &["sweep", "s.toml"]);
     assert_eq!(lines_with(&o, ": done already"), 8);
     assert_eq!(
-        std::fs::read_to_string(point.join("summary.json")).unwrap(),
+        std::fs::read_to_string(point.join(foam::io::summary::FILE)).unwrap(),
         summary
     );
 
@@ -55,7 +56,7 @@ fn sweep_runs_skips_reruns_and_writes_a_slurm_array() {
         (1, 7)
     );
     // the same seed and parameters give the same numbers again
-    let again = std::fs::read_to_string(point.join("summary.json")).unwrap();
+    let again = std::fs::read_to_string(point.join(foam::io::summary::FILE)).unwrap();
     let strip = |s: &str| {
         s.lines()
             .filter(|l| !l.contains("wall_seconds") && !l.contains("peak_memory_bytes"))
@@ -94,7 +95,7 @@ fn sweep_runs_skips_reruns_and_writes_a_slurm_array() {
     let o = task("0");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stdout).contains("ran"));
-    assert!(first.join("summary.json").is_file());
+    assert!(first.join(foam::io::summary::FILE).is_file());
     let collect = d.path().join("out/collect.sbatch");
     let o = Command::new("bash")
         .arg(&collect)
@@ -230,7 +231,7 @@ fn a_killed_point_resumes_to_the_same_files_as_an_uninterrupted_one() {
         assert!(!o.status.success(), "point {k} was not killed");
     }
     let point = d.path().join("b/phi=1/seed=1");
-    assert!(point.join("checkpoint.json").is_file());
+    assert!(point.join(foam::io::checkpoint::FILE).is_file());
     let broken = d.path().join("b/phi=0.9/seed=1/checkpoint.json");
     let bytes = std::fs::read(&broken).unwrap();
     std::fs::write(&broken, &bytes[..bytes.len() - 100]).unwrap();
@@ -257,19 +258,19 @@ fn a_killed_point_resumes_to_the_same_files_as_an_uninterrupted_one() {
         .is_file());
     let point1 = d.path().join("b/phi=0.9/seed=1");
     assert!(
-        common::comparable(&point1, "timeseries.csv")
-            == common::comparable(&d.path().join("a/phi=0.9/seed=1"), "timeseries.csv"),
+        common::comparable(&point1, run_folder::TIMESERIES)
+            == common::comparable(&d.path().join("a/phi=0.9/seed=1"), run_folder::TIMESERIES),
         "the restarted point differs"
     );
     for f in [
-        "config.toml",
-        "start.csv",
-        "final.csv",
-        "timeseries.csv",
-        "drops.csv",
-        "t1.csv",
-        "trajectory.gsd",
-        "summary.json",
+        run_folder::CONFIG,
+        run_folder::START,
+        run_folder::FINAL,
+        run_folder::TIMESERIES,
+        run_folder::DROPS,
+        run_folder::T1S,
+        run_folder::TRAJECTORY,
+        foam::io::summary::FILE,
     ] {
         assert!(
             common::comparable(&point, f)
@@ -327,7 +328,7 @@ fn the_time_limit_warning_checkpoints_and_requeues() {
         .spawn()
         .unwrap();
     let started = std::time::Instant::now();
-    while !point.join("checkpoint.json").is_file() {
+    while !point.join(foam::io::checkpoint::FILE).is_file() {
         assert!(started.elapsed().as_secs() < 120, "no checkpoint");
         assert!(child.try_wait().unwrap().is_none(), "the task ended early");
         std::thread::sleep(std::time::Duration::from_millis(5));
@@ -339,7 +340,7 @@ fn the_time_limit_warning_checkpoints_and_requeues() {
     assert_eq!(o.status.code(), Some(3), "{out}");
     assert!(out.contains("requeueing"), "{out}");
     assert_eq!(std::fs::read_to_string(&calls).unwrap(), "requeue 77\n");
-    let summary = std::fs::read_to_string(point.join("summary.json")).unwrap();
+    let summary = std::fs::read_to_string(point.join(foam::io::summary::FILE)).unwrap();
     assert!(summary.contains("\"interrupted\""), "{summary}");
 
     let o = task().output().unwrap();
@@ -347,14 +348,14 @@ fn the_time_limit_warning_checkpoints_and_requeues() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(out.contains("resumed"), "{out}");
     for f in [
-        "config.toml",
-        "start.csv",
-        "final.csv",
-        "timeseries.csv",
-        "drops.csv",
-        "t1.csv",
-        "events.csv",
-        "summary.json",
+        run_folder::CONFIG,
+        run_folder::START,
+        run_folder::FINAL,
+        run_folder::TIMESERIES,
+        run_folder::DROPS,
+        run_folder::T1S,
+        run_folder::EVENTS,
+        foam::io::summary::FILE,
     ] {
         assert!(
             common::comparable(&point, f) == common::comparable(&d.path().join("a/base/seed=1"), f),

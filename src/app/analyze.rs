@@ -6,6 +6,7 @@
 //! normalised by its own run's `E_b`, as in the paper's Fig. 7); rates and `E_b` are reported
 //! per run and as mean and spread across runs.
 
+use crate::io::run_folder;
 use std::fs;
 use std::path::{Path, PathBuf};
 
@@ -67,16 +68,16 @@ impl Run {
         );
         if summary.e_b_plates.is_none() {
             // an older run: the plate bubbles are rigid, so their energy is that of start.csv
-            if let Ok(f) = crate::io::files::read_foam_csv(&dir.join("start.csv")) {
+            if let Ok(f) = crate::io::files::read_foam_csv(&dir.join(run_folder::START)) {
                 let e = crate::model::forces::same_plate_energy(&f.pos, &f.radii, &f.kinds, &f.bx);
                 summary.e_b_plates = Some(e / f.len() as f64);
             }
         }
-        let drops: Vec<DropRow> = read_table::<DropRow>(&dir.join("drops.csv"))?
+        let drops: Vec<DropRow> = read_table::<DropRow>(&dir.join(run_folder::DROPS))?
             .into_iter()
             .filter(|d| d.counted)
             .collect();
-        let events_file = dir.join("events.csv");
+        let events_file = dir.join(run_folder::EVENTS);
         let events = if events_file.is_file() {
             Some(
                 read_table::<EventRow>(&events_file)?
@@ -88,7 +89,7 @@ impl Run {
             eprintln!("note: {label} has no events.csv (an older run): literal statistics only");
             None
         };
-        let t1_durations: Vec<f64> = read_table::<T1Row>(&dir.join("t1.csv"))?
+        let t1_durations: Vec<f64> = read_table::<T1Row>(&dir.join(run_folder::T1S))?
             .into_iter()
             .filter(|t| t.counted)
             .map(|t| t.duration)
@@ -96,13 +97,19 @@ impl Run {
         let s = &summary;
         for (what, rows, key, count, rate) in [
             (
-                "drops.csv",
+                run_folder::DROPS,
                 drops.len(),
                 "drops",
                 s.drops_counted,
                 s.rate_drops,
             ),
-            ("t1.csv", t1_durations.len(), "t1", s.t1_counted, s.rate_t1),
+            (
+                run_folder::T1S,
+                t1_durations.len(),
+                "t1",
+                s.t1_counted,
+                s.rate_t1,
+            ),
         ] {
             ensure!(
                 rows == count,
@@ -576,8 +583,8 @@ mod tests {
             ..Summary::default()
         };
         summary::write(dir, &summary).unwrap();
-        fs::write(dir.join("drops.csv"), drops_csv(drops, e_b)).unwrap();
-        fs::write(dir.join("t1.csv"), t1_csv(t1s)).unwrap();
+        fs::write(dir.join(run_folder::DROPS), drops_csv(drops, e_b)).unwrap();
+        fs::write(dir.join(run_folder::T1S), t1_csv(t1s)).unwrap();
     }
 
     fn two_runs(root: &Path) -> Vec<PathBuf> {
@@ -691,7 +698,7 @@ mod tests {
         let dirs = two_runs(tmp.path());
         let out = tmp.path().join("out");
         let opts = AnalyzeOptions::default();
-        let drops = dirs[0].join("drops.csv");
+        let drops = dirs[0].join(run_folder::DROPS);
         let text = fs::read_to_string(&drops).unwrap();
         let bad: Vec<&str> = text.lines().collect();
         fs::write(
@@ -722,7 +729,7 @@ mod tests {
     fn counts_must_match_the_summary() {
         let tmp = tempfile::tempdir().unwrap();
         let dirs = two_runs(tmp.path());
-        fs::write(dirs[1].join("t1.csv"), t1_csv(&[])).unwrap();
+        fs::write(dirs[1].join(run_folder::T1S), t1_csv(&[])).unwrap();
         let err = analyze(&dirs, &tmp.path().join("out"), &AnalyzeOptions::default())
             .unwrap_err()
             .to_string();

@@ -10,6 +10,9 @@ use anyhow::{anyhow, Result};
 use clap::Args;
 use std::time::Instant;
 
+/// The options of `foam bench`: a right-hand-side benchmark over sizes, gas fractions,
+/// dissipation forms, boundaries and threads, then an optional packing benchmark and a
+/// sheared-run benchmark over every combination of the run options.
 #[derive(Args, Clone)]
 pub struct BenchArgs {
     /// Bubble counts for the right-hand-side benchmark.
@@ -146,13 +149,17 @@ fn fastest<E>(seconds: f64, f: &mut impl FnMut() -> Result<(), E>) -> Result<f64
 
 /// Cost of one right-hand-side evaluation and the work behind it.
 pub struct RhsBench {
+    /// Nanoseconds per bubble of one evaluation (the fastest of 25 trials).
     pub ns_per_bubble: f64,
     /// One spectral-radius bound from the interactions of the last evaluation (mean-field).
     pub bound_ns_per_bubble: Option<f64>,
+    /// Candidate pairs of the neighbour list per bubble.
     pub candidates_per_bubble: f64,
+    /// Overlapping pairs per bubble.
     pub contacts_per_bubble: f64,
 }
 
+/// Runs the benchmarks `args` asks for and prints each as a Markdown table to stdout.
 pub fn run(args: &BenchArgs) -> Result<()> {
     println!("| N | phi | boundary | dissipation | threads | ns / bubble / RHS | bubble-RHS / s | ns / bubble / spectral bound | candidate pairs / bubble | contacts / bubble |");
     println!("|---|---|---|---|---|---|---|---|---|---|");

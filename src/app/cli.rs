@@ -15,6 +15,7 @@ const EXIT_CODES: &str = "Exit codes: 0 done; 2 error (bad input, failed run, fo
 another run); 3 interrupted by SIGTERM or SIGINT after writing a checkpoint (resumable: \
 `foam run --resume DIR`, or the same sweep again). A second SIGINT kills at once.";
 
+/// The `foam` command line: one of its subcommands.
 #[derive(Parser)]
 #[command(
     name = "foam",
@@ -26,10 +27,12 @@ another run); 3 interrupted by SIGTERM or SIGINT after writing a checkpoint (res
                   rate 1e-3, strain 5) and `foam config` for every setting."
 )]
 pub struct Cli {
+    /// The subcommand to run.
     #[command(subcommand)]
     pub command: Command,
 }
 
+/// The subcommands of `foam`.
 #[derive(Subcommand)]
 pub enum Command {
     /// Shear one foam and write its run folder.
@@ -47,6 +50,7 @@ pub enum Command {
     Render(RenderArgs),
     /// An animated GIF of a run from its trajectory.gsd (and MP4 when ffmpeg is on the PATH).
     Movie {
+        /// A run folder written by `foam run`, with its trajectory.gsd.
         run: PathBuf,
         /// Folder for movie.gif (default: the run folder).
         #[arg(long)]
@@ -97,6 +101,7 @@ pub enum Command {
     Rheology(crate::app::rheology::RheologyCommand),
 }
 
+/// The options of `foam run`.
 #[derive(Args)]
 pub struct RunArgs {
     /// TOML configuration file (defaults for every missing key).
@@ -132,6 +137,7 @@ pub struct RunArgs {
     pub strict_checkpoint: bool,
 }
 
+/// The options of `foam analyze`.
 #[derive(Args)]
 pub struct AnalyzeArgs {
     /// Run folders written by `foam run`.
@@ -148,9 +154,11 @@ pub struct AnalyzeArgs {
     pub fit_range: Vec<f64>,
 }
 
+/// The options of `foam sweep`.
 #[derive(Args)]
 #[command(args_conflicts_with_subcommands = true)]
 pub struct SweepArgs {
+    /// `collect`, or none to run the sweep.
     #[command(subcommand)]
     pub action: Option<SweepAction>,
     /// The sweep file (see `foam::sweep` for its format).
@@ -209,12 +217,14 @@ pub struct SweepArgs {
     pub strict_checkpoint: bool,
 }
 
+/// The subcommands of `foam sweep`.
 #[derive(Subcommand)]
 pub enum SweepAction {
     /// Analyse every group of finished runs into `<dir>/analysis` and write sweep.csv; list
     /// the missing points (exit 2 if any, unless --partial) and run folders that are no
     /// point of the sweep.
     Collect {
+        /// The sweep file whose runs are collected.
         file: PathBuf,
         /// Exit 0 even when points are missing.
         #[arg(long)]
@@ -225,6 +235,8 @@ pub enum SweepAction {
     },
 }
 
+/// The options of `foam render`; without --drop, --t1 or --frame it draws the final
+/// configuration.
 #[derive(Args)]
 pub struct RenderArgs {
     /// A run folder written by `foam run`.
@@ -243,10 +255,12 @@ pub struct RenderArgs {
     pub out: Option<PathBuf>,
 }
 
+/// The subcommands of `foam plot`.
 #[derive(Subcommand)]
 pub enum PlotCommand {
     /// Paper Fig. 1 from a run folder: E, ΔE/E_b, N/N_bub and T1s against strain.
     Fig1 {
+        /// A run folder written by `foam run`.
         run: PathBuf,
         /// Folder for fig1.png and fig1.svg (default: the run folder).
         #[arg(long)]
@@ -265,6 +279,7 @@ pub enum PlotCommand {
     /// Paper Figs. 7c-10c: S(ΔE) and S(T1) against a swept parameter, one analysis folder
     /// per value.
     Rates {
+        /// Analysis folders (`foam analyze`), one per value of the swept parameter.
         #[arg(required = true)]
         analyses: Vec<PathBuf>,
         /// The swept parameter: rate, phi or n_bubbles.
@@ -363,6 +378,8 @@ fn pool(n: usize) -> Result<rayon::ThreadPool> {
     Ok(rayon::ThreadPoolBuilder::new().num_threads(n).build()?)
 }
 
+/// Runs the parsed command line: installs the SIGTERM/SIGINT handler for the commands
+/// that run simulations, and `foam run` on a pool of `--threads` threads.
 pub fn main_with(cli: Cli) -> Result<()> {
     if matches!(&cli.command, Command::Run(_))
         || matches!(&cli.command, Command::Sweep(a) if a.action.is_none())
@@ -388,9 +405,9 @@ fn main_with_pool(cli: Cli) -> Result<()> {
         }
         Command::Run(a) if a.resume.is_some() => {
             let dir = a.resume.expect("guarded");
-            let mut reporter = Reporter::new(a.quiet);
-            let s = crate::app::run::resume(&dir, a.strict_checkpoint, &mut reporter)?.summary;
-            drop(reporter);
+            // the reporter ends with the run (its bar is cleared when the run drops it)
+            let reporter = Box::new(Reporter::new(a.quiet));
+            let s = crate::app::run::resume(&dir, a.strict_checkpoint, reporter)?.summary;
             if !a.quiet {
                 eprintln!(
                     "{}: resumed to strain {}, {:.1} s in all",
@@ -408,9 +425,7 @@ fn main_with_pool(cli: Cli) -> Result<()> {
             }
             let start = a.start.as_deref().map(read_foam_csv).transpose()?;
             let out = PathBuf::from(&cfg.output.dir);
-            let mut reporter = Reporter::new(a.quiet);
-            let s = run(&cfg, start, &out, a.force, &mut reporter)?;
-            drop(reporter);
+            let s = run(&cfg, start, &out, a.force, Box::new(Reporter::new(a.quiet)))?;
             if !a.quiet {
                 eprintln!(
                     "{}: {} bubbles, strain {} at rate {}: E_b = {:.4e}, {} steps ({} rejected), {:.1} s",

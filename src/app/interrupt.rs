@@ -45,6 +45,7 @@ pub fn requested() -> bool {
 pub struct Interrupted {
     /// The run folder, or the sweep's folder.
     pub dir: PathBuf,
+    /// Where it stopped and, for a run, the strain it resumes from.
     pub at: Stopped,
 }
 

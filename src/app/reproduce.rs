@@ -6,6 +6,7 @@
 
 use crate::app::sweep::{collect, run_to_end, Group, Sweep};
 use crate::io::analysis::AnalysisReport;
+use crate::io::run_folder;
 use crate::pictures::plot::{save, Distributions, Fig1, Rates, Series};
 use crate::pictures::render::{render_drop, render_t1, Pick};
 use anyhow::{Context, Result};
@@ -17,8 +18,12 @@ use std::path::{Path, PathBuf};
 /// detector sees single events; Fig. 8 then spans 1e-3 to 1e-6).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Mode {
+    /// Short strains (not the paper's) at rate 1e-3: a few minutes on 2 cores.
     Quick,
+    /// The paper's sizes and strains at its rate 1e-3.
     Paper,
+    /// The paper's sizes and strains at rate 1e-5 (Fig. 9 to strain 20), Fig. 8 from 1e-3 to
+    /// 1e-6.
     Quasistatic,
 }
 
@@ -27,6 +32,7 @@ pub enum Mode {
 const QUASISTATIC_RATE: &str = "1e-5";
 
 impl Mode {
+    /// The mode's name, as in the default output folder `reproduce-<name>` and the report.
     pub fn name(self) -> &'static str {
         match self {
             Mode::Quick => "quick",
@@ -294,7 +300,11 @@ fn draw(fig: u32, groups: &[(String, Group)], out: &Path, figs: &Path) -> Result
             std::fs::rename(&png, figs.join("fig3_largest_drop.png"))?;
             let [png, _] = render_drop(&run, &Pick::Typical, figs)?;
             std::fs::rename(&png, figs.join("fig2_typical_drop.png"))?;
-            if std::fs::read_to_string(run.join("t1.csv"))?.lines().count() > 1 {
+            if std::fs::read_to_string(run.join(run_folder::T1S))?
+                .lines()
+                .count()
+                > 1
+            {
                 let [png, _] = render_t1(&run, 0, figs)?;
                 std::fs::rename(&png, figs.join("fig5_t1.png"))?;
             }

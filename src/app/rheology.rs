@@ -12,6 +12,7 @@ use crate::io::rheology::{
     CollapsePoint, CollapseResult, Creep, CreepPoint, FlowCurve, FlowPoint, Jamming, JammingPoint,
     Oscillation, OscillationPoint,
 };
+use crate::io::run_folder;
 use crate::io::summary;
 use crate::io::tables::{to_csv, Table};
 use crate::measure::rheology::{
@@ -26,6 +27,7 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 use std::path::{Path, PathBuf};
 
+/// The subcommands of `foam rheology`.
 #[derive(Subcommand)]
 pub enum RheologyCommand {
     /// Shear stress against shear rate at one gas fraction, with a Herschel–Bulkley fit:
@@ -63,6 +65,8 @@ pub struct RunsArgs {
     pub out: PathBuf,
 }
 
+/// The options of `foam rheology jamming`: per gas fraction a small slow oscillation for
+/// `G`, a slow constant-rate run for the yield stress.
 #[derive(Args, Clone, Debug)]
 pub struct JammingArgs {
     /// Gas area fractions.
@@ -87,10 +91,12 @@ pub struct JammingArgs {
     /// Strain of that run, after a transient of 0.5.
     #[arg(long, default_value_t = 2.0)]
     pub slow_strain: f64,
+    /// The options every `foam rheology` command takes.
     #[command(flatten)]
     pub runs: RunsArgs,
 }
 
+/// The options of `foam rheology oscillation`: one oscillatory run per amplitude and seed.
 #[derive(Args, Clone, Debug)]
 pub struct OscillationArgs {
     /// Strain amplitudes gamma_0, at least 2.
@@ -114,10 +120,12 @@ pub struct OscillationArgs {
     /// Seeds per amplitude.
     #[arg(long, default_value_t = 2)]
     pub seeds: u32,
+    /// The options every `foam rheology` command takes.
     #[command(flatten)]
     pub runs: RunsArgs,
 }
 
+/// The options of `foam rheology creep`: one stress-controlled run per stress and seed.
 #[derive(Args, Clone, Debug)]
 pub struct CreepArgs {
     /// Applied shear stresses (units F0 / ⟨R⟩), each > 0.
@@ -139,10 +147,12 @@ pub struct CreepArgs {
     /// Seeds per stress.
     #[arg(long, default_value_t = 2)]
     pub seeds: u32,
+    /// The options every `foam rheology` command takes.
     #[command(flatten)]
     pub runs: RunsArgs,
 }
 
+/// The options of `foam rheology flow-curve`: one constant-rate run per rate and seed.
 #[derive(Args, Clone, Debug)]
 pub struct FlowCurveArgs {
     /// Gas area fraction.
@@ -160,6 +170,7 @@ pub struct FlowCurveArgs {
     /// Seeds per rate.
     #[arg(long, default_value_t = 3)]
     pub seeds: u32,
+    /// The options every `foam rheology` command takes.
     #[command(flatten)]
     pub runs: RunsArgs,
 }
@@ -270,6 +281,8 @@ fn flow_points(sweep: &Sweep) -> Result<Vec<FlowPoint>> {
     Ok(points)
 }
 
+/// The options of `foam rheology collapse`: one constant-rate run per gas fraction, rate and
+/// seed.
 #[derive(Args, Clone, Debug)]
 pub struct CollapseArgs {
     /// Gas area fractions, on both sides of the jamming point.
@@ -287,6 +300,7 @@ pub struct CollapseArgs {
     /// Seeds per point.
     #[arg(long, default_value_t = 2)]
     pub seeds: u32,
+    /// The options every `foam rheology` command takes.
     #[command(flatten)]
     pub runs: RunsArgs,
 }
@@ -624,7 +638,7 @@ pub fn creep(args: &CreepArgs, log: &(dyn Fn(&str) + Sync)) -> Result<Creep> {
 
 /// `(t, strain)` from a run's `timeseries.csv`.
 fn strain_history(dir: &Path) -> Result<Vec<(f64, f64)>> {
-    let path = dir.join("timeseries.csv");
+    let path = dir.join(run_folder::TIMESERIES);
     let mut reader =
         csv::Reader::from_path(&path).with_context(|| format!("cannot read {}", path.display()))?;
     let mut out = Vec::new();
@@ -723,7 +737,7 @@ pub fn jamming(args: &JammingArgs, log: &(dyn Fn(&str) + Sync)) -> Result<Jammin
             let s = summary::read(&pt.dir)?;
             g.push(s.storage_modulus.unwrap_or(0.0).max(0.0));
             p.push(s.pressure_mean.unwrap_or(0.0));
-            let f = crate::io::files::read_foam_csv(&pt.dir.join("start.csv"))?;
+            let f = crate::io::files::read_foam_csv(&pt.dir.join(run_folder::START))?;
             let mut list = NeighbourList::new(0.3, 1.0);
             list.build(&f.pos, &f.radii, &f.bx);
             let mut overlaps = Vec::new();

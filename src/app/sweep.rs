@@ -38,18 +38,24 @@ pub struct Point {
     pub overrides: Vec<String>,
     /// Folder name of the group (all values but the seed).
     pub group: String,
+    /// Its run folder, `<dir>/<group>/seed=<s>`.
     pub dir: PathBuf,
 }
 
 /// A parsed sweep file.
 #[derive(Debug, Clone)]
 pub struct Sweep {
+    /// The sweep file it was read from.
     pub file: PathBuf,
     /// FNV-1a (64 bit, hex) of the file's bytes: a Slurm script records it, and each of its
     /// tasks refuses a file that changed since (`--sweep-hash`).
     pub hash: String,
+    /// The folder of its points (`dir`, default `sweep`).
     pub dir: PathBuf,
+    /// `[base]`: the configuration every point starts from.
     pub base: toml::Table,
+    /// Every combination of the `[vary]` values times the seeds: the keys in sorted order
+    /// (the first outermost), the seeds innermost.
     pub points: Vec<Point>,
 }
 
@@ -126,6 +132,8 @@ fn label(v: &toml::Value) -> String {
 }
 
 impl Sweep {
+    /// Reads and checks a sweep file: its keys, ranges and seeds, at most [`MAX_POINTS`]
+    /// points, no `system.seed` of its own, and every point a valid configuration.
     pub fn load(file: &Path) -> Result<Sweep> {
         let text = std::fs::read_to_string(file)
             .with_context(|| format!("cannot read {}", file.display()))?;
@@ -307,7 +315,7 @@ impl Point {
     /// parameters under the new name. Keys present in only one of the two (a key added by a
     /// newer version) do not count; `output.dir` does not (folders may move).
     fn check_folder_config(&self, base: &toml::Table) -> Result<()> {
-        let stored = self.dir.join("config.toml");
+        let stored = self.dir.join(crate::io::run_folder::CONFIG);
         let has_run = summary::is_completed(&self.dir)
             || self.dir.join(crate::io::checkpoint::FILE).is_file();
         if !has_run || !stored.is_file() {
@@ -354,14 +362,14 @@ impl Point {
             });
         }
         if self.dir.join(crate::io::checkpoint::FILE).is_file() {
-            let r = resume(&self.dir, strict, &mut Silent)?;
+            let r = resume(&self.dir, strict, Box::new(Silent))?;
             return Ok(match r.set_aside {
                 None => "resumed",
                 Some(_) => "restarted (corrupt checkpoint set aside)",
             });
         }
         // a pending point's folder is the sweep's own: whatever a killed task left goes
-        run(&self.config(base)?, None, &self.dir, true, &mut Silent)?;
+        run(&self.config(base)?, None, &self.dir, true, Box::new(Silent))?;
         Ok("ran")
     }
 }
@@ -592,6 +600,7 @@ pub struct Script {
     pub text: String,
     /// The points it runs (`first..first + count`); none for the collect script.
     pub first: usize,
+    /// The number of points it runs, from `first`.
     pub count: usize,
 }
 
@@ -852,8 +861,11 @@ pub fn write_slurm(
 
 /// One analysed group of a sweep.
 pub struct Group {
+    /// The group's folder name (its values but the seed).
     pub name: String,
+    /// Where `foam analyze` wrote it: `<dir>/analysis/<name>`.
     pub analysis_dir: PathBuf,
+    /// The analysis of its finished runs.
     pub report: crate::io::analysis::AnalysisReport,
 }
 
@@ -954,7 +966,7 @@ fn extra_runs(sweep: &Sweep) -> Vec<PathBuf> {
     subdirs(&sweep.dir)
         .iter()
         .flat_map(|g| subdirs(g))
-        .filter(|d| d.join("config.toml").is_file() && !known.contains(d.as_path()))
+        .filter(|d| d.join(crate::io::run_folder::CONFIG).is_file() && !known.contains(d.as_path()))
         .collect()
 }
 

@@ -54,6 +54,8 @@ const SUPERNODAL_FROM: usize = 500;
 /// sum is absent and `M = D` (constant drag).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Resistance {
+    /// The contact drag acts between the two bubbles, `P_ij = (e_i - e_j)(e_i - e_j)^T` (local),
+    /// rather than each bubble's against the flow (mean-field).
     pub pairwise: bool,
     /// The contacts' drag weights enter `M`.
     pub contacts: bool,
@@ -67,13 +69,18 @@ pub struct Resistance {
 /// (the integrators' `W`), or a diagonal shift per bubble (Newton's method on `E`).
 #[derive(Debug, Clone, Copy)]
 pub enum Mass<'a> {
+    /// A dissipation law's drag matrix `M`: `W = M + c H` of the Rosenbrock-W integrators.
     Drag(Resistance),
     /// `shift[i]` on bubble i's diagonal; a bubble not `rigid` (off the rigid network) has
     /// instead each eigenvalue of its diagonal block below `shift[i]` raised to it; a pair open by less than `near` enters with its
     /// normal stiffness (a contact at the kink of the energy, see `protocol::continuation`).
     Shift {
+        /// The shift added to each bubble's diagonal block (units of stiffness, F0/⟨R⟩).
         shift: &'a [f64],
+        /// Per bubble, whether it is on the rigid network (else its block is lifted).
         rigid: &'a [bool],
+        /// A gap (units ⟨R⟩): an open pair whose separation is below `R_i + R_j + near` enters
+        /// with its normal stiffness.
         near: f64,
     },
 }

@@ -47,6 +47,7 @@ pub enum LocalSolver {
 
 /// The local drag with its scratch space (sized on first use, reused after).
 pub struct LocalDrag {
+    /// `dynamics.local_solver`: sparse Cholesky or conjugate gradients.
     pub method: LocalSolver,
     /// Velocities with a driven plate at rest (scratch of `evaluate_driven`).
     at_rest: Vec<[f64; 2]>,
@@ -624,6 +625,8 @@ fn find(parent: &mut [u32], mut i: u32) -> u32 {
 }
 
 impl LocalDrag {
+    /// The local law solved by `method`, conjugate gradients stopping at relative residual
+    /// `tol`; no background drag and the drag floor on until set.
     pub fn new(method: LocalSolver, tol: f64) -> LocalDrag {
         LocalDrag {
             method,

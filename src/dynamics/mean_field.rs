@@ -129,10 +129,16 @@ impl Dissipation for MeanField {
 /// the interactions at the point (`F_i`, `N_i`) and the model's coefficients.
 #[derive(Clone, Copy)]
 pub struct JacobianInputs<'a> {
+    /// The bubbles' radii (units ⟨R⟩).
     pub radii: &'a [f64],
+    /// Interior, bottom or top, per bubble (plate bubbles' rows of `J` vanish).
     pub kinds: &'a [Kind],
+    /// The box, for the minimum-image separations and the plates.
     pub bx: &'a SimBox,
+    /// Total force `F_i` on each bubble, pairs plus walls (units F0).
     pub force: &'a [[f64; 2]],
+    /// Weighted neighbour count `N_i = sum_j w_ij` plus plate weights, before the floor and
+    /// `eps`.
     pub drag: &'a [f64],
     /// `delta_w` (`dynamics.drag_ramp`).
     pub drag_ramp: f64,

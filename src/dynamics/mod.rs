@@ -85,6 +85,7 @@ pub struct Law {
     pub seconds_per_bubble_strain: f64,
     /// `integrator.method` by default at a constant rate (other protocols take RKC).
     pub method_at_rate: integrate::Method,
+    /// Builds the law's [`Dissipation`] from the `[dynamics]` settings.
     pub build: fn(&DragSettings) -> Box<dyn Dissipation>,
 }
 
@@ -96,7 +97,10 @@ pub struct DragSettings {
     pub background_drag: f64,
     /// `N_i -> max(1, N_i)`.
     pub floor: bool,
+    /// `dynamics.local_solver`: the linear solver of the local law (the others ignore it).
     pub local_solver: LocalSolver,
+    /// `dynamics.solver_tol`: relative residual `|b - A v| / |b|` (in x and in y) at which
+    /// conjugate gradients stop (local law with `cg` only).
     pub solver_tol: f64,
 }
 
@@ -135,13 +139,17 @@ pub const MAX_OVERLAP_RATIO: f64 = 0.9;
 /// `gamma_dot L_y`, or under Lees–Edwards the row of images above at that speed.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Shear {
+    /// The shear rate `gamma_dot` (units 1/tau_d).
     pub rate: f64,
+    /// The box height `L_y` (units ⟨R⟩): the plates' separation, or the period in y under
+    /// Lees–Edwards.
     pub ly: f64,
     /// Periodic in y with sheared images (no plates).
     pub lees_edwards: bool,
 }
 
 impl Shear {
+    /// The affine x velocity `gamma_dot y` at height `y` (units ⟨R⟩/tau_d).
     #[inline(always)]
     pub fn affine(&self, y: f64) -> f64 {
         self.rate * y
@@ -160,6 +168,8 @@ impl Shear {
         }
     }
 
+    /// The x velocity of the top plate (`top`, `gamma_dot L_y`) or of the bottom one (0), units
+    /// ⟨R⟩/tau_d.
     pub fn plate_velocity(&self, top: bool) -> f64 {
         if top {
             self.rate * self.ly
@@ -222,14 +232,20 @@ pub fn nonaffine_power(
 /// What a law's evaluation works on: the model's bubbles and box (read), its neighbour
 /// list and interactions (written), and the imposed flow of this evaluation.
 pub struct Evaluation<'a> {
+    /// The bubbles' radii (units ⟨R⟩).
     pub radii: &'a [f64],
+    /// Interior, bottom or top, per bubble.
     pub kinds: &'a [Kind],
+    /// The box, its images placed for this evaluation's time.
     pub bx: &'a SimBox,
     /// `delta_w` (`dynamics.drag_ramp`).
     pub drag_ramp: f64,
+    /// The imposed flow of this evaluation (under a plate drive the plates at rest, the
+    /// plate's rate added by [`Dissipation::evaluate_driven`]).
     pub shear: Shear,
     /// A bubble glued to the top plate ([`Model::shear_since`]).
     plate_probe: Option<usize>,
+    /// The model's neighbour list, refreshed by the evaluation when stale.
     pub nlist: &'a mut NeighbourList,
     /// The interactions at the evaluated point, on return.
     pub inter: &'a mut Interactions,
@@ -439,6 +455,8 @@ pub trait Dissipation: Send {
         Vec::new()
     }
 
+    /// Takes back the state [`Dissipation::carried_state`] gave (checkpoint restore); empty for
+    /// a law that carries none.
     fn restore_carried_state(&mut self, _state: Vec<[f64; 2]>) {}
 }
 
@@ -448,7 +466,9 @@ pub trait Dissipation: Send {
 /// changes set it where it does.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Clock {
+    /// The time at which the stretch began (units tau_d).
     pub t0: f64,
+    /// The imposed strain at `t0`, counted from the strain the model started at.
     pub strain0: f64,
 }
 
@@ -461,6 +481,7 @@ pub struct Drive {
     /// The imposed shear rate `gamma_dot` (units 1/tau_d): 0 at fixed strain (AQS) and
     /// under a plate drive.
     pub rate: f64,
+    /// The imposed strain as a function of time, which places the Lees–Edwards images.
     pub clock: Clock,
     /// A force-driven top plate instead of an imposed rate.
     pub plate: Option<PlateDrive>,
@@ -487,19 +508,26 @@ impl Drive {
 /// The saved state of a [`Model`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ModelState {
+    /// The positions the neighbour list was last built from (units ⟨R⟩).
     pub nlist_reference: Vec<[f64; 2]>,
     /// The images' offset at that build (Lees–Edwards).
     #[serde(default)]
     pub nlist_tilt: f64,
+    /// Neighbour-list builds so far (they enter [`Model::structure_version`]).
     pub nlist_builds: u64,
+    /// The law's carried state ([`Dissipation::carried_state`]); empty for none.
     pub dissipation: Vec<[f64; 2]>,
+    /// Changes of the contact network seen at observed evaluations so far.
     pub contact_changes: u64,
+    /// The hash of the last observed contact list.
     pub contact_hash: u64,
 }
 
 /// The right-hand side of the equations of motion, with its scratch space sized once.
 pub struct Model {
+    /// The bubbles' radii (units ⟨R⟩).
     pub radii: Vec<f64>,
+    /// Interior, bottom or top, per bubble (boundary bubbles move with their plates).
     pub kinds: Vec<Kind>,
     /// The box; under Lees–Edwards its offset is that of the last evaluation's time.
     pub bx: SimBox,
@@ -510,7 +538,11 @@ pub struct Model {
     /// The strain the foam's images had when the model was built (a Lees–Edwards start
     /// taken from a sheared configuration): the clock's strain counts from it.
     start_strain: f64,
+    /// `delta_w` (`dynamics.drag_ramp`, units ⟨R⟩): contacts enter the drag with weight
+    /// `min(1, overlap / delta_w)` (MODEL.md §4).
     pub drag_ramp: f64,
+    /// The neighbour list of the interactions, its staleness tested in the sheared frame
+    /// ([`Model::shear_since`]).
     pub nlist: NeighbourList,
     /// The interactions of the last evaluation (after an accepted step: at its end point).
     pub inter: Interactions,

@@ -9,18 +9,27 @@ use anyhow::{anyhow, Context, Result};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+/// The report's file name in an analysis folder.
 pub const FILE: &str = "analysis.json";
 
 /// One row of `rates.csv`: a run's own numbers from its `summary.json`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RunRates {
+    /// The run folder, as given to `foam analyze`.
     pub run: String,
+    /// `system.seed` of the run.
     pub seed: u64,
+    /// Strain over which its statistics were gathered (after the transient).
     pub strain_measured: f64,
+    /// `E_b`, its mean elastic energy per bubble (units F0 ⟨R⟩).
     pub e_b: f64,
+    /// Its counted drops (`N >= 3`).
     pub drops_counted: usize,
+    /// Its counted T1 events.
     pub t1_counted: usize,
+    /// `S(Delta E)`: counted drops per bubble per unit strain.
     pub rate_drops: f64,
+    /// `S(T1)`: counted T1s per bubble per unit strain.
     pub rate_t1: f64,
 }
 
@@ -40,10 +49,16 @@ impl Table for RunRates {
 /// One bin of a distribution table (`p_delta_e.csv`, `p_n.csv`, the durations).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct BinRow {
+    /// Lower edge of the bin (in the unit of the distributed quantity).
     pub bin_lo: f64,
+    /// Upper edge of the bin.
     pub bin_hi: f64,
+    /// Its centre: geometric `sqrt(lo hi)` for logarithmic bins, arithmetic for linear.
     pub bin_center: f64,
+    /// Probability density `count / (total count * width)`, in the inverse unit of the
+    /// quantity.
     pub density: f64,
+    /// Values in the bin, pooled over the runs.
     pub count: usize,
 }
 
@@ -55,9 +70,13 @@ impl Table for BinRow {
 /// One counted drop of `scatter.csv` (the paper's Fig. 4).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ScatterRow {
+    /// `Delta E / E_b`, with its run's own `E_b`.
     pub delta_e_over_eb: f64,
+    /// `N`: bubbles whose set of overlapping neighbours changed over the drop.
     pub n_changed: usize,
+    /// `N / N_bub`.
     pub n_over_nbub: f64,
+    /// The run folder the drop comes from.
     pub run: String,
 }
 
@@ -69,23 +88,38 @@ impl Table for ScatterRow {
 /// One row of a sweep's `analysis/sweep.csv`: one group of seeds.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SweepRow {
+    /// The group's folder name: its swept values, all but the seed.
     pub group: String,
+    /// Finished runs (seeds) analysed.
     pub runs: usize,
+    /// Counted drops pooled over the runs.
     pub drops_counted: usize,
+    /// Counted T1 events pooled over the runs.
     pub t1_counted: usize,
+    /// `S(Delta E)`, mean across runs (per bubble per unit strain).
     pub rate_drops: Option<f64>,
+    /// Sample standard deviation of `S(Delta E)` across runs.
     pub rate_drops_std: Option<f64>,
+    /// `S(T1)`, mean across runs (per bubble per unit strain).
     pub rate_t1: Option<f64>,
+    /// Sample standard deviation of `S(T1)` across runs.
     pub rate_t1_std: Option<f64>,
+    /// `E_b`, mean across runs (units F0 ⟨R⟩).
     pub e_b: Option<f64>,
+    /// Sample standard deviation of `E_b` across runs (units F0 ⟨R⟩).
     pub e_b_std: Option<f64>,
+    /// Mean `Delta E / E_b` over the pooled counted drops.
     pub mean_delta_e_over_eb: Option<f64>,
+    /// Least-squares slope of `P(Delta E / E_b)` on log bins ([`AnalysisReport::slope_fit`]).
     pub slope: Option<f64>,
+    /// Standard error of `slope`.
     pub slope_err: Option<f64>,
     /// Mean shear stress across the group's runs and its spread (a flow curve over a
     /// swept rate), and the mean pressure.
     pub stress_xy: Option<f64>,
+    /// Sample standard deviation across runs of the mean shear stress (units F0 / ⟨R⟩).
     pub stress_xy_std: Option<f64>,
+    /// Mean pressure across the group's runs (units F0 / ⟨R⟩).
     pub pressure: Option<f64>,
 }
 
@@ -113,17 +147,25 @@ impl Table for SweepRow {
 /// What `foam analyze` found; written as `analysis.json`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct AnalysisReport {
+    /// Bubbles per run, `N_bub` (the same in every run).
     pub n_bubbles: usize,
+    /// Gas area fraction `phi` of the runs.
     pub phi: f64,
+    /// The runs' imposed shear rate `shear.rate` (units 1/tau_d; the peak `gamma_0 omega`
+    /// under oscillation, 0 under AQS and stress control).
     pub rate: f64,
+    /// `dynamics.dissipation` of the runs.
     pub dissipation: DissipationForm,
+    /// `shear.protocol` of the runs.
     #[serde(default)]
     pub protocol: ProtocolKind,
+    /// Each run's own numbers (`rates.csv`).
     pub runs: Vec<RunRates>,
     /// `S(Delta E)` across runs.
     pub rate_drops: Spread,
     /// `S(T1)` across runs.
     pub rate_t1: Spread,
+    /// `E_b` across runs (units F0 ⟨R⟩).
     pub e_b: Spread,
     /// `E_b` without the constant energy of same-plate pairs (summary `e_b - e_b_plates`);
     /// `None` when a run's summary predates it.
@@ -131,9 +173,11 @@ pub struct AnalysisReport {
     pub e_b_without_plates: Option<Spread>,
     /// Counted events pooled over all runs.
     pub drops_counted: usize,
+    /// Counted T1 events pooled over all runs.
     pub t1_counted: usize,
     /// Means over the pooled counted drops.
     pub mean_delta_e_over_eb: Option<f64>,
+    /// Mean `N / N_bub` over the pooled counted drops.
     pub mean_n_over_nbub: Option<f64>,
     /// Mean of `(N - N_turnover) / N_bub` over the counted drops: N above what ordinary
     /// neighbour turnover gives over the drop's duration (`n_expected` of drops.csv);
@@ -158,16 +202,21 @@ pub struct AnalysisReport {
     /// move rigidly, and their share falls with size (a third at 36 bubbles, 7% at 900).
     #[serde(default)]
     pub rate_events_interior: Option<Spread>,
+    /// Counted rearrangements pooled over all runs (0 when a run predates events.csv).
     #[serde(default)]
     pub events_counted: usize,
+    /// Mean number of distinct bubbles of the pooled counted rearrangements.
     #[serde(default)]
     pub mean_event_bubbles: Option<f64>,
+    /// Mean `delta_e / E_b` of the pooled counted rearrangements (either sign, MODEL.md
+    /// §7).
     #[serde(default)]
     pub mean_event_delta_e_over_eb: Option<f64>,
     /// Background-aware measures of the drops (MODEL.md §10): the fraction of the measured strain
     /// spent inside drops (across runs), the mean drop duration in tau_d.
     #[serde(default)]
     pub fraction_in_drops: Option<Spread>,
+    /// Mean duration of the pooled counted drops (units tau_d).
     #[serde(default)]
     pub mean_drop_duration_tau: Option<f64>,
     /// How the drop statistics depend on a floor on `Delta E / E_b`.
@@ -177,6 +226,7 @@ pub struct AnalysisReport {
     /// when a run's summary predates them.
     #[serde(default)]
     pub stress_xy: Option<Spread>,
+    /// Mean pressure `p` of the runs across runs (units F0 / ⟨R⟩).
     #[serde(default)]
     pub pressure: Option<Spread>,
 }
@@ -184,11 +234,15 @@ pub struct AnalysisReport {
 /// The counted drops above a floor on `Delta E / E_b`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct FloorRow {
+    /// The floor: drops with `Delta E / E_b >= floor` are kept.
     pub floor: f64,
+    /// Counted drops at or above the floor, pooled over the runs.
     pub drops: usize,
     /// `S(Delta E)` of the drops above the floor, pooled.
     pub rate: f64,
+    /// Mean `Delta E / E_b` of those drops.
     pub mean_delta_e_over_eb: Option<f64>,
+    /// Mean `N / N_bub` of those drops.
     pub mean_n_over_nbub: Option<f64>,
 }
 

@@ -13,6 +13,7 @@ use serde::de::DeserializeOwned;
 use serde::Serialize;
 use std::path::Path;
 
+/// The checkpoint's file name in a run folder (removed when the run completes).
 pub const FILE: &str = "checkpoint.json";
 const MAGIC: &str = "foam-checkpoint";
 /// Version 2: the state of every part of a run saved by the part itself.

@@ -10,30 +10,42 @@ use std::fmt::Write as _;
 /// One rate of the flow curve (`flow_curve.csv`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FlowPoint {
+    /// Gas area fraction `phi` of the runs.
     pub phi: f64,
+    /// Imposed shear rate `gamma_dot` (units 1/tau_d).
     pub rate: f64,
     /// Mean over seeds of each run's mean `sigma_xy` (units F0 / ⟨R⟩).
     pub stress_xy_mean: f64,
     /// Its standard error: across seeds, or the run's block error for one seed.
     pub stress_xy_sem: f64,
+    /// Mean over seeds of each run's mean pressure `p` (units F0 / ⟨R⟩).
     pub pressure_mean: f64,
+    /// Runs (seeds) averaged.
     pub runs: usize,
 }
 
 /// `flow_curve.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FlowCurve {
+    /// Gas area fraction `phi`.
     pub phi: f64,
+    /// Bubbles per foam, `N_bub`.
     pub n_bubbles: usize,
+    /// `dynamics.dissipation` of the runs.
     pub dissipation: String,
+    /// Strain measured per run, after `shear.transient`.
     pub strain_per_run: f64,
+    /// Seeds per rate.
     pub seeds: u32,
     /// The Herschel–Bulkley fit; `null` when it failed (fewer than 4 rates with stress).
     pub fit: Option<HerschelBulkley>,
     /// The same numbers at the top level, as MODEL.md §10 names them.
     pub yield_stress: Option<f64>,
+    /// The fit's consistency `K` (units F0 ⟨R⟩^-1 tau_d^n).
     pub consistency: Option<f64>,
+    /// The fit's flow exponent `n`.
     pub exponent: Option<f64>,
+    /// The rates, in increasing order.
     pub points: Vec<FlowPoint>,
 }
 
@@ -87,12 +99,19 @@ impl FlowCurve {
 /// (units F0 / ⟨R⟩), with standard errors (0 for one seed).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct OscillationPoint {
+    /// Strain amplitude `gamma_0`.
     pub amplitude: f64,
+    /// Angular frequency `omega` (units rad / tau_d).
     pub frequency: f64,
+    /// Storage modulus `G'`, mean over seeds (units F0 / ⟨R⟩).
     pub storage_modulus: f64,
+    /// Standard error of `G'` across seeds.
     pub storage_sem: f64,
+    /// Loss modulus `G''`, mean over seeds (units F0 / ⟨R⟩).
     pub loss_modulus: f64,
+    /// Standard error of `G''` across seeds.
     pub loss_sem: f64,
+    /// Runs (seeds) averaged.
     pub runs: usize,
 }
 
@@ -111,15 +130,22 @@ impl Table for OscillationPoint {
 /// `oscillation.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Oscillation {
+    /// Gas area fraction `phi`.
     pub phi: f64,
+    /// Bubbles per foam, `N_bub`.
     pub n_bubbles: usize,
+    /// `dynamics.dissipation` of the runs.
     pub dissipation: String,
+    /// Angular frequency `omega` (units rad / tau_d).
     pub frequency: f64,
+    /// Cycles measured per run, after the transient cycles.
     pub cycles: u32,
+    /// Seeds per amplitude.
     pub seeds: u32,
     /// The amplitude where `G' = G''` (yielding), interpolated; `null` if no crossing
     /// lies inside the amplitudes run.
     pub crossing_amplitude: Option<f64>,
+    /// The amplitudes, in increasing order.
     pub points: Vec<OscillationPoint>,
 }
 
@@ -151,18 +177,23 @@ impl Oscillation {
 /// One gas fraction of `foam rheology jamming` (`jamming.csv`), averaged over seeds.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct JammingPoint {
+    /// Gas area fraction `phi`.
     pub phi: f64,
     /// `G'` of a small slow oscillation (units F0 / ⟨R⟩), 0 when unjammed.
     pub shear_modulus: f64,
+    /// Standard error of the shear modulus across seeds.
     pub shear_modulus_sem: f64,
     /// Mean shear stress of the slow constant-rate run.
     pub yield_stress: f64,
+    /// Standard error of the yield stress across seeds.
     pub yield_stress_sem: f64,
     /// Pressure during the oscillation (close to the packing's).
     pub pressure: f64,
     /// Contacts per interior bubble of the packing's rigid part (rattlers removed).
     pub contact_number: f64,
+    /// Rattlers of the packing as a fraction of all its bubbles.
     pub rattler_fraction: f64,
+    /// Oscillation runs (seeds) averaged.
     pub runs: usize,
 }
 
@@ -185,18 +216,31 @@ impl Table for JammingPoint {
 /// et al. 2003: both about 0.5).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Jamming {
+    /// Bubbles per foam, `N_bub`.
     pub n_bubbles: usize,
+    /// `dynamics.dissipation` of the runs.
     pub dissipation: String,
+    /// Seeds per gas fraction.
     pub seeds: u32,
+    /// Strain amplitude `gamma_0` of the oscillation that measures `G`.
     pub amplitude: f64,
+    /// Its angular frequency `omega` (units rad / tau_d).
     pub frequency: f64,
+    /// Shear rate of the constant-rate run that measures the yield stress (units 1/tau_d).
     pub slow_rate: f64,
+    /// The jamming point `phi_c` of the fit of `G`; `null` without a fit.
     pub phi_c: Option<f64>,
+    /// The exponent `beta` of `G ~ (phi - phi_c)^beta`.
     pub beta: Option<f64>,
+    /// Standard error of `beta`.
     pub beta_err: Option<f64>,
+    /// The exponent of `Z - 4 ~ (phi - phi_c)^z_exponent`, at the `phi_c` of `G`.
     pub z_exponent: Option<f64>,
+    /// Standard error of `z_exponent`.
     pub z_exponent_err: Option<f64>,
+    /// The whole fit of `G` (prefactor included), over the jammed points.
     pub g_fit: Option<CriticalFit>,
+    /// The gas fractions, in increasing order.
     pub points: Vec<JammingPoint>,
 }
 
@@ -243,15 +287,18 @@ pub struct CreepPoint {
     pub stress: f64,
     /// Mean rate over the measured part, or the whole run if it stopped before (1/tau_d).
     pub rate_measured: f64,
+    /// Standard error of `rate_measured` across seeds (units 1/tau_d).
     pub rate_sem: f64,
     /// The foam's mean shear stress over time in the measured part (virial, units
     /// F0 / ⟨R⟩), over the runs that reached it (NaN if none did).
     pub stress_xy_time_mean: f64,
     /// Strain reached (accumulated) and the time it took (units tau_d).
     pub strain_final: f64,
+    /// Mean time at the end of the runs (units tau_d; the duration for a run that stopped).
     pub time_end: f64,
     /// Runs that reached their strain before the duration (flowing), of `runs`.
     pub flowing: usize,
+    /// Runs (seeds) averaged.
     pub runs: usize,
 }
 
@@ -271,17 +318,25 @@ impl Table for CreepPoint {
 /// `creep.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Creep {
+    /// Gas area fraction `phi`.
     pub phi: f64,
+    /// Bubbles per foam, `N_bub`.
     pub n_bubbles: usize,
+    /// Drag of the top plate per unit length, `shear.plate_drag` (units b / ⟨R⟩).
     pub plate_drag: f64,
+    /// Longest run (units tau_d): where a foam that stopped creeping ends.
     pub duration: f64,
+    /// Accumulated strain at which a flowing run ends (its first quarter the transient).
     pub strain: f64,
+    /// Seeds per applied stress.
     pub seeds: u32,
     /// The largest applied stress under which no run flowed, and the smallest under which
     /// every run did (`null` when none): the static yield stress of these foams lies
     /// between them when the first is below the second (seeds may disagree).
     pub stopped_below: Option<f64>,
+    /// The smallest applied stress under which every run flowed (units F0 / ⟨R⟩).
     pub flowing_above: Option<f64>,
+    /// The applied stresses, in increasing order.
     pub points: Vec<CreepPoint>,
 }
 
@@ -322,9 +377,13 @@ impl Creep {
 /// coordinates at the fitted parameters (empty without a fit).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CollapsePoint {
+    /// Gas area fraction `phi`.
     pub phi: f64,
+    /// Imposed shear rate `gamma_dot` (units 1/tau_d).
     pub rate: f64,
+    /// Mean over seeds of each run's mean `sigma_xy` (units F0 / ⟨R⟩).
     pub stress_xy_mean: f64,
+    /// Its standard error: across seeds, or the run's block error for one seed.
     pub stress_xy_sem: f64,
     /// `sigma / |phi - phi_c|^Delta`.
     pub scaled_stress: Option<f64>,
@@ -332,6 +391,7 @@ pub struct CollapsePoint {
     pub scaled_fluidity: Option<f64>,
     /// Above `phi_c` (the jammed branch).
     pub above: Option<bool>,
+    /// Runs (seeds) averaged.
     pub runs: usize,
 }
 
@@ -351,15 +411,21 @@ impl Table for CollapsePoint {
 /// `collapse.json`: the fit beside Olsson & Teitel's values.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CollapseResult {
+    /// Bubbles per foam, `N_bub`.
     pub n_bubbles: usize,
+    /// `system.boundary` of the runs (Lees–Edwards unless set otherwise).
     pub boundary: String,
+    /// `dynamics.dissipation` of the runs.
     pub dissipation: String,
+    /// Strain measured per run, after a transient of 0.5.
     pub strain_per_run: f64,
+    /// Seeds per `(phi, rate)`.
     pub seeds: u32,
     /// `null` when no collapse was found (no curves on both sides that overlap).
     pub fit: Option<Collapse>,
     /// Olsson & Teitel, PRL 99, 178001 (2007), bidisperse disks: `phi_c`, `beta`, `Delta`.
     pub olsson_teitel: [f64; 3],
+    /// Every `(phi, rate)`, sorted by `phi`, then rate.
     pub points: Vec<CollapsePoint>,
 }
 

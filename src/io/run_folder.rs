@@ -11,17 +11,37 @@ use std::fs::{File, OpenOptions};
 use std::io::{Read, Seek, Write};
 use std::path::Path;
 
-/// The files a run writes (removed by `--force` before a new run starts).
+/// `config.toml`: the run's resolved configuration.
+pub const CONFIG: &str = "config.toml";
+/// `start.csv`: the bubbles at strain 0.
+pub const START: &str = "start.csv";
+/// `final.csv`: the bubbles at the last accepted state.
+pub const FINAL: &str = "final.csv";
+/// `timeseries.csv`: one row per state on the strain grid `output.interval`.
+pub const TIMESERIES: &str = "timeseries.csv";
+/// `drops.csv`: the energy drops.
+pub const DROPS: &str = "drops.csv";
+/// `t1.csv`: the T1 events.
+pub const T1S: &str = "t1.csv";
+/// `events.csv`: the rearrangements (T1s linked in space and strain).
+pub const EVENTS: &str = "events.csv";
+/// `aqs.csv`: how each quasistatic step relaxed (AQS runs).
+pub const AQS: &str = "aqs.csv";
+/// `trajectory.gsd`: frames on the strain grid `output.trajectory_interval`.
+pub const TRAJECTORY: &str = "trajectory.gsd";
+
+/// The files a run writes, each named once above (removed by `--force` before a new run
+/// starts).
 pub const RUN_FILES: &[&str] = &[
-    "config.toml",
-    "start.csv",
-    "final.csv",
-    "timeseries.csv",
-    "drops.csv",
-    "t1.csv",
-    "events.csv",
-    "aqs.csv",
-    "trajectory.gsd",
+    CONFIG,
+    START,
+    FINAL,
+    TIMESERIES,
+    DROPS,
+    T1S,
+    EVENTS,
+    AQS,
+    TRAJECTORY,
     summary::FILE,
     checkpoint::FILE,
 ];
@@ -33,7 +53,9 @@ const LOCK: &str = ".foam.lock";
 pub enum Holds {
     /// No run (missing, empty, or only other files).
     Nothing,
+    /// A run that ran to its end (`summary.json` status `completed`).
     Completed,
+    /// A run stopped by an error (`summary.json` status `failed`).
     Failed,
     /// A run stopped after a checkpoint: `foam run --resume` continues it.
     Interrupted,

@@ -12,6 +12,7 @@ use anyhow::{anyhow, Context, Result};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+/// The summary's file name in a run folder.
 pub const FILE: &str = "summary.json";
 
 /// How a run ended.
@@ -32,19 +33,33 @@ pub enum Status {
 pub struct Summary {
     /// Version of foam that wrote the run.
     pub version: String,
+    /// How the run ended.
     pub status: Status,
+    /// The error that stopped a failed or interrupted run; absent otherwise.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub error: Option<String>,
+    /// Bubbles, `N_bub`.
     pub n_bubbles: usize,
+    /// Interior bubbles of the start configuration (all of them under Lees–Edwards).
     pub n_interior: usize,
+    /// Bubbles glued to the bottom plate.
     pub n_bottom: usize,
+    /// Bubbles glued to the top plate.
     pub n_top: usize,
+    /// Gas area fraction `phi`: `system.phi`, or that of a given start file's box.
     pub phi: f64,
+    /// Imposed shear rate (units 1/tau_d): `shear.rate`, the peak `gamma_0 omega` of an
+    /// oscillation, 0 under AQS and stress control.
     pub rate: f64,
+    /// `dynamics.dissipation`.
     pub dissipation: DissipationForm,
+    /// `dynamics.drag_ramp`, `delta_w` (units ⟨R⟩).
     pub drag_ramp: f64,
+    /// `system.seed`.
     pub seed: u64,
+    /// Box width `L_x` (units ⟨R⟩).
     pub lx: f64,
+    /// Box height `L_y` (units ⟨R⟩).
     pub ly: f64,
     /// `system.boundary`.
     #[serde(default)]
@@ -64,21 +79,28 @@ pub struct Summary {
     /// `None` for runs written before it.
     #[serde(default)]
     pub e_b_plates: Option<f64>,
+    /// Drops found in the measured part, counted or not (the rows of drops.csv).
     pub drops_total: usize,
+    /// Drops with `N >= 3`, the ones the statistics use.
     pub drops_counted: usize,
+    /// T1 events recorded (the rows of t1.csv), those begun in the transient included.
     pub t1_total: usize,
+    /// T1 events begun inside the measured part.
     pub t1_counted: usize,
     /// S(Delta E) = counted drops / (N_bub strain_measured).
     pub rate_drops: f64,
     /// S(T1) = counted T1s / (N_bub strain_measured).
     pub rate_t1: f64,
+    /// The T1 proximity coefficient `a` as resolved (`1/phi` for `"auto"`).
     pub proximity: f64,
     /// Rearrangements (events.csv): all, counted, and per bubble per unit strain, the
     /// intensive rate (MODEL.md §10).
     #[serde(default)]
     pub events_total: usize,
+    /// Rearrangements begun inside the measured part.
     #[serde(default)]
     pub events_counted: usize,
+    /// `S(events)`: counted rearrangements per bubble per unit of measured strain.
     #[serde(default)]
     pub rate_events: f64,
     /// Ordinary neighbour turnover: `[lag, mean N]`, the bubbles whose set of overlapping
@@ -92,23 +114,29 @@ pub struct Summary {
     /// its standard error from 16 block averages (null with fewer than 2 blocks).
     #[serde(default)]
     pub stress_xy_mean: Option<f64>,
+    /// Standard error of `stress_xy_mean` from the block averages (units F0 / ⟨R⟩).
     #[serde(default)]
     pub stress_xy_sem: Option<f64>,
     /// Mean pressure of the bubble-bubble repulsion (virial, units F0 / ⟨R⟩) and its error.
     #[serde(default)]
     pub pressure_mean: Option<f64>,
+    /// Standard error of `pressure_mean` from the block averages (units F0 / ⟨R⟩).
     #[serde(default)]
     pub pressure_sem: Option<f64>,
     /// Under oscillatory shear: amplitude, angular frequency, and the storage and loss
     /// moduli `G'`, `G''` (units F0 / ⟨R⟩) over the complete cycles after the transient.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub amplitude: Option<f64>,
+    /// Angular frequency `omega` of the oscillation (units rad / tau_d).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub frequency: Option<f64>,
+    /// Storage modulus `G'` (units F0 / ⟨R⟩); absent before a complete measured cycle.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub storage_modulus: Option<f64>,
+    /// Loss modulus `G''` (units F0 / ⟨R⟩); absent before a complete measured cycle.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub loss_modulus: Option<f64>,
+    /// Complete cycles after the transient that the moduli average over.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cycles_measured: Option<u64>,
     /// Under stress control: the applied stress (units F0/⟨R⟩), the plate's drag per unit
@@ -116,8 +144,11 @@ pub struct Summary {
     /// before the transient), `rate_measured` (units 1/tau_d).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub stress_applied: Option<f64>,
+    /// Drag of the top plate per unit length, `shear.plate_drag` (units b / ⟨R⟩).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub plate_drag: Option<f64>,
+    /// Mean shear rate, strain over time from the first measured state to the end (from
+    /// the start if none was measured; units 1/tau_d).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rate_measured: Option<f64>,
     /// Under stress control: the mean shear stress over the time of the measured part
@@ -129,13 +160,20 @@ pub struct Summary {
     /// ends at `shear.duration` when the foam stops before its strain.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub time_end: Option<f64>,
+    /// Under stress control: the accumulated strain at the end.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub strain_end: Option<f64>,
+    /// Integration steps accepted over the shear, transient included.
     pub steps_accepted: u64,
+    /// Integration steps rejected by the error control (a failing stage counts as one).
     pub steps_rejected: u64,
+    /// Evaluations of the velocities `v(t, r)`, the integrators' right-hand side.
     pub rhs_evaluations: u64,
+    /// Builds of the neighbour list during the shear.
     pub neighbour_list_builds: u64,
+    /// FIRE iterations of the packing (0 for a given start file).
     pub equilibration_iterations: u64,
+    /// Wall-clock time of the run, packing and every resumed part included (s).
     pub wall_seconds: f64,
     /// Peak resident memory of the process (bytes; 0 where the system does not say).
     #[serde(default)]
@@ -280,9 +318,9 @@ mod tests {
         let units = v["units"].as_object().unwrap();
         let fields = v.as_object().unwrap().len() - 1;
         assert_eq!(units[FILE].as_object().unwrap().len(), fields);
-        assert_eq!(units["timeseries.csv"]["t"], "tau_d");
-        assert_eq!(units["drops.csv"]["duration"], "1");
-        assert_eq!(units["drops.csv"]["duration_tau"], "tau_d");
+        assert_eq!(units[crate::io::run_folder::TIMESERIES]["t"], "tau_d");
+        assert_eq!(units[crate::io::run_folder::DROPS]["duration"], "1");
+        assert_eq!(units[crate::io::run_folder::DROPS]["duration_tau"], "tau_d");
         for (file, table) in units {
             for (name, unit) in table.as_object().unwrap() {
                 assert_ne!(unit, "unknown", "{file}: {name} has no unit");

@@ -5,6 +5,7 @@
 //! Readers take columns by name (extra columns are ignored, so files written by later
 //! versions still read) and every error names the file and its line.
 
+use super::run_folder;
 use crate::measure::events::{Drop, T1};
 use crate::measure::rearrangements::Rearrangement;
 use anyhow::{anyhow, Context, Result};
@@ -15,6 +16,7 @@ use std::path::Path;
 
 /// A row type of a table: its header, written even when the table has no rows.
 pub trait Table: Serialize {
+    /// The columns in file order: the header line, and the order of each row's fields.
     const COLUMNS: &'static [&'static str];
     /// Columns a file must have to be read (columns added later may be missing).
     const REQUIRED: &'static [&'static str] = Self::COLUMNS;
@@ -128,11 +130,11 @@ pub fn unit(name: &str) -> Option<&'static str> {
 
 /// The run folder's tables and their columns, for the units table of `summary.json`.
 pub const RUN_TABLES: &[(&str, &[&str])] = &[
-    ("timeseries.csv", TimeseriesRow::COLUMNS),
-    ("aqs.csv", AqsRow::COLUMNS),
-    ("drops.csv", DropRow::COLUMNS),
-    ("t1.csv", T1Row::COLUMNS),
-    ("events.csv", EventRow::COLUMNS),
+    (run_folder::TIMESERIES, TimeseriesRow::COLUMNS),
+    (run_folder::AQS, AqsRow::COLUMNS),
+    (run_folder::DROPS, DropRow::COLUMNS),
+    (run_folder::T1S, T1Row::COLUMNS),
+    (run_folder::EVENTS, EventRow::COLUMNS),
 ];
 
 /// A whole table in memory: the header, then one line per row.
@@ -168,12 +170,14 @@ impl<T: Table, W: Write> TableWriter<T, W> {
         }
     }
 
+    /// Writes `row` as the next line (buffered until [`TableWriter::flush`]).
     pub fn write(&mut self, row: &T) -> Result<()> {
         self.inner
             .serialize(row)
             .context("cannot write a table row")
     }
 
+    /// Passes the rows written so far on to the underlying writer.
     pub fn flush(&mut self) -> Result<()> {
         self.inner.flush().context("cannot flush a table")
     }
@@ -184,6 +188,7 @@ impl<T: Table, W: Write> TableWriter<T, W> {
         Ok(self.inner.get_ref())
     }
 
+    /// The underlying writer, after flushing the rows still buffered.
     pub fn into_inner(self) -> Result<W> {
         self.inner
             .into_inner()
@@ -203,6 +208,7 @@ impl<W: Write> Counting<W> {
         Counting { inner, bytes }
     }
 
+    /// The file's length so far: the starting length plus the bytes written since.
     pub fn bytes(&self) -> u64 {
         self.bytes
     }
@@ -289,15 +295,31 @@ fn describe(e: &csv::Error, row: Option<(&csv::StringRecord, &csv::StringRecord)
 /// `timeseries.csv`: the state on the output strain grid.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TimeseriesRow {
+    /// Time since shearing started (units tau_d; under AQS the relaxation times summed).
     pub t: f64,
+    /// The run's strain: the imposed `gamma`, or under oscillatory shear the accumulated
+    /// `int |d gamma|`.
     pub strain: f64,
+    /// Elastic energy `E` of the overlapping bubble pairs, plate walls excluded (units
+    /// F0 ⟨R⟩).
     pub energy: f64,
+    /// `E / N_bub` (units F0 ⟨R⟩); its average over the measured part is `E_b`.
     pub energy_per_bubble: f64,
+    /// Energy of interior bubbles pressed into the plates, kept apart from `E` (units
+    /// F0 ⟨R⟩; 0 under Lees–Edwards).
     pub wall_energy: f64,
+    /// Shear stress `sigma_xy` (virial, units F0 / ⟨R⟩), positive when the foam resists
+    /// the shear.
     pub stress_xy: f64,
+    /// Overlapping bubble pairs, plate bubbles' pairs included (a plate is no contact).
     pub contacts: usize,
+    /// Mean contacts per bubble, `2 contacts / N_bub` over all bubbles, rattlers included.
     pub coordination: f64,
+    /// Interior bubbles with fewer than 3 contacts (one pass, not pruned repeatedly as in
+    /// [`crate::model::contacts::rigid_coordination`]).
     pub rattlers: usize,
+    /// The accepted time step that led to this state (units tau_d; 0 for the initial state;
+    /// under AQS the step's relaxation time).
     pub step_size: f64,
     /// 1 past the transient (`shear.transient`): the row is in the measured part; 0 in
     /// the transient. A number, not `true`/`false`, so that the file stays all-numeric
@@ -327,12 +349,18 @@ impl Table for TimeseriesRow {
 /// `aqs.csv`: one row per quasistatic step, at its relaxed state.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct AqsRow {
+    /// Imposed strain of the step.
     pub strain: f64,
+    /// Elastic energy `E` of the relaxed state (units F0 ⟨R⟩).
     pub energy: f64,
+    /// Shear stress `sigma_xy` of the relaxed state (virial, units F0 / ⟨R⟩).
     pub stress_xy: f64,
     /// Relaxation time of the step (units tau_d).
     pub relax_time: f64,
+    /// Integration steps the relaxation took (Newton iterations included under
+    /// continuation).
     pub integration_steps: u64,
+    /// Force (right-hand-side) evaluations the relaxation took.
     pub rhs_evaluations: u64,
     /// Largest interior force at the relaxed state.
     pub max_force: f64,
@@ -353,15 +381,24 @@ impl Table for AqsRow {
 /// `drops.csv`: every energy drop of MODEL.md §7.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DropRow {
+    /// Strain of the local maximum of `E` where the drop starts.
     pub start_strain: f64,
+    /// Strain of the next local minimum, where it ends.
     pub end_strain: f64,
+    /// Duration in strain, `end_strain - start_strain`.
     pub duration: f64,
     /// Duration in time (units tau_d).
     #[serde(default)]
     pub duration_tau: f64,
+    /// `Delta E = E_start - E_end > 0` (units F0 ⟨R⟩).
     pub delta_e: f64,
+    /// `Delta E / E_b`, with the run's own `E_b`.
     pub delta_e_over_eb: f64,
+    /// `N`: bubbles whose set of overlapping neighbours at the end differs from that at
+    /// the start.
     pub n_changed: usize,
+    /// `N >= 3` ([`crate::measure::events::MIN_COUNTED_N`]): the drop enters the
+    /// statistics.
     pub counted: bool,
     /// The `N` that ordinary neighbour turnover gives over the drop's duration
     /// ([`crate::measure::events::Turnover`]); empty for older runs.
@@ -413,14 +450,23 @@ impl DropRow {
 /// `t1.csv`: every T1 event of MODEL.md §7.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct T1Row {
+    /// First bubble of the neighbour pair that separated (`i < j`).
     pub i: u32,
+    /// Second bubble of the pair that separated.
     pub j: u32,
+    /// First of the two common neighbours of `i` and `j` that became neighbours (`k < l`).
     pub k: u32,
+    /// Second of the common neighbours that became neighbours.
     pub l: u32,
+    /// Strain of the first state in which `i`, `j` are no longer neighbours.
     pub begin_strain: f64,
+    /// Strain of the first state in which `k`, `l` are neighbours.
     pub end_strain: f64,
+    /// The event's strain, the midpoint `(begin_strain + end_strain) / 2`.
     pub mid_strain: f64,
+    /// Duration in strain, `end_strain - begin_strain` (below `analysis.t1_max_duration`).
     pub duration: f64,
+    /// Began inside the measured part (`begin_strain` past `shear.transient`).
     pub counted: bool,
 }
 
@@ -457,15 +503,26 @@ impl From<&T1> for T1Row {
 /// `events.csv`: one rearrangement (a cluster of T1s in space and time, MODEL.md §10).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EventRow {
+    /// Earliest begin of its T1s (strain).
     pub start_strain: f64,
+    /// Latest end of its T1s (strain).
     pub end_strain: f64,
+    /// Its span in time, from the earliest T1 begin to the latest end (units tau_d).
     pub duration_tau: f64,
+    /// Centre: the mean x of its bubbles when the event closed (units ⟨R⟩, in `[0, L_x)`).
     pub x: f64,
+    /// Centre: the mean y of its bubbles when the event closed (units ⟨R⟩).
     pub y: f64,
+    /// Distinct bubbles of its T1s (at least 4).
     pub n_bubbles: usize,
+    /// T1 events in it.
     pub n_t1: usize,
+    /// Elastic energy of its bubbles when they joined minus when it closed (units F0 ⟨R⟩);
+    /// either sign (MODEL.md §7).
     pub delta_e: f64,
+    /// `delta_e / E_b`, with the run's own `E_b`.
     pub delta_e_over_eb: f64,
+    /// Began inside the measured part.
     pub counted: bool,
 }
 
@@ -505,10 +562,15 @@ impl EventRow {
 /// `start.csv`, `final.csv`: one bubble of a configuration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BubbleRow {
+    /// Bubble index, `0, 1, ...` in file order.
     pub i: usize,
+    /// Centre's x, folded into `[0, L_x)` (units ⟨R⟩).
     pub x: f64,
+    /// Centre's y, in `[0, L_y]` (units ⟨R⟩; in `[0, L_y)` under Lees–Edwards).
     pub y: f64,
+    /// Radius `R_i` (units ⟨R⟩).
     pub radius: f64,
+    /// Interior, or glued to the bottom or the top plate (`interior`, `bottom`, `top`).
     pub kind: crate::model::Kind,
 }
 

@@ -7,6 +7,7 @@ use serde::{Deserialize, Serialize};
 /// over `N_bub` (MODEL.md §7); for a constant rate, strain and time averages are the same.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct TrapezoidMean {
+    /// Start of the averaged range (the end of the transient, in units of `x`).
     pub from: f64,
     integral: f64,
     length: f64,
@@ -14,6 +15,7 @@ pub struct TrapezoidMean {
 }
 
 impl TrapezoidMean {
+    /// An empty average over `x >= from`.
     pub fn new(from: f64) -> Self {
         TrapezoidMean {
             from,
@@ -59,6 +61,7 @@ pub struct BlockMean {
 pub const BLOCKS: f64 = 16.0;
 
 impl BlockMean {
+    /// An empty average over `x >= from`, with blocks of length `(to - from) / BLOCKS`.
     pub fn new(from: f64, to: f64) -> Self {
         BlockMean {
             from,
@@ -85,6 +88,7 @@ impl BlockMean {
         self.last = Some((x, q));
     }
 
+    /// The average over all blocks; `None` before any measured interval.
     pub fn mean(&self) -> Option<f64> {
         let (integral, length) = self
             .blocks

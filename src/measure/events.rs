@@ -120,6 +120,8 @@ impl Turnover {
         }
     }
 
+    /// Feeds the overlap list of the state at `strain` (increasing); only the first state
+    /// at or after each grid point is sampled.
     pub fn observe(&mut self, strain: f64, overlaps: &[Pair]) {
         // a state within round-off of a grid point is on it
         let eps = 1e-9;
@@ -165,6 +167,7 @@ impl Turnover {
         })
     }
 
+    /// Checks a sampler read back from a checkpoint against a system of `n` bubbles.
     pub fn validate(&self, n: usize) -> Result<(), StateError> {
         if self.marks.len() != n
             || self.marks.iter().any(|&c| c)
@@ -196,6 +199,7 @@ pub struct Drop {
     pub end_strain: f64,
     /// Times of the start and end (units tau_d).
     pub start_time: f64,
+    /// Time of the end (units tau_d).
     pub end_time: f64,
     /// Energy at the start.
     pub e_start: f64,
@@ -389,9 +393,13 @@ fn valid_pairs(pairs: &[Pair], n: usize) -> Result<(), StateError> {
 /// `i` and `j` when they separated) became neighbours.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct T1 {
+    /// First bubble of the neighbour pair that separated (`i < j`).
     pub i: u32,
+    /// Second bubble of the pair that separated.
     pub j: u32,
+    /// First of the two common neighbours of `i` and `j` that became neighbours (`k < l`).
     pub k: u32,
+    /// Second of the common neighbours that became neighbours.
     pub l: u32,
     /// Strain of the first frame in which `i`, `j` are no longer neighbours.
     pub begin_strain: f64,
@@ -400,6 +408,7 @@ pub struct T1 {
     /// Times of the begin and end (units tau_d).
     #[serde(default)]
     pub begin_time: f64,
+    /// Time of the end (units tau_d).
     #[serde(default)]
     pub end_time: f64,
     /// `begin_strain >= measure_from_strain` (the duration cutoff holds for every recorded T1).

@@ -23,8 +23,11 @@ use serde::{Deserialize, Serialize};
 pub struct Measurements {
     /// Average of `E` over the measured part (`E_b N_bub`).
     pub energy: TrapezoidMean,
+    /// The energy drops of the measured part.
     pub drops: DropDetector,
+    /// The T1 events (counted when they begin in the measured part).
     pub t1: T1Detector,
+    /// The T1s clustered into rearrangements (events.csv).
     pub rearrangements: RearrangementDetector,
     /// Shear stress `sigma_xy` (virial, units F0 / ⟨R⟩) over the measured part.
     #[serde(default)]
@@ -53,7 +56,10 @@ pub const TURNOVER_GRID: f64 = 1e-3;
 
 /// What the averages of one accepted state take besides the detectors' frame.
 pub struct Mechanics {
+    /// Shear stress `sigma_xy` of the state (virial, units F0 / ⟨R⟩).
     pub stress_xy: f64,
+    /// Pressure of the bubble-bubble repulsion, `p = (1/2A) sum_pairs d_ij |F_ij|` (units
+    /// F0 / ⟨R⟩).
     pub pressure: f64,
 }
 

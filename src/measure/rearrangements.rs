@@ -29,12 +29,17 @@ pub const MIN_BUBBLES: usize = 4;
 /// One rearrangement.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Rearrangement {
+    /// Earliest begin of its T1s (strain).
     pub start_strain: f64,
+    /// Latest end of its T1s (strain).
     pub end_strain: f64,
+    /// Earliest begin of its T1s in time (units tau_d).
     pub start_time: f64,
+    /// Latest end of its T1s in time (units tau_d).
     pub end_time: f64,
     /// Centre (units `<R>`, x in `[0, L_x)`).
     pub x: f64,
+    /// Centre's y (units ⟨R⟩).
     pub y: f64,
     /// Distinct bubbles of its T1s.
     pub n_bubbles: usize,
@@ -65,7 +70,11 @@ struct Cluster {
 /// Clusters T1 events online, as the T1 detector completes them.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct RearrangementDetector {
+    /// Largest distance between T1 centres that links them (units ⟨R⟩,
+    /// `analysis.event_link_distance`).
     pub link_distance: f64,
+    /// Largest strain between the end of a cluster's last T1 and the end of one that joins
+    /// it (`analysis.event_link_strain`); a cluster nothing joined for this long is closed.
     pub link_strain: f64,
     measure_from: f64,
     /// T1 events of the T1 detector taken so far.
@@ -76,8 +85,11 @@ pub struct RearrangementDetector {
 
 /// What the detector needs of the current state.
 pub struct Snapshot<'a> {
+    /// The run's strain.
     pub strain: f64,
+    /// Time since shear started (units tau_d).
     pub time: f64,
+    /// Bubble centres (unwrapped, units ⟨R⟩).
     pub pos: &'a [[f64; 2]],
     /// The box (its minimum image).
     pub bx: SimBox,
@@ -86,6 +98,8 @@ pub struct Snapshot<'a> {
 }
 
 impl RearrangementDetector {
+    /// A detector linking T1s within `link_distance` and `link_strain`, counting the events
+    /// that begin at `strain >= measure_from`.
     pub fn new(link_distance: f64, link_strain: f64, measure_from: f64) -> Self {
         RearrangementDetector {
             link_distance,

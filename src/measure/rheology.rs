@@ -10,19 +10,24 @@ use serde::{Deserialize, Serialize};
 pub struct HerschelBulkley {
     /// `sigma_y` (units F0 / ⟨R⟩); held at 0 when the free fit would make it negative.
     pub yield_stress: f64,
+    /// Standard error of `sigma_y` (units F0 / ⟨R⟩).
     pub yield_stress_err: f64,
     /// `K` (units F0 ⟨R⟩^-1 tau_d^n).
     pub consistency: f64,
+    /// Standard error of `K`.
     pub consistency_err: f64,
     /// `n`.
     pub exponent: f64,
+    /// Standard error of `n`.
     pub exponent_err: f64,
     /// `chi^2 / (points - 3)` with the weights given (NaN-free: 0 without dof).
     pub chi2_per_dof: f64,
+    /// Flow-curve points fitted.
     pub points: usize,
 }
 
 impl HerschelBulkley {
+    /// The fitted flow curve at `rate`, `sigma = sigma_y + K gamma_dot^n` (units F0 / ⟨R⟩).
     pub fn stress(&self, rate: f64) -> f64 {
         self.yield_stress + self.consistency * rate.powf(self.exponent)
     }
@@ -154,15 +159,20 @@ fn invert3(m: [[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
 /// A critical power law `y = A (phi - phi_c)^exponent` fitted to points above `phi_c`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct CriticalFit {
+    /// The critical gas fraction `phi_c`, fitted or given.
     pub phi_c: f64,
+    /// `A`, in the units of `y`.
     pub prefactor: f64,
+    /// The critical exponent.
     pub exponent: f64,
     /// Standard error of the exponent at the best `phi_c` (from the log-log regression).
     pub exponent_err: f64,
+    /// Points with `y > 0` given to the fit (those above `phi_c` enter the regression).
     pub points: usize,
 }
 
 impl CriticalFit {
+    /// The fitted law at `phi`: `A (phi - phi_c)^exponent` above `phi_c`, 0 at or below.
     pub fn value(&self, phi: f64) -> f64 {
         if phi > self.phi_c {
             self.prefactor * (phi - self.phi_c).powf(self.exponent)
@@ -243,8 +253,11 @@ pub fn fit_critical_power_law(points: &[(f64, f64)], phi_c: Option<f64>) -> Opti
 /// with other radii.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Collapse {
+    /// The jamming point `phi_c` of the best collapse.
     pub phi_c: f64,
+    /// The exponent `beta` of `|phi - phi_c|` scaling `gamma_dot / sigma`.
     pub beta: f64,
+    /// The exponent `Delta` of `|phi - phi_c|` scaling `sigma`.
     pub delta: f64,
     /// Mean squared distance in `ln(gamma_dot / sigma)` of each point to the other curves
     /// of its branch where they overlap it (a Bhattacharjee–Seno measure) at the best
@@ -253,7 +266,9 @@ pub struct Collapse {
     /// The ranges of each parameter over which the quality stays within twice its minimum
     /// (the others free): how well the data fix it.
     pub phi_c_range: (f64, f64),
+    /// The range of `beta` within twice the minimum quality.
     pub beta_range: (f64, f64),
+    /// The range of `Delta` within twice the minimum quality.
     pub delta_range: (f64, f64),
     /// Point pairs behind the measure.
     pub overlaps: usize,

@@ -127,13 +127,18 @@ pub fn std_error(values: &[f64]) -> Option<f64> {
 /// are the variation across runs). Missing entries serialise as `null`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Spread {
+    /// Number of runs (values).
     pub n: usize,
+    /// Arithmetic mean; `None` for no values.
     pub mean: Option<f64>,
+    /// Sample standard deviation (divisor `n - 1`); `None` for fewer than two values.
     pub std: Option<f64>,
+    /// Standard error of the mean, `std / sqrt(n)`; `None` for fewer than two values.
     pub std_error: Option<f64>,
 }
 
 impl Spread {
+    /// The spread of `values`, one per run.
     pub fn of(values: &[f64]) -> Self {
         Self {
             n: values.len(),
@@ -152,10 +157,13 @@ pub fn event_rate(count: usize, n_bubbles: usize, strain: f64) -> f64 {
 /// A power law `P(x) ~ x^slope` fitted over `[x_lo, x_hi]`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PowerLawFit {
+    /// The exponent `slope` of `P(x) ~ x^slope`.
     pub slope: f64,
     /// One standard error of `slope`.
     pub slope_err: f64,
+    /// Lower end of the fitted range of `x`.
     pub x_lo: f64,
+    /// Upper end of the fitted range of `x`.
     pub x_hi: f64,
     /// Data behind the fit: bins for [`fit_power_law`], samples for [`power_law_mle`].
     pub n: usize,

@@ -18,6 +18,9 @@ use super::geometry::SimBox;
 use super::Kind;
 use std::ops::Range;
 
+/// The Verlet list of candidate pairs (see the module documentation): every pair with
+/// `d_ij < reach (R_i + R_j) + skin` at the last build, by rows, with each pair's `R_i + R_j`
+/// and `k_ij`.
 #[derive(Debug, Clone)]
 pub struct NeighbourList {
     skin: f64,
@@ -65,6 +68,7 @@ impl NeighbourList {
         }
     }
 
+    /// The skin beyond `reach (R_i + R_j)` that the list holds (units ⟨R⟩).
     pub fn skin(&self) -> f64 {
         self.skin
     }
@@ -74,6 +78,7 @@ impl NeighbourList {
         self.pi.len()
     }
 
+    /// Whether the list holds no pair.
     pub fn is_empty(&self) -> bool {
         self.pi.is_empty()
     }
@@ -101,18 +106,23 @@ impl NeighbourList {
         (self.pi[p], self.pj[p])
     }
 
+    /// The first bubble `i` of every pair, in list order.
     pub fn first(&self) -> &[u32] {
         &self.pi
     }
 
+    /// The second bubble `j > i` of every pair, in list order.
     pub fn second(&self) -> &[u32] {
         &self.pj
     }
 
+    /// `R_i + R_j` of every pair, in list order (units ⟨R⟩).
     pub fn sum_r(&self) -> &[f64] {
         &self.sum_r
     }
 
+    /// The spring constant `k_ij = F0 / (R_i + R_j)` of every pair, in list order (units
+    /// F0 / ⟨R⟩).
     pub fn stiffness(&self) -> &[f64] {
         &self.k
     }

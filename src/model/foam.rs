@@ -16,6 +16,7 @@ pub enum Kind {
 }
 
 impl Kind {
+    /// The name in start and final files (`interior`, `bottom`, `top`).
     pub fn name(self) -> &'static str {
         match self {
             Kind::Interior => "interior",
@@ -24,6 +25,7 @@ impl Kind {
         }
     }
 
+    /// The kind named `s` ([`Kind::name`]); `None` for any other text.
     pub fn parse(s: &str) -> Option<Kind> {
         match s {
             "interior" => Some(Kind::Interior),
@@ -37,18 +39,23 @@ impl Kind {
 /// A configuration of bubbles: the state the dynamics evolves.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Foam {
+    /// The box the bubbles live in.
     pub bx: SimBox,
     /// Centres (unwrapped in x), units `<R>`.
     pub pos: Vec<[f64; 2]>,
+    /// Radii `R_i` (units ⟨R⟩).
     pub radii: Vec<f64>,
+    /// Which body each bubble belongs to.
     pub kinds: Vec<Kind>,
 }
 
 impl Foam {
+    /// Number of bubbles, `N_bub`.
     pub fn len(&self) -> usize {
         self.pos.len()
     }
 
+    /// Whether the foam has no bubble.
     pub fn is_empty(&self) -> bool {
         self.pos.is_empty()
     }

@@ -21,7 +21,9 @@ use kernel::{Chunk, Ctx, FnSink, Outs, Sent, VelSink, Q};
 /// A plate that an interior bubble overlaps: enters the drag as one more neighbour.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct WallContact {
+    /// The interior bubble.
     pub i: u32,
+    /// The plate: the top one if true, else the bottom one.
     pub top: bool,
     /// Drag weight `min(1, (R_i - h_i)/delta_w)`, `h_i` the distance to the plate.
     pub weight: f64,

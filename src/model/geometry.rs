@@ -47,8 +47,11 @@ impl fmt::Display for Boundary {
 /// Box `[0, L_x) x [0, L_y]`, units of `<R>`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct SimBox {
+    /// Width `L_x`, the period in x (units ⟨R⟩).
     pub lx: f64,
+    /// Height `L_y`: the plates' distance, or the period in y under Lees–Edwards (units ⟨R⟩).
     pub ly: f64,
+    /// Plates, or Lees–Edwards images.
     #[serde(default)]
     pub boundary: Boundary,
     /// Lees–Edwards: x offset of the images one period up, `gamma L_y` (not reduced
@@ -119,6 +122,7 @@ impl SimBox {
         SimBox::new(aspect * ly, ly)
     }
 
+    /// Area `A = L_x L_y` (units ⟨R⟩^2), the normalisation of stress and pressure.
     pub fn area(&self) -> f64 {
         self.lx * self.ly
     }

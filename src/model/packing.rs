@@ -30,8 +30,11 @@ pub enum RadiusDistribution {
 /// What a packing is made from (MODEL.md §2, 5): the bubbles, the box and the equilibration.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PackingSpec {
+    /// Bubbles, `N_bub` (`system.n_bubbles`).
     pub n_bubbles: usize,
+    /// Gas area fraction `phi = sum pi R_i^2 / (L_x L_y)`, which fixes the box's area.
     pub phi: f64,
+    /// The distribution the radii are drawn from (`system.radii`).
     pub radii: RadiusDistribution,
     /// Radii lie in `[1 - w, 1 + w]`.
     pub radius_half_width: f64,
@@ -39,10 +42,13 @@ pub struct PackingSpec {
     pub radius_sigma: f64,
     /// `L_x / L_y`.
     pub aspect: f64,
+    /// Plates or Lees–Edwards (`system.boundary`).
     pub boundary: Boundary,
+    /// Seed of the radii and the random centres (`system.seed`).
     pub seed: u64,
     /// Equilibration ends when the largest interior force is below this (units F0).
     pub force_tol: f64,
+    /// FIRE iterations allowed before the packing fails (`packing.max_iterations`).
     pub max_iterations: u64,
     /// Verlet-list skin (units `<R>`).
     pub skin: f64,
@@ -116,10 +122,13 @@ pub fn random_foam(spec: &PackingSpec) -> Result<Foam, StateError> {
 /// Outcome of an equilibration.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Equilibration {
+    /// FIRE iterations made.
     pub iterations: u64,
+    /// Largest force on an interior bubble at the end (units F0).
     pub max_force: f64,
     /// Elastic plus wall energy at the end.
     pub energy: f64,
+    /// The largest force fell below the tolerance with a finite energy.
     pub converged: bool,
 }
 

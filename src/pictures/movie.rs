@@ -2,6 +2,7 @@
 //! energy in each frame; and an MP4 when an `ffmpeg` binary is on the PATH.
 
 use crate::io::gsd::GsdReader;
+use crate::io::run_folder;
 use crate::model::geometry::{Boundary, SimBox};
 use crate::model::Kind;
 use crate::pictures::plot::{pe, Figure};
@@ -59,7 +60,7 @@ fn panel(r: &GsdReader, k: u64) -> Result<Panel> {
 /// Writes `movie.gif` (and `movie.mp4` with ffmpeg) into `out`, every `stride`-th frame.
 pub fn movie(run: &Path, out: &Path, stride: u64, delay_ms: u32) -> Result<Vec<PathBuf>> {
     crate::pictures::plot::register_fonts()?;
-    let traj = run.join("trajectory.gsd");
+    let traj = run.join(run_folder::TRAJECTORY);
     let r = GsdReader::open(&traj)?;
     if r.frames() == 0 {
         bail!("{}: no complete frame", traj.display());

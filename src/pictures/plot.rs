@@ -4,6 +4,7 @@
 //! are the same picture. Axis labels use the paper's symbols.
 
 use crate::io::analysis::{self, BinRow, ScatterRow};
+use crate::io::run_folder;
 use crate::io::summary;
 use crate::io::tables::{read_table, DropRow, T1Row, TimeseriesRow};
 use anyhow::{anyhow, Context, Result};
@@ -18,6 +19,7 @@ use std::path::{Path, PathBuf};
 pub trait Figure {
     /// Pixel size (width, height).
     fn size(&self) -> (u32, u32);
+    /// Draws the picture on `root`, of [`Figure::size`].
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()>;
 }
 
@@ -142,23 +144,27 @@ fn log_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
 /// where and how often they happen shows (hundreds of T1s as spikes of equal height
 /// would fill the panel).
 pub struct Fig1 {
+    /// The title: the run folder and its number of bubbles.
     pub title: String,
+    /// `(strain, E)` of timeseries.csv, E in F0 ⟨R⟩.
     pub energy: Vec<(f64, f64)>,
     /// `(start strain, ΔE/E_b, N/N_bub)` of counted drops.
     pub drops: Vec<(f64, f64, f64)>,
     /// `(midpoint strain, bubble index)`, four per counted T1.
     pub t1_raster: Vec<(f64, f64)>,
+    /// `N_bub`: the height of the T1 raster.
     pub n_bubbles: usize,
 }
 
 impl Fig1 {
+    /// Reads a run folder's summary.json, timeseries.csv, drops.csv and t1.csv.
     pub fn load(run: &Path) -> Result<Fig1> {
         let n_bub = summary::read(run)?.n_bubbles as f64;
-        let energy = read_table::<TimeseriesRow>(&run.join("timeseries.csv"))?
+        let energy = read_table::<TimeseriesRow>(&run.join(run_folder::TIMESERIES))?
             .into_iter()
             .map(|r| (r.strain, r.energy))
             .collect();
-        let drops = read_table::<DropRow>(&run.join("drops.csv"))?
+        let drops = read_table::<DropRow>(&run.join(run_folder::DROPS))?
             .into_iter()
             .filter(|d| d.counted)
             .map(|d| {
@@ -169,7 +175,7 @@ impl Fig1 {
                 )
             })
             .collect();
-        let t1_raster = read_table::<T1Row>(&run.join("t1.csv"))?
+        let t1_raster = read_table::<T1Row>(&run.join(run_folder::T1S))?
             .into_iter()
             .filter(|t| t.counted)
             .flat_map(|t| [t.i, t.j, t.k, t.l].map(|b| (t.mid_strain, b as f64)))
@@ -273,17 +279,24 @@ fn density(path: &Path, empty_too: bool) -> Result<Vec<(f64, f64)>> {
 
 /// The distributions of one analysis folder.
 pub struct Series {
+    /// `folder: N_bub, φ, rate, dissipation (drops counted)`, the legend's text.
     pub label: String,
+    /// `(ΔE/E_b, density)` of the non-empty logarithmic bins of p_delta_e.csv.
     pub p_delta_e: Vec<(f64, f64)>,
     /// Fitted slope and its range `(slope, x_lo, x_hi)`.
     pub slope: Option<(f64, f64, f64)>,
+    /// `(N/N_bub, density)` of every bin of p_n.csv.
     pub p_n: Vec<(f64, f64)>,
+    /// `(N, ΔE/E_b)` of each counted drop (scatter.csv).
     pub scatter: Vec<(f64, f64)>,
+    /// `(duration, density)` of every bin of drop_durations.csv, durations in strain.
     pub drop_durations: Vec<(f64, f64)>,
+    /// `(duration, density)` of every bin of t1_durations.csv, durations in strain.
     pub t1_durations: Vec<(f64, f64)>,
 }
 
 impl Series {
+    /// Reads an analysis folder of `foam analyze`: analysis.json and its distribution tables.
     pub fn load(dir: &Path) -> Result<Series> {
         let a = analysis::read(dir)?;
         Ok(Series {
@@ -474,6 +487,7 @@ pub type RatePoint = (f64, [Option<(f64, f64)>; 3]);
 /// the spread across runs. Against the shear rate, quasistatic (AQS) analyses are drawn
 /// left of the smallest rate, as its zero-rate limit.
 pub struct Rates {
+    /// The swept parameter: `rate` (logarithmic axis), `phi` or `n_bubbles`.
     pub parameter: String,
     /// `(x, [(mean, std) of S(ΔE), S(T1), S(events)]`; events `None` for older runs.
     pub points: Vec<RatePoint>,
@@ -482,6 +496,8 @@ pub struct Rates {
 }
 
 impl Rates {
+    /// Reads the analysis folders `dirs` and sorts them by `parameter`; against `rate`,
+    /// quasistatic analyses go a factor 4 left of the smallest rate (at 1e-6 without one).
     pub fn load(dirs: &[PathBuf], parameter: &str) -> Result<Rates> {
         let mut points = Vec::new();
         let mut aqs = Vec::new();
@@ -655,9 +671,11 @@ fn legend<'a, DB: DrawingBackend + 'a, X: Ranged<ValueType = f64>, Y: Ranged<Val
 /// `foam rheology flow-curve`: shear stress against shear rate, log-log, with error bars,
 /// the Herschel–Bulkley fit and its yield stress.
 pub struct FlowCurvePlot {
+    /// The figure's title.
     pub title: String,
     /// `(rate, mean stress, standard error)`.
     pub points: Vec<(f64, f64, f64)>,
+    /// The Herschel–Bulkley fit `σ_y + K γ̇^n`, if one was made.
     pub fit: Option<crate::measure::rheology::HerschelBulkley>,
 }
 
@@ -718,6 +736,7 @@ impl Figure for FlowCurvePlot {
 /// that level off (creep that stops, below the yield stress) and curves that bend up to
 /// slope 1 (flow).
 pub struct CreepPlot {
+    /// The figure's title.
     pub title: String,
     /// `(applied stress, [(t, strain)])`, one seed's run each.
     pub curves: Vec<(f64, Vec<(f64, f64)>)>,
@@ -753,9 +772,11 @@ impl Figure for CreepPlot {
 /// `foam rheology oscillation`: `G'` and `G''` against strain amplitude, log-log, with the
 /// crossing amplitude marked.
 pub struct ModuliPlot {
+    /// The figure's title.
     pub title: String,
     /// `(amplitude, [(G', sem), (G'', sem)])`.
     pub points: Vec<(f64, [(f64, f64); 2])>,
+    /// The amplitude `γ_0` at which `G' = G''`, if the curves cross.
     pub crossing: Option<f64>,
 }
 
@@ -809,8 +830,11 @@ impl Figure for ModuliPlot {
 /// `foam rheology jamming`: shear modulus (with the critical fit), yield stress, pressure
 /// and contact number against the gas fraction, `phi_c` marked.
 pub struct JammingPlot {
+    /// The figure's title.
     pub title: String,
+    /// One point per gas fraction, averaged over seeds (jamming.csv).
     pub points: Vec<crate::io::rheology::JammingPoint>,
+    /// The fit `G = A (φ - φ_c)^β` of the shear modulus, if one was made.
     pub fit: Option<crate::measure::rheology::CriticalFit>,
 }
 
@@ -896,8 +920,12 @@ impl Figure for JammingPlot {
 /// rescaled by the fitted critical scaling (right), the jammed branch filled, the liquid
 /// branch open.
 pub struct CollapsePlot {
+    /// The figure's title.
     pub title: String,
+    /// One point per `(φ, rate)`, with its scaled coordinates when fitted (collapse.csv).
     pub points: Vec<crate::io::rheology::CollapsePoint>,
+    /// The fitted critical scaling `φ_c, β, Δ`, if one was made; without it the right panel
+    /// is left empty.
     pub fit: Option<crate::measure::rheology::Collapse>,
 }
 

@@ -5,6 +5,7 @@
 
 use crate::io::config::Config;
 use crate::io::files::read_foam_csv;
+use crate::io::run_folder;
 use crate::io::tables::{read_table, DropRow, T1Row};
 use crate::measure::events::MIN_COUNTED_N;
 use crate::model::geometry::SimBox;
@@ -19,20 +20,31 @@ use std::path::{Path, PathBuf};
 /// Width in pixels of one rendered configuration; the height follows the box.
 pub const PANEL_WIDTH: u32 = 600;
 
+/// Fill of an interior bubble: white.
 pub const INTERIOR: RGBColor = RGBColor(255, 255, 255);
+/// Fill of a bubble of the bottom plate: blue.
 pub const BOTTOM: RGBColor = RGBColor(70, 110, 220);
+/// Fill of a bubble of the top plate: red.
 pub const TOP: RGBColor = RGBColor(220, 70, 70);
+/// Fill of an interior bubble whose overlapping neighbours changed during a drop: grey.
 pub const CHANGED: RGBColor = RGBColor(150, 150, 150);
+/// Fill of a T1's separating pair `i, j`: orange.
 pub const PAIR_IJ: RGBColor = RGBColor(255, 160, 0);
+/// Fill of a T1's joining pair `k, l`: green.
 pub const PAIR_KL: RGBColor = RGBColor(40, 170, 60);
 
 /// One configuration as drawn, with a fill colour per bubble.
 #[derive(Clone)]
 pub struct Panel {
+    /// The caption drawn at its top left.
     pub label: String,
+    /// The box (its tilt places the Lees–Edwards images).
     pub bx: SimBox,
+    /// Bubble centres (units ⟨R⟩), folded into the box when drawn.
     pub pos: Vec<[f64; 2]>,
+    /// Bubble radii (units ⟨R⟩).
     pub radii: Vec<f64>,
+    /// Fill colour of each bubble.
     pub fill: Vec<RGBColor>,
     /// Drawn as outlines only, under the disks (the "before" of an overlay).
     pub ghost: Option<Vec<[f64; 2]>>,
@@ -66,6 +78,7 @@ impl Panel {
         (PANEL_WIDTH - 2 * self.margin()) as f64 / self.bx.lx
     }
 
+    /// Height in pixels of the panel for the box's aspect, margins included.
     pub fn height(&self) -> u32 {
         (self.scale() * self.bx.ly).round() as u32 + 2 * self.margin()
     }
@@ -210,6 +223,7 @@ impl Panel {
     }
 }
 
+/// The fill of a bubble of kind `k`: [`INTERIOR`], [`BOTTOM`] or [`TOP`].
 pub fn kind_color(k: Kind) -> RGBColor {
     match k {
         Kind::Interior => INTERIOR,
@@ -247,9 +261,11 @@ impl Figure for Sheet {
 /// Which event to render.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Pick {
+    /// The counted drop with the largest ΔE/E_b.
     Largest,
     /// The counted drop whose ΔE/E_b is closest to the mean.
     Typical,
+    /// The drop in row `k` of drops.csv (from 0), counted or not.
     Index(usize),
 }
 
@@ -310,8 +326,8 @@ impl Capture {
 /// simulation takes the same steps as the run (the same configuration and start), so the
 /// captured states are the run's own.
 fn replay(run_dir: &Path, at: Vec<f64>, track: (f64, f64)) -> Result<(Foam, Capture)> {
-    let cfg = Config::load(Some(&run_dir.join("config.toml")), &[])?;
-    let start = read_foam_csv(&run_dir.join("start.csv"))?;
+    let cfg = Config::load(Some(&run_dir.join(run_folder::CONFIG)), &[])?;
+    let start = read_foam_csv(&run_dir.join(run_folder::START))?;
     let until = at.last().copied().unwrap_or(0.0).max(track.1);
     let mut cap = Capture {
         at,
@@ -368,7 +384,7 @@ pub fn changed_bubbles(n: usize, a: &[(u32, u32)], b: &[(u32, u32)]) -> Vec<bool
 /// Paper Figs. 2-3: a drop's start, middle and end with the bubbles that changed
 /// overlapping neighbours since its start in gray, and the end over the start with tracks.
 pub fn render_drop(run: &Path, pick: &Pick, out: &Path) -> Result<[PathBuf; 2]> {
-    let rows = read_table::<DropRow>(&run.join("drops.csv"))?;
+    let rows = read_table::<DropRow>(&run.join(run_folder::DROPS))?;
     let counted: Vec<usize> = (0..rows.len()).filter(|&k| rows[k].counted).collect();
     let k = match pick {
         Pick::Index(k) if *k < rows.len() => *k,
@@ -446,7 +462,7 @@ pub fn render_drop(run: &Path, pick: &Pick, out: &Path) -> Result<[PathBuf; 2]> 
 
 /// Paper Fig. 5: a T1 event at its begin, middle and end, i, j orange and k, l green.
 pub fn render_t1(run: &Path, index: usize, out: &Path) -> Result<[PathBuf; 2]> {
-    let rows = read_table::<T1Row>(&run.join("t1.csv"))?;
+    let rows = read_table::<T1Row>(&run.join(run_folder::T1S))?;
     let t = rows
         .get(index)
         .with_context(|| format!("T1 {index}: t1.csv has {} rows", rows.len()))?;
@@ -477,12 +493,15 @@ pub fn render_t1(run: &Path, index: usize, out: &Path) -> Result<[PathBuf; 2]> {
 
 /// A run's start or final configuration; `overlay` draws the final one over the start.
 pub fn render_frame(run: &Path, which: &str, out: &Path) -> Result<[PathBuf; 2]> {
-    let start = read_foam_csv(&run.join("start.csv"))?;
+    let start = read_foam_csv(&run.join(run_folder::START))?;
     let panel = match which {
         "start" => Panel::of(&start, "start".into()),
-        "final" => Panel::of(&read_foam_csv(&run.join("final.csv"))?, "final".into()),
+        "final" => Panel::of(
+            &read_foam_csv(&run.join(run_folder::FINAL))?,
+            "final".into(),
+        ),
         "overlay" => {
-            let fin = read_foam_csv(&run.join("final.csv"))?;
+            let fin = read_foam_csv(&run.join(run_folder::FINAL))?;
             let mut p = Panel::of(&fin, "final (filled) over start (outlines)".into());
             p.ghost = Some(start.pos.clone());
             p

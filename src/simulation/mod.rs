@@ -57,10 +57,32 @@ pub struct StepView<'a> {
     /// Each bubble's elastic energy (half of each of its pairs').
     pub bubble_energy: &'a [f64],
     pub model: &'a Model,
+    /// The measurements so far (detectors, averages), this state included.
+    pub measurements: &'a Measurements,
     /// How the step to this state relaxed, for a quasistatic protocol.
     pub relaxation: Option<Relaxation>,
     /// Past the transient: the state belongs to the measured part.
     pub measured: bool,
+}
+
+/// The current state of a simulation `$s` as outputs see it, borrowing its fields apart
+/// (so that its outputs can be borrowed mutably beside it).
+macro_rules! view {
+    ($s:ident, $h:expr, $relaxation:expr) => {
+        StepView {
+            t: $s.state.t,
+            strain: $s.state.strain,
+            h: $h,
+            step: $s.state.steps,
+            pos: &$s.state.pos,
+            vel: $s.integrator.velocity(),
+            bubble_energy: &$s.bubble_energy,
+            model: &$s.model,
+            measurements: &$s.measurements,
+            relaxation: $relaxation,
+            measured: $s.measurements.measured_since.is_some(),
+        }
+    };
 }
 
 /// When an output runs.
@@ -71,6 +93,12 @@ pub enum Trigger {
     /// On the first state at or after each of the strains `0, d, 2d, ...`; exactly on them
     /// when `d` is a multiple of the simulation's grid (`output.interval`).
     Every(f64),
+    /// On the first state at or after each multiple of `strain` and, whichever comes first,
+    /// of `time` (units tau_d) after the start: a run whose strain may stop growing (a
+    /// stress below the yield stress) still reaches the next point in time.
+    StrainOrTime { strain: f64, time: f64 },
+    /// Never on a state: only [`Output::finish`] runs, at the end.
+    AtEnd,
 }
 
 /// An operation on accepted states: a writer, a progress report, a user's observer. After
@@ -81,7 +109,24 @@ pub trait Output: std::any::Any {
 
     fn trigger(&self) -> Trigger;
 
+    /// Whether it runs at this state whatever its trigger (a stop was asked for).
+    fn due_anyway(&self) -> bool {
+        false
+    }
+
     fn write(&mut self, s: &StepView) -> anyhow::Result<()>;
+
+    /// Whether it writes the simulation's whole saved state (a checkpoint writer): then
+    /// [`Output::write_saved`] runs instead of [`Output::write`], after the other outputs
+    /// of the state have written (so that the saved state holds what they wrote).
+    fn takes_saved(&self) -> bool {
+        false
+    }
+
+    /// Writes `saved`, the simulation at `s` ([`Simulation::save`]).
+    fn write_saved(&mut self, _s: &StepView, _saved: &Saved) -> anyhow::Result<()> {
+        Ok(())
+    }
 
     /// Flushes what it buffered; returns what a checkpoint needs to continue it.
     fn save(&mut self) -> anyhow::Result<serde_json::Value> {
@@ -98,23 +143,44 @@ pub trait Output: std::any::Any {
 /// commensurate grids (0.01 and 0.02) share states.
 const GRID_EPS: f64 = 1e-9;
 
+/// The first index of a grid of spacing `d` past `x`.
+fn next_index(x: f64, d: f64) -> u64 {
+    (x / d + GRID_EPS).floor() as u64 + 1
+}
+
 struct Scheduled {
     output: Box<dyn Output>,
-    /// Index of the next grid point of an [`Trigger::Every`] output.
+    /// Index of the next strain grid point of a [`Trigger::Every`] or
+    /// [`Trigger::StrainOrTime`] output (saved in checkpoints).
     next: u64,
+    /// Index of the next time grid point; from the state's time when unset (a fresh or
+    /// restored simulation).
+    next_time: Option<u64>,
 }
 
 impl Scheduled {
-    fn is_due(&self, strain: f64) -> bool {
-        match self.output.trigger() {
-            Trigger::EveryStep => true,
-            Trigger::Every(d) => strain >= self.next as f64 * d - GRID_EPS * d,
-        }
+    fn is_due(&mut self, strain: f64, t: f64) -> bool {
+        let reached = |index: u64, x: f64, d: f64| x >= index as f64 * d - GRID_EPS * d;
+        self.output.due_anyway()
+            || match self.output.trigger() {
+                Trigger::EveryStep => true,
+                Trigger::AtEnd => false,
+                Trigger::Every(d) => reached(self.next, strain, d),
+                Trigger::StrainOrTime { strain: d, time } => {
+                    let k = *self.next_time.get_or_insert_with(|| next_index(t, time));
+                    reached(self.next, strain, d) || reached(k, t, time)
+                }
+            }
     }
 
-    fn advance_past(&mut self, strain: f64) {
-        if let Trigger::Every(d) = self.output.trigger() {
-            self.next = (strain / d + GRID_EPS).floor() as u64 + 1;
+    fn advance_past(&mut self, strain: f64, t: f64) {
+        match self.output.trigger() {
+            Trigger::EveryStep | Trigger::AtEnd => {}
+            Trigger::Every(d) => self.next = next_index(strain, d),
+            Trigger::StrainOrTime { strain: d, time } => {
+                self.next = next_index(strain, d);
+                self.next_time = Some(next_index(t, time));
+            }
         }
     }
 }
@@ -350,7 +416,11 @@ impl Simulation {
             .as_ref()
             .and_then(|s| s.get(output.name()))
             .map_or(0, |(next, _)| *next);
-        self.outputs.push(Scheduled { output, next });
+        self.outputs.push(Scheduled {
+            output,
+            next,
+            next_time: None,
+        });
     }
 
     /// The first added output of type `T`, to read what it kept after a run (a
@@ -464,23 +534,24 @@ impl Simulation {
         if let Some(m) = &mut self.measurements.stress_xy_in_time {
             m.observe(self.state.t, mech_stress);
         }
-        let strain = self.state.strain;
-        let view = StepView {
-            t: self.state.t,
-            strain,
-            h,
-            step: self.state.steps,
-            pos: &self.state.pos,
-            vel: self.integrator.velocity(),
-            bubble_energy: &self.bubble_energy,
-            model: &self.model,
-            relaxation,
-            measured: self.measurements.measured_since.is_some(),
-        };
-        for s in &mut self.outputs {
-            if s.is_due(strain) {
-                s.output.write(&view)?;
-                s.advance_past(strain);
+        let (strain, t) = (self.state.strain, self.state.t);
+        let mut takes_saved = Vec::new();
+        let view = view!(self, h, relaxation);
+        for (k, s) in self.outputs.iter_mut().enumerate() {
+            if s.is_due(strain, t) {
+                if s.output.takes_saved() {
+                    takes_saved.push(k);
+                } else {
+                    s.output.write(&view)?;
+                }
+                s.advance_past(strain, t);
+            }
+        }
+        if !takes_saved.is_empty() {
+            let saved = self.save()?;
+            let view = view!(self, h, relaxation);
+            for k in takes_saved {
+                self.outputs[k].output.write_saved(&view, &saved)?;
             }
         }
         Ok(())
@@ -559,18 +630,7 @@ impl Simulation {
             bx: m.bx,
             energy: &self.bubble_energy,
         });
-        let view = StepView {
-            t: self.state.t,
-            strain: self.state.strain,
-            h: 0.0,
-            step: self.state.steps,
-            pos: &self.state.pos,
-            vel: self.integrator.velocity(),
-            bubble_energy: &self.bubble_energy,
-            model: &self.model,
-            relaxation: None,
-            measured: self.measurements.measured_since.is_some(),
-        };
+        let view = view!(self, 0.0, None);
         let mut first_error = None;
         for s in &mut self.outputs {
             if let Err(e) = s.output.finish(&view) {

@@ -4,6 +4,7 @@
 // each test crate uses its own subset
 #![allow(dead_code)]
 
+use foam::io::run_folder;
 use std::ffi::OsStr;
 use std::path::Path;
 use std::process::{Command, Output};
@@ -48,13 +49,13 @@ pub fn ok(out: &Output) {
 pub fn comparable(dir: &Path, name: &str) -> Vec<u8> {
     let bytes = std::fs::read(dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
     match name {
-        "summary.json" => {
+        foam::io::summary::FILE => {
             let mut v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
             v.as_object_mut().unwrap().remove("wall_seconds");
             v.as_object_mut().unwrap().remove("peak_memory_bytes");
             v.to_string().into_bytes()
         }
-        "config.toml" => String::from_utf8(bytes)
+        run_folder::CONFIG => String::from_utf8(bytes)
             .unwrap()
             .lines()
             .filter(|l| !l.starts_with("dir = "))

@@ -28,9 +28,13 @@ const E4: f64 = -1.0 / 8.0;
 /// What a checkpoint needs of the integrator (the stages are recomputed on resume).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct State {
+    /// The step proposed next.
     pub h: f64,
+    /// Size of the last accepted step.
     pub last_h: f64,
+    /// The last attempt was rejected (the next accepted step may not grow).
     pub rejected_last: bool,
+    /// The work done so far.
     pub counters: Counters,
 }
 

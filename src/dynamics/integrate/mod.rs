@@ -26,6 +26,7 @@ pub type V2 = [f64; 2];
 /// plate bubbles' positions carry the strain), so every method evaluates its stages at
 /// their own times `t + c_j h`.
 pub trait System {
+    /// What an evaluation fails with (the foam's: [`DynamicsError`]).
     type Error: fmt::Debug + Clone;
 
     /// `dy/dt` at an intermediate point `(t, y)` of a step.
@@ -99,7 +100,10 @@ impl System for Model {
 /// allowed per unit of strain is `tol` whatever the shear rate.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Tolerance {
+    /// Allowed error per step whatever its size (units ⟨R⟩; `integrator.tol`).
     pub abs: f64,
+    /// Allowed error per unit of step size (units ⟨R⟩/tau_d; `integrator.tol_strain` times
+    /// the shear rate).
     pub per_time: f64,
 }
 
@@ -111,10 +115,12 @@ impl Tolerance {
         per_time: 0.0,
     };
 
+    /// Pure absolute control: `abs` per step (units ⟨R⟩).
     pub fn absolute(abs: f64) -> Tolerance {
         Tolerance { abs, per_time: 0.0 }
     }
 
+    /// Pure error-per-unit-step control: `per_time h` for a step `h` (units ⟨R⟩/tau_d).
     pub fn per_unit_time(per_time: f64) -> Tolerance {
         Tolerance { abs: 0.0, per_time }
     }
@@ -129,8 +135,11 @@ impl Tolerance {
 /// Step-size limits.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Settings {
+    /// First proposed step (units tau_d).
     pub h_init: f64,
+    /// Smallest step a rejection may propose before the integration fails (units tau_d).
     pub h_min: f64,
+    /// Largest step (units tau_d).
     pub h_max: f64,
     /// Limit on accepted plus rejected steps.
     pub max_steps: u64,
@@ -154,23 +163,33 @@ impl Default for Settings {
 /// `rhs_evaluations`.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Counters {
+    /// Accepted steps.
     pub accepted: u64,
+    /// Rejected attempts (a failing stage counts as one).
     pub rejected: u64,
+    /// Evaluations of the right-hand side `v(t, r)`.
     pub rhs_evaluations: u64,
+    /// Factorisations of `W` (Rosenbrock-W; a reloaded one after a restore counts too).
     #[serde(default)]
     pub factorizations: u64,
+    /// Spectral-radius estimates made (RKC: bounds, power iterations and their updates).
     #[serde(default)]
     pub spectral_estimates: u64,
 }
 
+/// Why an [`Integrator`] step failed; `t` and `y` are then still the last accepted point.
 #[derive(Debug, Clone, PartialEq)]
 pub enum IntegrationError {
     /// The step size fell below `h_min`; carries the last right-hand-side failure, if any.
     StepUnderflow {
+        /// Time of the last accepted point (units tau_d).
         t: f64,
+        /// The step proposed last, below `h_min` or NaN (units tau_d).
         h: f64,
+        /// The last right-hand-side failure among the rejected attempts, if any.
         cause: Option<DynamicsError>,
     },
+    /// `integrator.max_steps`, the number of accepted plus rejected steps, was reached.
     TooManySteps(u64),
     /// The right-hand side failed at an accepted point.
     Dynamics(DynamicsError),
@@ -203,14 +222,27 @@ pub enum StepError<E> {
     /// Rejections drove the proposed step below `h_min`; `last_error` is the last failure of
     /// the system during this call, if any (a failing stage counts as a rejection).
     StepSizeUnderflow {
+        /// Time of the last accepted point.
         t: f64,
+        /// The step proposed last, below `h_min` or NaN.
         h: f64,
+        /// The system's last failure during this call, if any.
         last_error: Option<E>,
     },
     /// `max_steps` accepted plus rejected steps have been taken.
-    TooManySteps { t: f64, steps: u64 },
+    TooManySteps {
+        /// Time of the last accepted point.
+        t: f64,
+        /// Accepted plus rejected steps taken.
+        steps: u64,
+    },
     /// The system failed at the accepted point itself, where a shorter step cannot help.
-    System { t: f64, error: E },
+    System {
+        /// Time of the accepted point.
+        t: f64,
+        /// The system's failure.
+        error: E,
+    },
 }
 
 impl From<StepError<DynamicsError>> for IntegrationError {
@@ -337,11 +369,15 @@ pub trait Integrator: Send {
     /// went nowhere).
     fn shorten(&mut self, h: f64);
 
+    /// The work done so far.
     fn counters(&self) -> Counters;
 
     /// What a checkpoint needs to continue bit-identically (stages are recomputed).
     fn save(&self) -> serde_json::Value;
 
+    /// Continues from an [`Integrator::save`] taken at the same `(t, y)` (after a
+    /// [`Integrator::refresh`] there), refusing a state that does not parse or (RKC,
+    /// Rosenbrock-W) does not fit this integrator.
     fn restore(&mut self, state: serde_json::Value) -> Result<(), StateError>;
 }
 

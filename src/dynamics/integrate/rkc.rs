@@ -85,9 +85,13 @@ pub fn stability_boundary(s: usize) -> f64 {
 /// Coefficients of one stage `j >= 2` (see the module doc).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StageCoefficients {
+    /// `μ_j = 2 w0 b_j / b_{j-1}`, the weight of `Y_{j-1}`.
     pub mu: f64,
+    /// `ν_j = -b_j / b_{j-2}`, the weight of `Y_{j-2}`.
     pub nu: f64,
+    /// `μ~_j = 2 w1 b_j / b_{j-1}`, the weight of `h F(Y_{j-1})`.
     pub mu_tilde: f64,
+    /// `γ~_j = -a_{j-1} μ~_j`, the weight of `h F0 = h f(y_n)`.
     pub gamma_tilde: f64,
 }
 
@@ -95,8 +99,11 @@ pub struct StageCoefficients {
 /// recurrences (no tables, no allocation).
 #[derive(Clone, Debug)]
 pub struct Coefficients {
+    /// The number of stages `s >= 2`.
     pub s: usize,
+    /// `w0 = 1 + ε/s²`.
     pub w0: f64,
+    /// `w1 = T_s'(w0) / T_s''(w0)`.
     pub w1: f64,
     /// `μ~1 = b1 w1`.
     pub mu_tilde_1: f64,
@@ -113,6 +120,8 @@ pub struct Coefficients {
 }
 
 impl Coefficients {
+    /// The coefficients of an `s`-stage step (`s >= 2`, else a panic), ready for
+    /// [`Coefficients::next_stage`] at `j = 2`.
     pub fn new(s: usize) -> Coefficients {
         assert!(s >= 2, "RKC needs at least 2 stages, got {s}");
         let w0 = 1.0 + DAMPING / (s as f64 * s as f64);
@@ -180,6 +189,7 @@ pub struct Settings {
     /// A rejection proposing less than this ends `step` with `StepSizeUnderflow`; steps
     /// clipped by `h_cap` may be shorter.
     pub h_min: f64,
+    /// Largest step.
     pub h_max: f64,
     /// Limit on accepted plus rejected steps over the integrator's life.
     pub max_steps: u64,
@@ -194,6 +204,8 @@ pub struct Settings {
     /// and 3.0 there are none, and fewer evaluations (1.86, 1.96, 2.13 million against 2.96
     /// million at 1.2), since the unstable steps were being rejected.
     pub rho_safety: f64,
+    /// Most iterations of one power iteration (`rkcrho`), which otherwise stops when `σ`
+    /// changes by at most 1%.
     pub rho_max_iterations: usize,
 }
 
@@ -215,26 +227,38 @@ impl Default for Settings {
 /// Everything needed to continue bit-identically from the same `(t, y)` and system state.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct State {
+    /// The step-size controller's memory.
     pub control: Control,
+    /// The work done so far.
     pub counters: Counters,
     /// Spectral radius in use (safety factor and bound applied) and the raw iterate.
     pub rho: f64,
+    /// The raw value behind `rho`: the power iteration's `σ`, or the bound itself.
     pub rho_raw: f64,
+    /// `rho` may still be used (else the next step estimates it).
     pub rho_valid: bool,
+    /// The last power iteration converged (true for a bound).
     pub rho_converged: bool,
     /// `rho` was estimated at the current point (checkpoints written before this field:
     /// false).
     #[serde(default)]
     pub rho_here: bool,
+    /// Accepted steps since the last full estimate (one is due at `rho_interval`).
     pub steps_since_rho: u64,
+    /// Evaluations spent on power iterations so far.
     pub rho_evaluations: u64,
     /// `structure_version()` of the system when `rho` was estimated. A system restored
     /// from disk whose counter restarted should be reconciled by editing this field.
     pub structure_version: u64,
+    /// `velocity` holds `f` at the current point.
     pub have_velocity: bool,
+    /// `eigenvector` holds the direction of a power iteration.
     pub have_eigenvector: bool,
+    /// Stages of the last attempted step.
     pub last_stages: u64,
+    /// `F_n = f(t_n, y_n)`, reused as the next step's first stage.
     pub velocity: Vec<V2>,
+    /// Direction of the last power iteration, `v - y_n`: the next one starts from it.
     pub eigenvector: Vec<V2>,
 }
 
@@ -276,6 +300,9 @@ pub struct Rkc {
 const SQRT_EPS: f64 = 1.490_116_119_384_765_6e-8;
 
 impl Rkc {
+    /// An integrator for `n > 0` bubbles with `settings` (panics on `max_stages < 2`,
+    /// `rho_interval < 1` or `rho_max_iterations < 2`); the first step evaluates `f` unless
+    /// [`Rkc::refresh`] did.
     pub fn new(n: usize, settings: Settings) -> Rkc {
         assert!(n > 0, "need at least one bubble");
         assert!(settings.max_stages >= 2, "max_stages must be at least 2");
@@ -307,6 +334,7 @@ impl Rkc {
         }
     }
 
+    /// Its limits and spectral-radius policy.
     pub fn settings(&self) -> &Settings {
         &self.settings
     }
@@ -330,6 +358,7 @@ impl Rkc {
         &self.f
     }
 
+    /// The work done so far.
     pub fn counters(&self) -> Counters {
         self.counters
     }
@@ -355,11 +384,11 @@ impl Rkc {
         self.last_stages
     }
 
+    /// The step the controller proposes next.
     pub fn proposed_step(&self) -> f64 {
         self.control.h_next
     }
 
-    /// Overrides the next proposal (e.g. `h_cap` or more, for fixed steps).
     /// Drops the spectral radius and the direction of the last power iteration, so the
     /// next step estimates both afresh from `f`: after a step that was undone from outside
     /// (it raised the energy), the estimate that sized it is not to be trusted, and a
@@ -370,11 +399,14 @@ impl Rkc {
         self.have_eigenvector = false;
     }
 
+    /// Overrides the next proposal (e.g. `h_cap` or more, for fixed steps), clamped to
+    /// `[h_min, h_max]`.
     pub fn set_proposed_step(&mut self, h: f64) {
         assert!(h > 0.0);
         self.control.h_next = h.clamp(self.settings.h_min, self.settings.h_max);
     }
 
+    /// What a checkpoint needs ([`State`]), for [`Rkc::restore`] at the same `(t, y)`.
     pub fn state(&self) -> State {
         State {
             control: self.control,

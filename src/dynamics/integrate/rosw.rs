@@ -61,12 +61,19 @@ pub const MAX_STAGES: usize = 4;
 /// `order - 1`), rows beyond `stages` unused.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Tableau {
+    /// `integrator.method`'s value for it.
     pub name: &'static str,
+    /// The number of stages `s <= MAX_STAGES`.
     pub stages: usize,
+    /// Order of the solution `b`; the embedded `b̂` is one lower.
     pub order: u32,
+    /// `α_ij`, strictly lower triangular: the stages' points.
     pub alpha: [[f64; MAX_STAGES]; MAX_STAGES],
+    /// `Γ_ij`, lower triangular with diagonal `γ`: the stages' Jacobian terms.
     pub gamma: [[f64; MAX_STAGES]; MAX_STAGES],
+    /// Weights of the solution.
     pub b: [f64; MAX_STAGES],
+    /// Weights of the embedded solution of the error estimate.
     pub b_hat: [f64; MAX_STAGES],
 }
 
@@ -149,12 +156,17 @@ pub const ROS34PW2: Tableau = Tableau {
 /// The transformed coefficients of a [`Tableau`] (see the module doc).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Coefficients {
+    /// The number of stages.
     pub stages: usize,
     /// Order of the error estimate, `order` of the method (`h^order`).
     pub estimate_order: f64,
+    /// `γ`, the diagonal of `Γ`: each stage solves with `W = I - γ h T`.
     pub gamma: f64,
+    /// `a = α Γ^-1`: the stage points' weights on the earlier `U_j`.
     pub a: [[f64; MAX_STAGES]; MAX_STAGES],
+    /// `C = diag(1/γ) - Γ^-1` (strictly lower): the right-hand sides' terms `(c_ij / h) U_j`.
     pub c: [[f64; MAX_STAGES]; MAX_STAGES],
+    /// `m = b Γ^-1`: `y_{n+1} = y_n + Σ m_j U_j`.
     pub m: [f64; MAX_STAGES],
     /// `m - m̂`.
     pub e: [f64; MAX_STAGES],
@@ -214,6 +226,7 @@ impl Coefficients {
     }
 }
 
+/// A Rosenbrock-W integrator's limits and factorisation reuse.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Settings {
     /// First proposed step.
@@ -221,6 +234,7 @@ pub struct Settings {
     /// A rejection proposing less than this ends `step` with `StepSizeUnderflow`; steps
     /// clipped by `h_cap` may be shorter.
     pub h_min: f64,
+    /// Largest step.
     pub h_max: f64,
     /// Limit on accepted plus rejected steps over the integrator's life.
     pub max_steps: u64,
@@ -249,17 +263,27 @@ pub struct State {
     /// The method's name: a checkpoint of one method does not restore another.
     #[serde(default)]
     pub method: String,
+    /// The step-size controller's memory.
     pub control: Control,
+    /// The work done so far.
     pub counters: Counters,
+    /// The step `h` the last factorisation was made for.
     pub h_factorized: f64,
+    /// The time of the point the last factorisation was made at.
     #[serde(default)]
     pub t_factorized: f64,
+    /// The last factorisation (`h_factorized`, `t_factorized`, `y_factorized`) may be reused.
     pub factorization_valid: bool,
+    /// The next step factorises afresh at its own point (after a refresh, a rejection or a
+    /// failure).
     pub need_prepare: bool,
     /// `jacobian_version()` at the last factorisation.
     pub structure_version: u64,
+    /// `velocity` holds `f` at the current point.
     pub have_velocity: bool,
+    /// `f(t_n, y_n)`, the next step's first stage.
     pub velocity: Vec<V2>,
+    /// The point the last factorisation was made at.
     pub y_factorized: Vec<V2>,
     /// The displacement the factorisation expected of its step (`ahead` of
     /// [`LinearlyImplicit::prepare`]).
@@ -308,6 +332,7 @@ pub struct Rosw {
 /// The last attempted step, for diagnostics.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Attempt {
+    /// Its step size.
     pub h: f64,
     /// Its error ratio (`<= 1`: accepted).
     pub err: f64,
@@ -322,6 +347,8 @@ impl fmt::Display for Rosw {
 }
 
 impl Rosw {
+    /// An integrator of `tableau` for `n > 0` bubbles (panics unless `settings.reuse_band`
+    /// contains 1); the first step evaluates `f` unless [`Rosw::refresh`] did.
     pub fn new(tableau: Tableau, n: usize, settings: Settings) -> Rosw {
         assert!(n > 0, "need at least one bubble");
         let (lo, hi) = settings.reuse_band;
@@ -368,10 +395,12 @@ impl Rosw {
         self.last
     }
 
+    /// The method it integrates with.
     pub fn tableau(&self) -> &Tableau {
         &self.tableau
     }
 
+    /// Its limits and factorisation reuse.
     pub fn settings(&self) -> &Settings {
         &self.settings
     }
@@ -400,10 +429,12 @@ impl Rosw {
         &self.f
     }
 
+    /// The work done so far.
     pub fn counters(&self) -> Counters {
         self.counters
     }
 
+    /// The step the controller proposes next.
     pub fn proposed_step(&self) -> f64 {
         self.control.h_next
     }
@@ -419,6 +450,7 @@ impl Rosw {
         self.fact_valid.then_some(self.h_fact)
     }
 
+    /// What a checkpoint needs ([`State`]), for [`Rosw::restore`] at the same `(t, y)`.
     pub fn state(&self) -> State {
         State {
             method: self.tableau.name.to_string(),

@@ -48,8 +48,11 @@ pub(super) struct Q(pub [f64; 4]);
 /// The instruction set of the pair pass.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Isa {
+    /// Portable scalar code, on every CPU.
     Plain,
+    /// x86-64 AVX2 vectors (four f64 lanes).
     Avx2,
+    /// x86-64 AVX-512F vectors.
     Avx512,
 }
 

@@ -2,6 +2,18 @@
 //! resume. On a failure mid-run the files written so far stay, with `summary.json` saying
 //! `failed` and why, and `final.csv` the last accepted state.
 
+//!
+//! This module assembles: the simulation from the configuration, and its outputs, each
+//! in its own file: the streamed tables and trajectory ([`crate::simulation::outputs`]),
+//! the progress report (`progress.rs`), the checkpoints and the stop on a signal
+//! (`checkpoints.rs`), and the end-of-run tables (`tables.rs`); then `summary.json`.
+
+mod checkpoints;
+mod progress;
+mod tables;
+
+pub use progress::{Progress, Silent};
+
 use crate::app::interrupt::{self, Interrupted, Stopped};
 use crate::io::checkpoint;
 use crate::io::config::Config;
@@ -9,37 +21,22 @@ use crate::io::files::{foam_csv, read_foam_csv, write_atomic};
 use crate::io::run_folder::{self, Holds, RunLock};
 use crate::io::summary::{self, Status, Summary};
 use crate::io::tables::Table;
-use crate::io::tables::{to_csv, DropRow, EventRow, T1Row};
 use crate::measure::stats::event_rate;
 use crate::model::{packing, Foam, Kind};
 use crate::protocol::{ProtocolError, ProtocolKind};
 use crate::simulation::outputs::{aqs_row, timeseries_row, CsvOutput, Trajectory};
 use crate::simulation::{Error, Output, Saved, Simulation, StepView, Trigger};
 use anyhow::{anyhow, bail, Context, Result};
+use checkpoints::Checkpoints;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::path::PathBuf;
 use std::time::Instant;
 
-/// Where a run reports how far it got (a progress bar in the CLI).
-pub trait Progress {
-    fn packing(&mut self, _iteration: u64, _energy: f64, _max_force: f64) {}
-    fn shear(&mut self, _strain: f64, _total: f64) {}
-    /// Something the user should know that does not stop the run (on stderr by default,
-    /// also for [`Silent`]).
-    fn warn(&mut self, message: &str) {
-        eprintln!("warning: {message}");
-    }
-}
-
-/// Reports no progress (warnings still go to stderr).
-pub struct Silent;
-impl Progress for Silent {}
-
 /// What a run folder's checkpoint holds besides the simulation.
 #[derive(Debug, Clone, Serialize, Deserialize)]
-struct Checkpoint {
+pub(crate) struct Checkpoint {
     /// The run's resolved configuration (must equal its `config.toml`).
     config: String,
     info: RunInfo,
@@ -48,7 +45,7 @@ struct Checkpoint {
 
 /// Facts about the run that are not part of the simulation state.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize)]
-struct RunInfo {
+pub(crate) struct RunInfo {
     /// Gas fraction reported in the summary.
     phi: f64,
     equilibration_iterations: u64,
@@ -63,7 +60,7 @@ pub fn run(
     start: Option<Foam>,
     out_dir: &Path,
     force: bool,
-    progress: &mut dyn Progress,
+    progress: Box<dyn Progress>,
 ) -> Result<Summary> {
     let clock = Instant::now();
     let n = start.as_ref().map_or(cfg.system.n_bubbles, Foam::len);
@@ -91,9 +88,9 @@ fn fresh(
     begin: Begin,
     out_dir: &Path,
     clock: &Instant,
-    progress: &mut dyn Progress,
+    mut progress: Box<dyn Progress>,
 ) -> Result<Summary> {
-    write_atomic(&out_dir.join("config.toml"), cfg.to_toml().as_bytes())?;
+    write_atomic(&out_dir.join(run_folder::CONFIG), cfg.to_toml().as_bytes())?;
     let given = matches!(begin, Begin::Given(_));
     let (foam, eq_iterations) = match begin {
         Begin::Given(f) => (f, 0),
@@ -115,7 +112,7 @@ fn fresh(
             (f, eq.iterations)
         }
     };
-    write_atomic(&out_dir.join("start.csv"), &foam_csv(&foam)?)?;
+    write_atomic(&out_dir.join(run_folder::START), &foam_csv(&foam)?)?;
     let info = RunInfo {
         // a given configuration has the fraction of its box; a new packing the configured one
         phi: if given {
@@ -149,7 +146,7 @@ pub struct Resumed {
 /// in `corrupt/K/reason.txt`, a warning is given, and the run restarts from its start (to
 /// the same files as a run never interrupted); with `strict` it is an error instead. A
 /// checkpoint of another configuration than `config.toml` is always an error.
-pub fn resume(out_dir: &Path, strict: bool, progress: &mut dyn Progress) -> Result<Resumed> {
+pub fn resume(out_dir: &Path, strict: bool, mut progress: Box<dyn Progress>) -> Result<Resumed> {
     let clock = Instant::now();
     if !out_dir.join(checkpoint::FILE).is_file() {
         bail!(
@@ -164,14 +161,14 @@ pub fn resume(out_dir: &Path, strict: bool, progress: &mut dyn Progress) -> Resu
         );
     }
     let _lock = RunLock::acquire(out_dir)?;
-    let cfg = Config::load(Some(&out_dir.join("config.toml")), &[])?;
-    let foam = read_foam_csv(&out_dir.join("start.csv"))?;
+    let cfg = Config::load(Some(&out_dir.join(run_folder::CONFIG)), &[])?;
+    let foam = read_foam_csv(&out_dir.join(run_folder::START))?;
     let path = out_dir.join(checkpoint::FILE);
     let restored = match checkpoint::read::<Checkpoint>(&path) {
         Ok(c) if c.config != cfg.to_toml() => bail!(
             "{}: the checkpoint belongs to another configuration than {}",
             path.display(),
-            out_dir.join("config.toml").display()
+            out_dir.join(run_folder::CONFIG).display()
         ),
         Ok(c) => restore(c, &cfg, out_dir, &foam).with_context(|| format!("{}", path.display())),
         Err(e) => Err(e),
@@ -197,7 +194,7 @@ pub fn resume(out_dir: &Path, strict: bool, progress: &mut dyn Progress) -> Resu
                 let (packed, eq) = packing::generate(&cfg.packing_spec(), &mut |it, e, fm| {
                     progress.packing(it, e, fm)
                 })?;
-                if foam_csv(&packed)? == std::fs::read(out_dir.join("start.csv"))? {
+                if foam_csv(&packed)? == std::fs::read(out_dir.join(run_folder::START))? {
                     Begin::Packed(packed, eq.iterations)
                 } else {
                     Begin::Given(foam)
@@ -248,7 +245,8 @@ fn set_aside(dir: &Path, reason: &anyhow::Error) -> Result<PathBuf> {
 }
 
 /// The run folder's outputs: `timeseries.csv`, `trajectory.gsd` (if wanted), `aqs.csv`
-/// (quasistatic runs); continued from their `saved` states after a resume.
+/// (quasistatic runs), continued from their `saved` states after a resume; and the
+/// end-of-run tables.
 fn add_outputs(
     sim: &mut Simulation,
     cfg: &Config,
@@ -279,7 +277,7 @@ fn add_outputs(
     }
     sim.add_output(table(
         "timeseries",
-        dir.join("timeseries.csv"),
+        dir.join(run_folder::TIMESERIES),
         Trigger::Every(cfg.output.interval),
         timeseries_row,
         state("timeseries")?,
@@ -287,14 +285,14 @@ fn add_outputs(
     if cfg.shear.protocol == ProtocolKind::Aqs {
         sim.add_output(table(
             "aqs",
-            dir.join("aqs.csv"),
+            dir.join(run_folder::AQS),
             Trigger::EveryStep,
             aqs_row,
             state("aqs")?,
         )?);
     }
     if cfg.output.trajectory_interval > 0.0 {
-        let path = dir.join("trajectory.gsd");
+        let path = dir.join(run_folder::TRAJECTORY);
         let interval = cfg.output.trajectory_interval;
         let t = match state(Trajectory::NAME)? {
             None => Trajectory::create(&path, interval, &foam.radii, &foam.kinds)?,
@@ -302,133 +300,69 @@ fn add_outputs(
         };
         sim.add_output(Box::new(t));
     }
+    sim.add_output(Box::new(tables::EndTables::new(dir.to_path_buf())));
     Ok(())
 }
 
-/// Shears to the end, writing a checkpoint every `output.checkpoint_interval` of strain,
-/// and one at the first accepted step after a signal (then stops with [`Interrupted`]).
+/// Shears to the end, reporting progress and writing a checkpoint every
+/// `output.checkpoint_interval` of strain, and one at the first accepted step after a
+/// signal (then stops with [`Interrupted`]).
 fn shear(
     sim: &mut Simulation,
     cfg: &Config,
     out_dir: &Path,
     info: RunInfo,
     clock: &Instant,
-    progress: &mut dyn Progress,
+    progress: Box<dyn Progress>,
 ) -> Result<()> {
     let total = cfg.shear.transient + cfg.shear.strain;
+    sim.add_output(Box::new(progress::Reports::new(progress, total)));
     let every = cfg.output.checkpoint_interval;
-    // checkpoints do not add steps: the first state at or after each multiple of `every`
-    let next_after = |strain: f64| {
-        if every > 0.0 {
-            ((strain / every + 1e-9).floor() + 1.0) * every
-        } else {
-            f64::INFINITY
-        }
+    let stress = cfg.shear.protocol == ProtocolKind::Stress;
+    let trigger = match every > 0.0 {
+        // a stress-controlled foam may stop straining: it also checkpoints every
+        // hundredth of its duration
+        true if stress => Trigger::StrainOrTime {
+            strain: every,
+            time: cfg.shear.duration() / 100.0,
+        },
+        true => Trigger::Every(every),
+        // no grid: only a signal makes one
+        false => Trigger::AtEnd,
     };
-    // a stress-controlled foam may stop straining: it also checkpoints every hundredth
-    // of its duration
-    let time_every = if cfg.shear.protocol == ProtocolKind::Stress && every > 0.0 {
-        cfg.shear.duration() / 100.0
+    let end_time = if stress {
+        cfg.shear.duration()
     } else {
         f64::INFINITY
     };
-    let next_time = |t: f64| ((t / time_every + 1e-9).floor() + 1.0) * time_every;
-    sim.start()?;
-    let mut next_checkpoint = next_after(sim.state.strain);
-    let mut next_checkpoint_time = next_time(sim.state.t);
-    let mut abort = AbortHook::from_env();
     // a fresh run has no checkpoint until its first; a resumed one starts at its own
-    let mut last_checkpoint = out_dir
+    let last = out_dir
         .join(checkpoint::FILE)
         .is_file()
         .then_some(sim.state.strain);
-    while !sim.done(total) {
-        if let Err(e) = sim.step(total) {
-            return Err(match e {
-                Error::Protocol(ProtocolError::Interrupted { .. }) => Interrupted {
-                    dir: out_dir.to_path_buf(),
-                    at: Stopped::InsideStep(last_checkpoint),
-                }
-                .into(),
-                e => e.into(),
-            });
+    let (checkpoints, hook) = Checkpoints::new(
+        out_dir.to_path_buf(),
+        trigger,
+        cfg.to_toml(),
+        (info, *clock),
+        (total, end_time),
+        last,
+    );
+    sim.add_output(Box::new(hook));
+    sim.add_output(Box::new(checkpoints));
+    sim.run_until(total).map_err(|e| match e {
+        Error::Protocol(ProtocolError::Interrupted { .. }) => Interrupted {
+            dir: out_dir.to_path_buf(),
+            at: Stopped::InsideStep(sim.output::<Checkpoints>().and_then(|c| c.last)),
         }
-        abort.step();
-        progress.shear(sim.state.strain, total);
-        if sim.done(total) {
-            break;
-        }
-        let stop = interrupt::requested();
-        if stop || sim.state.strain >= next_checkpoint || sim.state.t >= next_checkpoint_time {
-            next_checkpoint = next_after(sim.state.strain);
-            next_checkpoint_time = next_time(sim.state.t);
-            let c = Checkpoint {
-                config: cfg.to_toml(),
-                info: RunInfo {
-                    wall_seconds: info.wall_seconds + clock.elapsed().as_secs_f64(),
-                    ..info
-                },
-                simulation: sim.save()?,
-            };
-            checkpoint::write(&out_dir.join(checkpoint::FILE), &c)?;
-            last_checkpoint = Some(sim.state.strain);
-            if stop {
-                return Err(Interrupted {
-                    dir: out_dir.to_path_buf(),
-                    at: Stopped::Checkpointed(sim.state.strain),
-                }
-                .into());
-            }
-            abort.checkpoint();
-        }
-    }
-    Ok(())
+        .into(),
+        Error::Output(e) => e,
+        e => e.into(),
+    })
 }
 
-/// A crash at a chosen point, for the tests of resume: `FOAM_ABORT_AFTER_CHECKPOINT=K,S`
-/// aborts the process `S` accepted steps after writing its `K`-th checkpoint (`K` alone:
-/// right after it), as a kill would, but at a point a test can choose.
-struct AbortHook {
-    /// `(checkpoints to write, steps after the last of them)`.
-    at: Option<(u64, u64)>,
-    checkpoints: u64,
-    steps_since: u64,
-}
-
-impl AbortHook {
-    fn from_env() -> AbortHook {
-        let at = std::env::var("FOAM_ABORT_AFTER_CHECKPOINT")
-            .ok()
-            .and_then(|v| {
-                let mut it = v.split(',').map(|x| x.trim().parse::<u64>().ok());
-                Some((it.next()??, it.next().flatten().unwrap_or(0)))
-            });
-        AbortHook {
-            at,
-            checkpoints: 0,
-            steps_since: 0,
-        }
-    }
-
-    fn checkpoint(&mut self) {
-        self.checkpoints += 1;
-        self.steps_since = 0;
-        self.check();
-    }
-
-    fn step(&mut self) {
-        self.steps_since += 1;
-        self.check();
-    }
-
-    fn check(&self) {
-        if self.at == Some((self.checkpoints, self.steps_since)) {
-            std::process::abort();
-        }
-    }
-}
-
-/// Writes the remaining files; returns the summary, or the run's error after writing.
+/// Ends the run (its outputs write the end-of-run tables) and writes `summary.json`;
+/// returns the summary, or the run's error after writing.
 fn finish(
     mut sim: Simulation,
     cfg: &Config,
@@ -529,18 +463,12 @@ fn finish(
         let inside: f64 = drops.iter().map(|d| d.duration()).sum();
         summary.fraction_in_drops = (inside / strain_measured).min(1.0);
     }
-    let event_rows: Vec<EventRow> = events.iter().map(|e| EventRow::new(e, e_b)).collect();
-    write_atomic(&dir.join("events.csv"), &to_csv(&event_rows)?)?;
-    let turnover = sim.measurements.turnover.as_ref();
-    let drop_rows: Vec<DropRow> = drops
-        .iter()
-        .map(|d| DropRow::new(d, e_b, turnover.and_then(|t| t.expected(d.duration()))))
-        .collect();
-    summary.turnover = turnover.map(|t| t.table()).unwrap_or_default();
-    write_atomic(&dir.join("drops.csv"), &to_csv(&drop_rows)?)?;
-    let t1_rows: Vec<T1Row> = t1s.iter().map(T1Row::from).collect();
-    write_atomic(&dir.join("t1.csv"), &to_csv(&t1_rows)?)?;
-    write_atomic(&dir.join("final.csv"), &foam_csv(&fin)?)?;
+    summary.turnover = sim
+        .measurements
+        .turnover
+        .as_ref()
+        .map(|t| t.table())
+        .unwrap_or_default();
     summary.wall_seconds = info.wall_seconds + clock.elapsed().as_secs_f64();
     summary.peak_memory_bytes = crate::simulation::memory::peak_resident().unwrap_or(0);
     match &result {
