@@ -7,7 +7,7 @@ use foam::dynamics::integrate::Method;
 use foam::dynamics::DissipationForm;
 use foam::io::config::Config;
 use foam::model::packing;
-use foam::protocol::ProtocolKind;
+use foam::protocol::{ProtocolKind, Spec};
 use foam::simulation::Simulation;
 
 fn config(form: DissipationForm) -> Config {
@@ -49,7 +49,7 @@ fn its_integrators_agree() {
 fn quasistatically_it_follows_the_branch_of_the_other_laws() {
     let series = |form| {
         let mut cfg = config(form);
-        cfg.shear.protocol = ProtocolKind::Aqs;
+        cfg.shear.spec = Spec::default_of(ProtocolKind::Aqs);
         cfg.shear.strain = 0.05;
         let cfg = Config::from_toml_str(&toml::to_string(&cfg).unwrap(), &[]).unwrap();
         let (foam, _) = packing::generate(&cfg.packing_spec(), &mut |_, _, _| {}).unwrap();

@@ -10,7 +10,8 @@ use foam::io::config::Config;
 use foam::io::run_folder;
 use foam::model::packing;
 use foam::model::Foam;
-use foam::protocol::ProtocolKind;
+use foam::protocol::aqs::AqsSpec;
+use foam::protocol::Spec;
 use foam::simulation::Simulation;
 use std::path::Path;
 use std::process::Command;
@@ -76,9 +77,11 @@ fn aqs_follows_the_slow_rate_elastic_branch() {
     cfg.shear.strain = 2e-3;
     cfg.shear.rate = 1e-6;
     let slow = energies(&cfg, &f, &grid);
-    cfg.shear.protocol = ProtocolKind::Aqs;
-    cfg.shear.aqs_step = Some(1e-4);
-    cfg.shear.aqs_force_tol = Some(1e-8);
+    cfg.shear.spec = Spec::Aqs(AqsSpec {
+        aqs_step: 1e-4,
+        aqs_force_tol: 1e-8,
+        ..AqsSpec::default()
+    });
     cfg.dynamics.background_drag = foam::io::config::AQS_BACKGROUND_DRAG;
     let aqs = energies(&cfg, &f, &grid);
     let change = (aqs[4] - aqs[0]).abs();

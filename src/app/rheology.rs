@@ -605,7 +605,10 @@ pub fn creep(args: &CreepArgs, log: &(dyn Fn(&str) + Sync)) -> Result<Creep> {
     let result = Creep {
         phi: args.phi,
         n_bubbles: args.n_bubbles,
-        plate_drag: cfg.shear.plate_drag(),
+        plate_drag: match &cfg.shear.spec {
+            crate::protocol::Spec::Stress(s) => s.plate_drag,
+            _ => f64::NAN,
+        },
         duration: args.duration,
         strain: args.strain,
         seeds: args.seeds,

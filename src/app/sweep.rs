@@ -464,8 +464,8 @@ pub fn run_to_end(
 /// Memory: 100 MiB fixed (binary, buffers) plus twice [`memory::estimate`] (an upper
 /// estimate per bubble: about 1 KiB mean-field, 2.5 KiB local). Time: 60 s fixed plus
 /// `n_bubbles * (transient + strain)` times the seconds per bubble per unit strain (the
-/// law's [`Law::seconds_per_bubble_strain`], [`AQS_SECONDS_PER_BUBBLE_STRAIN`] under
-/// AQS), three times over, at least 10 minutes.
+/// law's [`Law::seconds_per_bubble_strain`] as the protocol scales it,
+/// `ProtocolSpec::seconds_per_bubble_strain`), three times over, at least 10 minutes.
 ///
 /// [`Law::seconds_per_bubble_strain`]: crate::dynamics::Law::seconds_per_bubble_strain
 ///
@@ -478,37 +478,17 @@ pub struct Resources {
     pub mib: u64,
 }
 
-/// Seconds per bubble per unit of strain under AQS at `aqs_step = 1e-4`, measured with
-/// `foam run` (5 s; scales as 1e-4 / aqs_step), rounded up. At a rate, each law's
-/// estimate at 1e-3 (144 and 400 bubbles, rates 1e-2 and 1e-3, on one core of a loaded
-/// 2-core machine: 2-7 ms mean-field, 8 ms local) grows below 1e-3 as
-/// `(1e-3 / rate)^0.5` (measured at 900 bubbles: x10.6 at 1e-5, x96 at 1e-7 mean-field).
-pub const AQS_SECONDS_PER_BUBBLE_STRAIN: f64 = 6.0;
-
 impl Resources {
     /// The estimate for one run configuration.
     pub fn estimate(cfg: &Config) -> Resources {
         let n = cfg.system.n_bubbles as f64;
         let strain = cfg.shear.transient + cfg.shear.strain;
-        let per = match cfg.shear.protocol {
-            crate::protocol::ProtocolKind::Aqs => {
-                AQS_SECONDS_PER_BUBBLE_STRAIN * 1e-4 / cfg.shear.aqs_step()
-            }
-            // an oscillation's steps per accumulated strain are those of its peak rate or fewer
-            // a stress-controlled run's steps per strain are about those at its rate
-            crate::protocol::ProtocolKind::Rate
-            | crate::protocol::ProtocolKind::Oscillatory
-            | crate::protocol::ProtocolKind::Stress => {
-                let form = cfg.dynamics.dissipation.law().seconds_per_bubble_strain;
-                // below 1e-3 the steps per strain grow, as about rate^-0.5 at 900 bubbles
-                // (BENCHMARKS.md, cost against rate: 95x from 1e-3 to 1e-7 mean-field)
-                if cfg.shear.protocol == crate::protocol::ProtocolKind::Rate {
-                    form * (1e-3 / cfg.shear.rate).max(1.0).sqrt()
-                } else {
-                    form
-                }
-            }
-        };
+        let law = cfg.dynamics.dissipation.law().seconds_per_bubble_strain;
+        let per = cfg
+            .shear
+            .spec
+            .get()
+            .seconds_per_bubble_strain(law, cfg.shear.rate);
         let seconds = (3.0 * (60.0 + per * n * strain)).max(600.0).ceil() as u64;
         let bytes =
             100 * 1024 * 1024 + 2 * crate::simulation::memory::estimate(cfg.system.n_bubbles, cfg);

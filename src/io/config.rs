@@ -8,8 +8,7 @@
 use crate::dynamics::integrate::Method;
 use crate::dynamics::{DissipationForm, LocalSolver};
 use crate::model::packing::{PackingSpec, RadiusDistribution};
-use crate::protocol::aqs::AqsMethod;
-use crate::protocol::ProtocolKind;
+use crate::protocol::{Common, ProtocolKind, Spec};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use std::fmt;
 use std::path::Path;
@@ -65,34 +64,75 @@ pub struct Packing {
     pub max_iterations: u64,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+/// `[shear]`: the protocol, its rate, strain and transient, and the protocol's own keys
+/// ([`Spec`], defined with each protocol).
+#[derive(Debug, Clone, PartialEq)]
 pub struct Shear {
-    pub protocol: ProtocolKind,
     pub rate: f64,
     pub strain: f64,
     pub transient: f64,
-    // Keys of one protocol each: absent unless that protocol is chosen (PROTOCOL_KEYS).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub aqs_step: Option<f64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub aqs_force_tol: Option<f64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub aqs_max_relax: Option<f64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub aqs_resolution: Option<f64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub aqs_method: Option<AqsMethod>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub amplitude: Option<f64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub frequency: Option<f64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub stress: Option<f64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub plate_drag: Option<f64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub duration: Option<f64>,
+    /// The protocol (`shear.protocol`, [`Shear::protocol`]) with its own keys, read apart
+    /// from the others ([`Config::from_toml_str`]).
+    pub spec: Spec,
+}
+
+/// The keys of `[shear]` every protocol has.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields, default)]
+struct CommonShear {
+    protocol: ProtocolKind,
+    rate: f64,
+    strain: f64,
+    transient: f64,
+}
+
+impl Default for CommonShear {
+    fn default() -> CommonShear {
+        let s = Shear::default();
+        CommonShear {
+            protocol: s.protocol(),
+            rate: s.rate,
+            strain: s.strain,
+            transient: s.transient,
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for Shear {
+    /// The common keys; the protocol's own are taken out of the table before and read by
+    /// [`Spec::parse`], so here it has its defaults.
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Shear, D::Error> {
+        let c = CommonShear::deserialize(d)?;
+        Ok(Shear {
+            rate: c.rate,
+            strain: c.strain,
+            transient: c.transient,
+            spec: Spec::default_of(c.protocol),
+        })
+    }
+}
+
+impl Serialize for Shear {
+    /// The common keys, then the protocol's in its order.
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        #[derive(Serialize)]
+        struct Out<'a> {
+            protocol: ProtocolKind,
+            rate: f64,
+            strain: f64,
+            transient: f64,
+            #[serde(flatten)]
+            spec: &'a Spec,
+        }
+        Out {
+            protocol: self.protocol(),
+            rate: self.rate,
+            strain: self.strain,
+            transient: self.transient,
+            spec: &self.spec,
+        }
+        .serialize(s)
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -219,20 +259,10 @@ impl Default for Packing {
 impl Default for Shear {
     fn default() -> Self {
         Shear {
-            protocol: ProtocolKind::Rate,
             rate: 1e-3,
             strain: 5.0,
             transient: 1.0,
-            aqs_step: None,
-            aqs_force_tol: None,
-            aqs_max_relax: None,
-            aqs_resolution: None,
-            aqs_method: None,
-            amplitude: None,
-            frequency: None,
-            stress: None,
-            plate_drag: None,
-            duration: None,
+            spec: Spec::default(),
         }
     }
 }
@@ -450,167 +480,25 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     ),
 ];
 
-/// `shear.aqs_method`'s comment in `foam config`.
-pub const AQS_METHOD_DOC: &str = "continuation (Newton along stable branches of minima, each instability located to aqs_resolution and relaxed with the model's dynamics) | dynamics (affine steps of aqs_step, each relaxed with the model's dynamics)";
-
-/// The keys of `[shear]` that belong to one protocol: `(key, protocol, default, comment)`.
-/// A key of another protocol than the chosen one is refused; the chosen one's keys get
-/// their defaults.
-pub const PROTOCOL_KEYS: &[(&str, ProtocolKind, f64, &str)] = &[
-    (
-        "aqs_step",
-        ProtocolKind::Aqs,
-        1e-4,
-        "strain of each affine step, > 0; default from the convergence study in docs/VALIDATION.md",
-    ),
-    (
-        "aqs_force_tol",
-        ProtocolKind::Aqs,
-        1e-6,
-        "a step is relaxed when the largest interior force is below this (units F0), >= 1e-12",
-    ),
-    (
-        "aqs_max_relax",
-        ProtocolKind::Aqs,
-        1e7,
-        "limit on the relaxation time of one step (units tau_d), > 0",
-    ),
-    (
-        "aqs_resolution",
-        ProtocolKind::Aqs,
-        1e-6,
-        "aqs_method = continuation: strain within which an instability is located, in (0, aqs_step]",
-    ),
-    (
-        "amplitude",
-        ProtocolKind::Oscillatory,
-        0.01,
-        "strain amplitude gamma_0 of gamma_0 sin(omega t), > 0; shear.strain and shear.transient count accumulated strain, 4 gamma_0 per cycle",
-    ),
-    (
-        "frequency",
-        ProtocolKind::Oscillatory,
-        1e-2,
-        "angular frequency omega (units rad/tau_d), > 0",
-    ),
-    (
-        "stress",
-        ProtocolKind::Stress,
-        5e-3,
-        "applied shear stress sigma on the top plate (force per unit plate length, units F0/<R>), > 0; shear.strain and shear.transient count accumulated strain",
-    ),
-    (
-        "plate_drag",
-        ProtocolKind::Stress,
-        0.05,
-        "drag of the top plate per unit length zeta (units b/<R>), > 0: the plate moves at V = (sigma + F_foam/L_x)/zeta; in steady flow it takes zeta V of the applied stress",
-    ),
-    (
-        "duration",
-        ProtocolKind::Stress,
-        1e5,
-        "the run also ends at this time (units tau_d), > 0: below the yield stress the strain stops growing",
-    ),
-];
-
 impl Shear {
-    fn protocol_key(&mut self, key: &str) -> &mut Option<f64> {
-        match key {
-            "aqs_step" => &mut self.aqs_step,
-            "aqs_force_tol" => &mut self.aqs_force_tol,
-            "aqs_max_relax" => &mut self.aqs_max_relax,
-            "aqs_resolution" => &mut self.aqs_resolution,
-            "amplitude" => &mut self.amplitude,
-            "frequency" => &mut self.frequency,
-            "stress" => &mut self.stress,
-            "plate_drag" => &mut self.plate_drag,
-            "duration" => &mut self.duration,
-            _ => unreachable!("PROTOCOL_KEYS names only fields of Shear"),
-        }
-    }
-
-    /// Refuses keys of other protocols and fills in the chosen protocol's defaults.
-    fn resolve_protocol_keys(&mut self) -> Result<(), ConfigError> {
-        match (self.protocol == ProtocolKind::Aqs, self.aqs_method) {
-            (false, Some(_)) => {
-                return Err(ConfigError(format!(
-                    "shear.aqs_method belongs to shear.protocol = \"aqs\", not \"{}\"",
-                    self.protocol
-                )))
-            }
-            (true, None) => self.aqs_method = Some(AqsMethod::default()),
-            _ => {}
-        }
-        for &(key, owner, default, _) in PROTOCOL_KEYS {
-            let protocol = self.protocol;
-            let v = self.protocol_key(key);
-            match (owner == protocol, *v) {
-                (false, Some(_)) => {
-                    return Err(ConfigError(format!(
-                        "shear.{key} belongs to shear.protocol = \"{owner}\", not \"{protocol}\""
-                    )))
-                }
-                (true, None) => *v = Some(default),
-                _ => {}
-            }
-        }
-        Ok(())
-    }
-
-    /// `shear.aqs_step` (its default when not resolved).
-    pub fn aqs_step(&self) -> f64 {
-        self.aqs_step.unwrap_or(1e-4)
-    }
-
-    pub fn aqs_force_tol(&self) -> f64 {
-        self.aqs_force_tol.unwrap_or(1e-6)
-    }
-
-    pub fn aqs_max_relax(&self) -> f64 {
-        self.aqs_max_relax.unwrap_or(1e7)
-    }
-
-    pub fn aqs_resolution(&self) -> f64 {
-        self.aqs_resolution.unwrap_or(1e-6)
-    }
-
-    pub fn aqs_method(&self) -> AqsMethod {
-        self.aqs_method.unwrap_or_default()
+    /// `shear.protocol`: the protocol of [`Shear::spec`].
+    pub fn protocol(&self) -> ProtocolKind {
+        self.spec.kind()
     }
 
     /// The shear rate the protocol imposes (units 1/tau_d): `rate`, the peak rate
-    /// `gamma_0 omega` of an oscillation, 0 for quasistatic steps.
+    /// `gamma_0 omega` of an oscillation, 0 for quasistatic steps and a driven plate.
     pub fn imposed_rate(&self) -> f64 {
-        match self.protocol {
-            ProtocolKind::Rate => self.rate,
-            ProtocolKind::Aqs => 0.0,
-            ProtocolKind::Oscillatory => self.amplitude() * self.frequency(),
-            // not imposed: the plate's rate follows from the stress
-            ProtocolKind::Stress => 0.0,
+        self.spec.get().imposed_rate(self.rate)
+    }
+
+    /// What every protocol's run takes from the configuration.
+    pub fn common(&self, integrator: &Integrator) -> Common {
+        Common {
+            rate: self.rate,
+            tol: integrator.tol,
+            tol_strain: integrator.tol_strain,
         }
-    }
-
-    /// `shear.stress` (its default when not resolved).
-    pub fn stress(&self) -> f64 {
-        self.stress.unwrap_or(5e-3)
-    }
-
-    pub fn plate_drag(&self) -> f64 {
-        self.plate_drag.unwrap_or(0.05)
-    }
-
-    pub fn duration(&self) -> f64 {
-        self.duration.unwrap_or(1e5)
-    }
-
-    /// `shear.amplitude` (its default when not resolved).
-    pub fn amplitude(&self) -> f64 {
-        self.amplitude.unwrap_or(0.01)
-    }
-
-    /// `shear.frequency`, the angular frequency.
-    pub fn frequency(&self) -> f64 {
-        self.frequency.unwrap_or(1e-2)
     }
 }
 
@@ -648,14 +536,18 @@ pub fn commented_default() -> String {
         };
         out.push_str(&format!("{hash}{key} = {value}  # {doc}\n"));
         if *sec == "shear" && *key == "transient" {
-            out.push_str(&format!(
-                "# aqs_method = \"{}\"  # protocol = \"aqs\" only: {AQS_METHOD_DOC}\n",
-                AqsMethod::default()
-            ));
-            for (k, owner, default, doc) in PROTOCOL_KEYS {
-                out.push_str(&format!(
-                    "# {k} = {default:e}  # protocol = \"{owner}\" only: {doc}\n"
-                ));
+            for kind in Spec::KINDS {
+                let spec = Spec::default_of(kind);
+                let values = toml::Table::try_from(&spec).expect("a spec serialises");
+                for (k, doc) in spec.get().keys() {
+                    let value = match &values[*k] {
+                        toml::Value::Float(v) => format!("{v:e}"),
+                        v => v.to_string(),
+                    };
+                    out.push_str(&format!(
+                        "# {k} = {value}  # protocol = \"{kind}\" only: {doc}\n"
+                    ));
+                }
             }
         }
     }
@@ -726,30 +618,19 @@ pub const MIN_RADIUS_HALF_WIDTH: f64 = 1e-6;
 /// lies in `[1 - w, 1 + w]`; beyond, the rejection loop would run without end in effect.
 pub const MAX_SIGMA_OVER_HALF_WIDTH: f64 = 50.0;
 
-/// The smallest `shear.aqs_force_tol`: measured on 64 bubbles, both AQS methods relax to
-/// 1e-12, and the dynamics does not reach 1e-13 in minutes.
-pub const MIN_AQS_FORCE_TOL: f64 = 1e-12;
+pub use crate::protocol::aqs::{AQS_BACKGROUND_DRAG, MIN_AQS_FORCE_TOL};
 
-/// `dynamics.background_drag` under `shear.protocol = "aqs"` when not given. Without it a
-/// bubble whose contacts all lie inside the drag ramp has a mobility `~ delta_w / overlap`,
-/// the relaxation is stiff and RKC crawls: measured on 144 bubbles, aqs_step 4e-4, seed 2,
-/// one step at strain 0.3556 took 1.5 million integration steps (27.6 million evaluations,
-/// 1e5 tau_d); with 1e-3 the whole strain 1 took 8.4 s, no step more than 324 integration
-/// steps. The drag changes relaxation paths, not the minima.
-pub const AQS_BACKGROUND_DRAG: f64 = 1e-3;
-
-/// `integrator.method` when not given: the law's at a constant rate
-/// ([`crate::dynamics::Law::method_at_rate`]: ROS34PW2 for local drag, whose stages each
-/// cost one SPD solve that an explicit evaluation costs anyway, RKC for the pointwise
-/// laws, whose evaluations are cheap), RKC under the other protocols. AQS relaxations stall
-/// under ROS34PW2 (the prediction of contacts ahead holds a bubble), the stress protocol's
-/// moving plate has no W-matrix, and oscillatory shear is non-autonomous, which a W-method
-/// without a time derivative handles at reduced order.
-pub fn default_method(form: DissipationForm, protocol: ProtocolKind) -> Method {
-    match protocol {
-        ProtocolKind::Rate => form.law().method_at_rate,
-        ProtocolKind::Aqs | ProtocolKind::Oscillatory | ProtocolKind::Stress => Method::Rkc,
-    }
+/// `integrator.method` when not given: the protocol's rule
+/// ([`crate::protocol::ProtocolSpec::default_method`])
+/// given the law's method at a constant rate ([`crate::dynamics::Law::method_at_rate`]:
+/// ROS34PW2 for local drag, whose stages each cost one SPD solve that an explicit
+/// evaluation costs anyway, RKC for the pointwise laws, whose evaluations are cheap). The
+/// other protocols take RKC: AQS relaxations stall under ROS34PW2 (the prediction of
+/// contacts ahead holds a bubble), the stress protocol's moving plate has no W-matrix, and
+/// oscillatory shear is non-autonomous, which a W-method without a time derivative
+/// handles at reduced order.
+pub fn default_method(form: DissipationForm, spec: &Spec) -> Method {
+    spec.get().default_method(form.law().method_at_rate)
 }
 
 impl Config {
@@ -773,6 +654,18 @@ impl Config {
             given("integrator", "tol"),
             given("dynamics", "background_drag"),
         );
+        // the protocols' own keys are read apart, by the protocol chosen
+        let mut own = toml::Table::new();
+        if let Some(shear) = table.get_mut("shear").and_then(|t| t.as_table_mut()) {
+            let keys: Vec<String> = shear
+                .keys()
+                .filter(|k| Spec::owner_of(k).is_some())
+                .cloned()
+                .collect();
+            for k in keys {
+                own.insert(k.clone(), shear.remove(&k).expect("listed"));
+            }
+        }
         let mut cfg: Config = serde_path_to_error::deserialize(table).map_err(|e| {
             let path = e.path().to_string();
             let msg = clean_de_error(e.into_inner());
@@ -783,16 +676,28 @@ impl Config {
                 format!("{path}: {msg}")
             })
         })?;
+        let protocol = cfg.shear.protocol();
+        for k in own.keys() {
+            let owner = Spec::owner_of(k).expect("an owned key");
+            if owner != protocol {
+                return Err(ConfigError(format!(
+                    "shear.{k} belongs to shear.protocol = \"{owner}\", not \"{protocol}\""
+                )));
+            }
+        }
+        cfg.shear.spec = Spec::parse(protocol, own).map_err(|e| {
+            let path = e.path().to_string();
+            ConfigError(format!("shear.{path}: {}", clean_de_error(e.into_inner())))
+        })?;
         if !given_method {
-            cfg.integrator.method = default_method(cfg.dynamics.dissipation, cfg.shear.protocol);
+            cfg.integrator.method = default_method(cfg.dynamics.dissipation, &cfg.shear.spec);
         }
         if !given_tol {
             cfg.integrator.tol = cfg.integrator.method.default_tol();
         }
-        if !given_drag && cfg.shear.protocol == ProtocolKind::Aqs {
-            cfg.dynamics.background_drag = AQS_BACKGROUND_DRAG;
+        if let (false, Some(eps)) = (given_drag, cfg.shear.spec.get().background_drag()) {
+            cfg.dynamics.background_drag = eps;
         }
-        cfg.shear.resolve_protocol_keys()?;
         cfg.validate()?;
         Ok(cfg)
     }
@@ -893,42 +798,10 @@ impl Config {
             "must be in (0, 10]",
         )?;
         finite_positive("shear.strain", sh.strain)?;
-        for (key, v) in [
-            ("shear.aqs_step", sh.aqs_step),
-            ("shear.aqs_force_tol", sh.aqs_force_tol),
-            ("shear.aqs_max_relax", sh.aqs_max_relax),
-            ("shear.aqs_resolution", sh.aqs_resolution),
-            ("shear.amplitude", sh.amplitude),
-            ("shear.frequency", sh.frequency),
-            ("shear.stress", sh.stress),
-            ("shear.plate_drag", sh.plate_drag),
-            ("shear.duration", sh.duration),
-        ] {
-            if let Some(v) = v {
-                finite_positive(key, v)?;
-            }
-        }
-        if let Some(r) = sh.aqs_resolution {
-            let step = sh.aqs_step();
-            check(
-                r <= step,
-                "shear.aqs_resolution",
-                r,
-                &format!("must be <= shear.aqs_step = {step}"),
-            )?;
-        }
-        if let Some(f) = sh.aqs_force_tol {
-            check(
-                f >= MIN_AQS_FORCE_TOL,
-                "shear.aqs_force_tol",
-                f,
-                &format!(
-                    "must be >= {MIN_AQS_FORCE_TOL:e}: below it the round-off of the forces \
-                     (~1e-16 of each contact force, summed over the contacts and bubbles) \
-                     and of the energy keeps a relaxation from ever ending"
-                ),
-            )?;
-        }
+        sh.spec
+            .get()
+            .check()
+            .map_err(|e| err(&format!("shear.{}", e.key), e.value, &e.range))?;
         check(
             sh.transient.is_finite() && sh.transient >= 0.0,
             "shear.transient",
@@ -972,7 +845,7 @@ impl Config {
             i.tol,
             "integrator.tol and integrator.tol_strain cannot both be 0",
         )?;
-        if sh.protocol == ProtocolKind::Stress {
+        if sh.spec.get().drives_plate() {
             check(
                 i.tol > 0.0,
                 "integrator.tol",
@@ -987,7 +860,7 @@ impl Config {
             )?;
         }
         check(
-            !(s.boundary == Boundary::LeesEdwards && sh.protocol == ProtocolKind::Stress),
+            !(s.boundary == Boundary::LeesEdwards && sh.spec.get().drives_plate()),
             "system.boundary",
             "\"lees-edwards\"",
             "shear.protocol = \"stress\" drives the top plate, and Lees–Edwards boundaries have no plates: use system.boundary = \"plates\"",

@@ -14,7 +14,10 @@
 //!   Newton can finish in the new basin. Only there does the dissipation form matter.
 
 use super::continuation::{energy, shear_affine, Branch, BranchState, Followed};
-use super::{Advance, Protocol, ProtocolError, ProtocolKind, Relaxation, State};
+use super::{
+    check_key, positive_key, Advance, Common, KeyError, Protocol, ProtocolError, ProtocolKind,
+    ProtocolSpec, Relaxation, State,
+};
 use crate::dynamics::integrate::{IntegrationError, Integrator, Tolerance};
 use crate::dynamics::{Clock, Drive, Model};
 use crate::model::cancel;
@@ -41,6 +44,139 @@ impl fmt::Display for AqsMethod {
         })
     }
 }
+
+/// The keys of `protocol = "aqs"`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AqsSpec {
+    /// `shear.aqs_step`: the strain of each affine step, the longest step along a branch.
+    pub aqs_step: f64,
+    /// `shear.aqs_force_tol`: a state is relaxed below this largest force (units F0).
+    pub aqs_force_tol: f64,
+    /// `shear.aqs_max_relax`: the limit on one relaxation's time (units tau_d).
+    pub aqs_max_relax: f64,
+    /// `shear.aqs_resolution`: the strain within which an instability is located.
+    pub aqs_resolution: f64,
+    /// `shear.aqs_method`.
+    pub aqs_method: AqsMethod,
+}
+
+impl Default for AqsSpec {
+    fn default() -> AqsSpec {
+        AqsSpec {
+            aqs_step: 1e-4,
+            aqs_force_tol: 1e-6,
+            aqs_max_relax: 1e7,
+            aqs_resolution: 1e-6,
+            aqs_method: AqsMethod::default(),
+        }
+    }
+}
+
+/// The smallest `shear.aqs_force_tol`: measured on 64 bubbles, both AQS methods relax to
+/// 1e-12, and the dynamics does not reach 1e-13 in minutes.
+pub const MIN_AQS_FORCE_TOL: f64 = 1e-12;
+
+/// `dynamics.background_drag` under AQS when not given. Without it a bubble whose
+/// contacts all lie inside the drag ramp has a mobility `~ delta_w / overlap`, the
+/// relaxation is stiff and RKC crawls: measured on 144 bubbles, aqs_step 4e-4, seed 2, one
+/// step at strain 0.3556 took 1.5 million integration steps (27.6 million evaluations,
+/// 1e5 tau_d); with 1e-3 the whole strain 1 took 8.4 s, no step more than 324 integration
+/// steps. The drag changes relaxation paths, not the minima.
+pub const AQS_BACKGROUND_DRAG: f64 = 1e-3;
+
+impl ProtocolSpec for AqsSpec {
+    fn keys(&self) -> &'static [(&'static str, &'static str)] {
+        &[
+            (
+                "aqs_step",
+                "strain of each affine step, > 0; default from the convergence study in docs/VALIDATION.md",
+            ),
+            (
+                "aqs_force_tol",
+                "a step is relaxed when the largest interior force is below this (units F0), >= 1e-12",
+            ),
+            (
+                "aqs_max_relax",
+                "limit on the relaxation time of one step (units tau_d), > 0",
+            ),
+            (
+                "aqs_resolution",
+                "aqs_method = continuation: strain within which an instability is located, in (0, aqs_step]",
+            ),
+            (
+                "aqs_method",
+                "continuation (Newton along stable branches of minima, each instability located to aqs_resolution and relaxed with the model's dynamics) | dynamics (affine steps of aqs_step, each relaxed with the model's dynamics)",
+            ),
+        ]
+    }
+
+    fn check(&self) -> Result<(), KeyError> {
+        positive_key("aqs_step", self.aqs_step)?;
+        positive_key("aqs_force_tol", self.aqs_force_tol)?;
+        positive_key("aqs_max_relax", self.aqs_max_relax)?;
+        positive_key("aqs_resolution", self.aqs_resolution)?;
+        let step = self.aqs_step;
+        check_key(
+            self.aqs_resolution <= step,
+            "aqs_resolution",
+            self.aqs_resolution,
+            &format!("must be <= shear.aqs_step = {step}"),
+        )?;
+        check_key(
+            self.aqs_force_tol >= MIN_AQS_FORCE_TOL,
+            "aqs_force_tol",
+            self.aqs_force_tol,
+            &format!(
+                "must be >= {MIN_AQS_FORCE_TOL:e}: below it the round-off of the forces \
+                 (~1e-16 of each contact force, summed over the contacts and bubbles) \
+                 and of the energy keeps a relaxation from ever ending"
+            ),
+        )
+    }
+
+    /// A strain step of `aqs_step` may err by `tol + tol_strain aqs_step` in all.
+    fn build(&self, run: &Common, _lx: f64) -> Box<dyn Protocol> {
+        Box::new(Aqs {
+            step: self.aqs_step,
+            force_tol: self.aqs_force_tol,
+            max_relax: self.aqs_max_relax,
+            tol: Tolerance::absolute(run.tol + run.tol_strain * self.aqs_step),
+            method: self.aqs_method,
+            branch: Branch::new(self.aqs_resolution, self.aqs_force_tol),
+            pending: None,
+            before: Vec::new(),
+            before_last: Vec::new(),
+            origin: Vec::new(),
+        })
+    }
+
+    /// Relaxation at fixed strain: none.
+    fn imposed_rate(&self, _rate: f64) -> f64 {
+        0.0
+    }
+
+    fn background_drag(&self) -> Option<f64> {
+        Some(AQS_BACKGROUND_DRAG)
+    }
+
+    fn relaxes(&self) -> bool {
+        true
+    }
+
+    fn min_states(&self, strain: f64, _rate: f64, _h_max: f64) -> f64 {
+        strain / self.aqs_step
+    }
+
+    /// [`AQS_SECONDS_PER_BUBBLE_STRAIN`] at `aqs_step = 1e-4`, as `1e-4 / aqs_step`.
+    fn seconds_per_bubble_strain(&self, _law: f64, _rate: f64) -> f64 {
+        AQS_SECONDS_PER_BUBBLE_STRAIN * 1e-4 / self.aqs_step
+    }
+}
+
+/// Seconds per bubble per unit of strain under AQS at `aqs_step = 1e-4`, measured with
+/// `foam run` (5 s), rounded up.
+pub const AQS_SECONDS_PER_BUBBLE_STRAIN: f64 = 6.0;
 
 /// Quasistatic shear in steps of `step`.
 pub struct Aqs {

@@ -12,11 +12,221 @@ pub mod oscillatory;
 pub mod rate;
 pub mod stress;
 
-use crate::dynamics::integrate::{IntegrationError, Integrator, V2};
+use crate::dynamics::integrate::{IntegrationError, Integrator, Method, Tolerance, V2};
 use crate::dynamics::Model;
 use crate::model::StateError;
 use serde::{Deserialize, Serialize};
 use std::fmt;
+
+/// A protocol's own keys of `[shear]` (beyond `protocol`, `rate`, `strain` and
+/// `transient`, which every run has), with their defaults, comments and checks, and what
+/// the run takes from them. Each protocol defines its spec beside itself; [`Spec`] names
+/// them.
+pub trait ProtocolSpec: fmt::Debug {
+    /// `(key, comment)` of each of its keys, in file order (`foam config`).
+    fn keys(&self) -> &'static [(&'static str, &'static str)];
+
+    /// Checks each value against its allowed range.
+    fn check(&self) -> Result<(), KeyError>;
+
+    /// The protocol, for a foam of width `lx` (units ⟨R⟩) under the run's common settings.
+    fn build(&self, run: &Common, lx: f64) -> Box<dyn Protocol>;
+
+    /// The shear rate it imposes (units 1/tau_d), for the error per unit strain and the
+    /// summary: `shear.rate` at a constant rate, 0 where none is imposed.
+    fn imposed_rate(&self, rate: f64) -> f64;
+
+    /// `integrator.method` by default, given the drag law's at a constant rate: RKC
+    /// unless the protocol is one at a constant rate.
+    fn default_method(&self, _at_rate: Method) -> Method {
+        Method::Rkc
+    }
+
+    /// `dynamics.background_drag` by default, if the protocol needs one.
+    fn background_drag(&self) -> Option<f64> {
+        None
+    }
+
+    /// Whether it drives the top plate by a force (it needs a top plate, and the linearly
+    /// implicit integrators have no Jacobian for a moving plate).
+    fn drives_plate(&self) -> bool {
+        false
+    }
+
+    /// Whether each state is a relaxation at fixed strain (the run writes `aqs.csv`).
+    fn relaxes(&self) -> bool {
+        false
+    }
+
+    /// A lower bound on the accepted states of a run of `strain` (the run's cost
+    /// estimate): at least one per `h_max` of time, or per quasistatic step.
+    fn min_states(&self, _strain: f64, _rate: f64, _h_max: f64) -> f64 {
+        0.0
+    }
+
+    /// Seconds per bubble per unit strain of a run, for cluster time estimates, given the
+    /// drag law's at rate 1e-3 ([`crate::dynamics::Law::seconds_per_bubble_strain`]):
+    /// about the law's by default (an oscillation's steps per accumulated strain are
+    /// those of its peak rate or fewer, a stress-controlled run's about those at its rate).
+    fn seconds_per_bubble_strain(&self, law: f64, _rate: f64) -> f64 {
+        law
+    }
+}
+
+/// What every protocol's run has, from `[shear]` and `[integrator]`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Common {
+    /// `shear.rate` (units 1/tau_d).
+    pub rate: f64,
+    /// `integrator.tol`: the error allowed per step.
+    pub tol: f64,
+    /// `integrator.tol_strain`: and per unit of imposed strain.
+    pub tol_strain: f64,
+}
+
+impl Common {
+    /// `tol + tol_strain gamma_dot h` for a step of `h` at the imposed rate `rate`.
+    pub fn tolerance(&self, rate: f64) -> Tolerance {
+        Tolerance {
+            abs: self.tol,
+            per_time: self.tol_strain * rate,
+        }
+    }
+}
+
+/// A protocol's keys that do not read, with the path of the key.
+pub type SpecError = serde_path_to_error::Error<toml::de::Error>;
+
+/// A value of a protocol's key out of its range: the key, the value, the rule.
+#[derive(Debug, Clone, PartialEq)]
+pub struct KeyError {
+    /// The key of `[shear]`.
+    pub key: &'static str,
+    /// Its value.
+    pub value: f64,
+    /// What it must be.
+    pub range: String,
+}
+
+/// Refuses `value` of `key` unless `ok`.
+pub fn check_key(ok: bool, key: &'static str, value: f64, range: &str) -> Result<(), KeyError> {
+    if ok {
+        Ok(())
+    } else {
+        Err(KeyError {
+            key,
+            value,
+            range: range.to_string(),
+        })
+    }
+}
+
+/// Refuses a value of `key` that is not a finite number > 0.
+pub fn positive_key(key: &'static str, value: f64) -> Result<(), KeyError> {
+    check_key(
+        value.is_finite() && value > 0.0,
+        key,
+        value,
+        "must be a finite number > 0",
+    )
+}
+
+/// The chosen protocol's own keys, one variant per protocol: adding a protocol is its
+/// module (the protocol and its spec), a [`ProtocolKind`] and a variant here with its arms.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum Spec {
+    /// `protocol = "rate"`.
+    Rate(rate::RateSpec),
+    /// `protocol = "aqs"`.
+    Aqs(aqs::AqsSpec),
+    /// `protocol = "oscillatory"`.
+    Oscillatory(oscillatory::OscillatorySpec),
+    /// `protocol = "stress"`.
+    Stress(stress::StressSpec),
+}
+
+impl Default for Spec {
+    fn default() -> Spec {
+        Spec::Rate(rate::RateSpec {})
+    }
+}
+
+impl Spec {
+    /// Every protocol, in the order of [`ProtocolKind`].
+    pub const KINDS: [ProtocolKind; 4] = [
+        ProtocolKind::Rate,
+        ProtocolKind::Aqs,
+        ProtocolKind::Oscillatory,
+        ProtocolKind::Stress,
+    ];
+
+    /// The protocol's keys with their defaults.
+    pub fn default_of(kind: ProtocolKind) -> Spec {
+        match kind {
+            ProtocolKind::Rate => Spec::Rate(Default::default()),
+            ProtocolKind::Aqs => Spec::Aqs(Default::default()),
+            ProtocolKind::Oscillatory => Spec::Oscillatory(Default::default()),
+            ProtocolKind::Stress => Spec::Stress(Default::default()),
+        }
+    }
+
+    /// The keys of protocol `kind` read from `table` (keys absent take their defaults,
+    /// keys it does not know are refused by name); the error with the key's path.
+    pub fn parse(kind: ProtocolKind, table: toml::Table) -> Result<Spec, SpecError> {
+        fn read<T: serde::de::DeserializeOwned>(table: toml::Table) -> Result<T, SpecError> {
+            serde_path_to_error::deserialize(table)
+        }
+        Ok(match kind {
+            ProtocolKind::Rate => Spec::Rate(read(table)?),
+            ProtocolKind::Aqs => Spec::Aqs(read(table)?),
+            ProtocolKind::Oscillatory => Spec::Oscillatory(read(table)?),
+            ProtocolKind::Stress => Spec::Stress(read(table)?),
+        })
+    }
+
+    /// The protocol these keys belong to.
+    pub fn kind(&self) -> ProtocolKind {
+        match self {
+            Spec::Rate(_) => ProtocolKind::Rate,
+            Spec::Aqs(_) => ProtocolKind::Aqs,
+            Spec::Oscillatory(_) => ProtocolKind::Oscillatory,
+            Spec::Stress(_) => ProtocolKind::Stress,
+        }
+    }
+
+    /// The spec behind the protocols' common trait.
+    pub fn get(&self) -> &dyn ProtocolSpec {
+        match self {
+            Spec::Rate(s) => s,
+            Spec::Aqs(s) => s,
+            Spec::Oscillatory(s) => s,
+            Spec::Stress(s) => s,
+        }
+    }
+
+    /// The protocol that owns `key`, if any does.
+    pub fn owner_of(key: &str) -> Option<ProtocolKind> {
+        Spec::KINDS.into_iter().find(|&k| {
+            Spec::default_of(k)
+                .get()
+                .keys()
+                .iter()
+                .any(|(n, _)| *n == key)
+        })
+    }
+
+    /// The keys and their values as messages show them: `shear.amplitude = 0.01, ...`.
+    pub fn describe(&self) -> String {
+        let table = toml::Table::try_from(self).unwrap_or_default();
+        self.get()
+            .keys()
+            .iter()
+            .filter_map(|(k, _)| table.get(*k).map(|v| format!("shear.{k} = {v}")))
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+}
 
 /// `shear.protocol`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -179,5 +389,71 @@ pub trait Protocol: Send {
 
     fn restore(&mut self, _state: serde_json::Value) -> Result<(), StateError> {
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Each protocol's spec names its keys in the order it writes them, has defaults
+    /// within its own checks, reads an empty table as its defaults and refuses a key of
+    /// another protocol by name; every key has one owner.
+    #[test]
+    fn every_spec_owns_its_keys() {
+        for kind in Spec::KINDS {
+            let spec = Spec::default_of(kind);
+            assert_eq!(spec.kind(), kind);
+            spec.get().check().unwrap();
+            let written: Vec<String> = toml::Table::try_from(&spec)
+                .unwrap()
+                .keys()
+                .cloned()
+                .collect();
+            let mut named: Vec<String> = spec
+                .get()
+                .keys()
+                .iter()
+                .map(|(k, _)| k.to_string())
+                .collect();
+            named.sort();
+            assert_eq!(written, named, "{kind}");
+            for (k, doc) in spec.get().keys() {
+                assert_eq!(Spec::owner_of(k), Some(kind), "{k}");
+                assert!(!doc.is_empty());
+            }
+            assert_eq!(Spec::parse(kind, toml::Table::new()).unwrap(), spec);
+            let other = if kind == ProtocolKind::Aqs {
+                "amplitude"
+            } else {
+                "aqs_step"
+            };
+            let mut t = toml::Table::new();
+            t.insert(other.into(), toml::Value::Float(1.0));
+            let e = Spec::parse(kind, t).unwrap_err().to_string();
+            assert!(e.contains(other), "{kind}: {e}");
+        }
+    }
+
+    /// A value out of range is refused with its key; the AQS resolution is bounded by
+    /// its step.
+    #[test]
+    fn checks_name_the_key() {
+        let mut aqs = aqs::AqsSpec::default();
+        aqs.aqs_resolution = 2.0 * aqs.aqs_step;
+        let e = Spec::Aqs(aqs).get().check().unwrap_err();
+        assert_eq!(e.key, "aqs_resolution");
+        let stress = stress::StressSpec {
+            duration: -1.0,
+            ..Default::default()
+        };
+        assert_eq!(
+            Spec::Stress(stress).get().check().unwrap_err().key,
+            "duration"
+        );
+        assert_eq!(
+            Spec::Oscillatory(Default::default()).describe(),
+            "shear.amplitude = 0.01, shear.frequency = 0.01"
+        );
     }
 }

@@ -12,10 +12,64 @@
 //! and event durations are scheduled) is the accumulated strain `int |d gamma|`, which is
 //! monotone; one cycle is `4 gamma_0` of it.
 
-use super::{Advance, Protocol, ProtocolError, ProtocolKind, State};
+use super::{
+    positive_key, Advance, Common, KeyError, Protocol, ProtocolError, ProtocolKind, ProtocolSpec,
+    State,
+};
 use crate::dynamics::integrate::{Integrator, Tolerance};
 use crate::dynamics::{Clock, Drive, Model};
+use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
+
+/// The keys of `protocol = "oscillatory"`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OscillatorySpec {
+    /// `shear.amplitude`: the strain amplitude `gamma_0`.
+    pub amplitude: f64,
+    /// `shear.frequency`: the angular frequency `omega` (units rad/tau_d).
+    pub frequency: f64,
+}
+
+impl Default for OscillatorySpec {
+    fn default() -> OscillatorySpec {
+        OscillatorySpec {
+            amplitude: 0.01,
+            frequency: 1e-2,
+        }
+    }
+}
+
+impl ProtocolSpec for OscillatorySpec {
+    fn keys(&self) -> &'static [(&'static str, &'static str)] {
+        &[
+            (
+                "amplitude",
+                "strain amplitude gamma_0 of gamma_0 sin(omega t), > 0; shear.strain and shear.transient count accumulated strain, 4 gamma_0 per cycle",
+            ),
+            ("frequency", "angular frequency omega (units rad/tau_d), > 0"),
+        ]
+    }
+
+    fn check(&self) -> Result<(), KeyError> {
+        positive_key("amplitude", self.amplitude)?;
+        positive_key("frequency", self.frequency)
+    }
+
+    /// The error per unit strain at the peak rate `gamma_0 omega`.
+    fn build(&self, run: &Common, _lx: f64) -> Box<dyn Protocol> {
+        Box::new(Oscillatory {
+            amplitude: self.amplitude,
+            omega: self.frequency,
+            tol: run.tolerance(self.imposed_rate(run.rate)),
+        })
+    }
+
+    /// The peak rate `gamma_0 omega`.
+    fn imposed_rate(&self, _rate: f64) -> f64 {
+        self.amplitude * self.frequency
+    }
+}
 
 /// Pieces of the drive polygon per period (a multiple of 4).
 pub const PIECES_PER_CYCLE: u64 = 256;

@@ -1,8 +1,51 @@
 //! Shear at a constant rate between the plates (MODEL.md §5): `gamma = gamma_dot t`.
 
-use super::{Advance, Protocol, ProtocolError, ProtocolKind, State};
-use crate::dynamics::integrate::{Integrator, Tolerance};
+use super::{
+    Advance, Common, KeyError, Protocol, ProtocolError, ProtocolKind, ProtocolSpec, State,
+};
+use crate::dynamics::integrate::{Integrator, Method, Tolerance};
 use crate::dynamics::{Drive, Model};
+use serde::{Deserialize, Serialize};
+
+/// `protocol = "rate"` has no keys of its own: its rate is `shear.rate`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RateSpec {}
+
+impl ProtocolSpec for RateSpec {
+    fn keys(&self) -> &'static [(&'static str, &'static str)] {
+        &[]
+    }
+
+    fn check(&self) -> Result<(), KeyError> {
+        Ok(())
+    }
+
+    fn build(&self, run: &Common, _lx: f64) -> Box<dyn Protocol> {
+        Box::new(Rate {
+            rate: run.rate,
+            tol: run.tolerance(run.rate),
+        })
+    }
+
+    fn imposed_rate(&self, rate: f64) -> f64 {
+        rate
+    }
+
+    fn default_method(&self, at_rate: Method) -> Method {
+        at_rate
+    }
+
+    fn min_states(&self, strain: f64, rate: f64, h_max: f64) -> f64 {
+        strain / (rate * h_max)
+    }
+
+    /// Below 1e-3 the steps per strain grow, as about `rate^-0.5` at 900 bubbles
+    /// (BENCHMARKS.md, cost against rate: 95x from 1e-3 to 1e-7 mean-field).
+    fn seconds_per_bubble_strain(&self, law: f64, rate: f64) -> f64 {
+        law * (1e-3 / rate).max(1.0).sqrt()
+    }
+}
 
 /// Constant-rate shear: one accepted integration step per advance.
 pub struct Rate {

@@ -20,9 +20,82 @@
 //! (the plate may recoil), and a run also ends at `shear.duration`: below the yield stress
 //! the strain creeps and stops, so a run to a strain would never end.
 
-use super::{Advance, Protocol, ProtocolError, ProtocolKind, State};
+use super::{
+    positive_key, Advance, Common, KeyError, Protocol, ProtocolError, ProtocolKind, ProtocolSpec,
+    State,
+};
 use crate::dynamics::integrate::{Integrator, Tolerance, V2};
 use crate::dynamics::{Drive, Model, PlateDrive};
+use serde::{Deserialize, Serialize};
+
+/// The keys of `protocol = "stress"`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StressSpec {
+    /// `shear.stress`: the applied shear stress `sigma` (units F0/⟨R⟩).
+    pub stress: f64,
+    /// `shear.plate_drag`: the plate's drag per unit length `zeta` (units b/⟨R⟩).
+    pub plate_drag: f64,
+    /// `shear.duration`: the run also ends at this time (units tau_d).
+    pub duration: f64,
+}
+
+impl Default for StressSpec {
+    fn default() -> StressSpec {
+        StressSpec {
+            stress: 5e-3,
+            plate_drag: 0.05,
+            duration: 1e5,
+        }
+    }
+}
+
+impl ProtocolSpec for StressSpec {
+    fn keys(&self) -> &'static [(&'static str, &'static str)] {
+        &[
+            (
+                "stress",
+                "applied shear stress sigma on the top plate (force per unit plate length, units F0/<R>), > 0; shear.strain and shear.transient count accumulated strain",
+            ),
+            (
+                "plate_drag",
+                "drag of the top plate per unit length zeta (units b/<R>), > 0: the plate moves at V = (sigma + F_foam/L_x)/zeta; in steady flow it takes zeta V of the applied stress",
+            ),
+            (
+                "duration",
+                "the run also ends at this time (units tau_d), > 0: below the yield stress the strain stops growing",
+            ),
+        ]
+    }
+
+    fn check(&self) -> Result<(), KeyError> {
+        positive_key("stress", self.stress)?;
+        positive_key("plate_drag", self.plate_drag)?;
+        positive_key("duration", self.duration)
+    }
+
+    /// No rate is imposed, so no error per unit strain either.
+    fn build(&self, run: &Common, lx: f64) -> Box<dyn Protocol> {
+        Box::new(Stress {
+            drive: PlateDrive {
+                force: self.stress * lx,
+                drag: self.plate_drag * lx,
+            },
+            duration: self.duration,
+            tol: run.tolerance(0.0),
+            before: Vec::new(),
+        })
+    }
+
+    /// Not imposed: the plate's rate follows from the stress.
+    fn imposed_rate(&self, _rate: f64) -> f64 {
+        0.0
+    }
+
+    fn drives_plate(&self) -> bool {
+        true
+    }
+}
 
 /// Shear under a constant applied stress.
 pub struct Stress {

@@ -1,15 +1,10 @@
 //! The parts of a simulation as a configuration describes them.
 
-use crate::dynamics::integrate::{Settings, Tolerance};
+use crate::dynamics::integrate::Settings;
 use crate::dynamics::{DragSettings, Model};
 use crate::io::config::Config;
 use crate::model::Foam;
-use crate::protocol::aqs::Aqs;
-use crate::protocol::continuation::Branch;
-use crate::protocol::oscillatory::Oscillatory;
-use crate::protocol::rate::Rate;
-use crate::protocol::stress::Stress;
-use crate::protocol::{Protocol, ProtocolKind, State};
+use crate::protocol::{Protocol, State};
 
 /// The right-hand side for `foam`: its dissipation law, drag ramp, and a neighbour list of
 /// the pairs that may touch (T1 neighbours beyond contact have their own list, kept by
@@ -51,51 +46,8 @@ pub fn integrator_settings(cfg: &Config) -> Settings {
     }
 }
 
-/// The error allowed per integration step: `tol + tol_strain * (strain of the step)`
-/// (under oscillation, at the peak rate `gamma_0 omega`).
-pub fn tolerance(cfg: &Config) -> Tolerance {
-    Tolerance {
-        abs: cfg.integrator.tol,
-        per_time: cfg.integrator.tol_strain * cfg.shear.imposed_rate(),
-    }
-}
-
 /// The protocol of `cfg` for a foam whose box is `foam_lx` wide.
 pub fn protocol(cfg: &Config, foam_lx: f64) -> Box<dyn Protocol> {
-    let sh = &cfg.shear;
-    match sh.protocol {
-        ProtocolKind::Rate => Box::new(Rate {
-            rate: sh.rate,
-            tol: tolerance(cfg),
-        }),
-        ProtocolKind::Aqs => Box::new(Aqs {
-            step: sh.aqs_step(),
-            force_tol: sh.aqs_force_tol(),
-            max_relax: sh.aqs_max_relax(),
-            // a strain step of aqs_step may err by tol + tol_strain aqs_step in all
-            tol: Tolerance::absolute(
-                cfg.integrator.tol + cfg.integrator.tol_strain * sh.aqs_step(),
-            ),
-            method: sh.aqs_method(),
-            branch: Branch::new(sh.aqs_resolution(), sh.aqs_force_tol()),
-            pending: None,
-            before: Vec::new(),
-            before_last: Vec::new(),
-            origin: Vec::new(),
-        }),
-        ProtocolKind::Oscillatory => Box::new(Oscillatory {
-            amplitude: sh.amplitude(),
-            omega: sh.frequency(),
-            tol: tolerance(cfg),
-        }),
-        ProtocolKind::Stress => Box::new(Stress {
-            drive: crate::dynamics::PlateDrive {
-                force: sh.stress() * foam_lx,
-                drag: sh.plate_drag() * foam_lx,
-            },
-            duration: sh.duration(),
-            tol: tolerance(cfg),
-            before: Vec::new(),
-        }),
-    }
+    let common = cfg.shear.common(&cfg.integrator);
+    cfg.shear.spec.get().build(&common, foam_lx)
 }

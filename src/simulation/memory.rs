@@ -66,16 +66,12 @@ const BYTES_PER_BUBBLE_FRAME: f64 = 50.0;
 /// and per `aqs_step` of AQS, at `STEP_SECONDS_PER_BUBBLE` each, and at least the seconds
 /// per bubble and strain of the Slurm estimate.
 pub fn output_and_time(n: usize, cfg: &Config) -> (f64, f64) {
-    use crate::protocol::ProtocolKind;
     let strain = cfg.shear.transient + cfg.shear.strain;
     let n = n as f64;
     let mut rows = strain / cfg.output.interval;
-    let mut steps = match cfg.shear.protocol {
-        ProtocolKind::Aqs => strain / cfg.shear.aqs_step(),
-        ProtocolKind::Rate => strain / (cfg.shear.rate * cfg.integrator.h_max),
-        ProtocolKind::Oscillatory | ProtocolKind::Stress => 0.0,
-    };
-    if cfg.shear.protocol == ProtocolKind::Aqs {
+    let spec = cfg.shear.spec.get();
+    let mut steps = spec.min_states(strain, cfg.shear.rate, cfg.integrator.h_max);
+    if spec.relaxes() {
         rows += steps;
     }
     let frames = if cfg.output.trajectory_interval > 0.0 {
@@ -108,10 +104,11 @@ pub fn check_output_and_time(n: usize, cfg: &Config, force: bool) -> Result<()> 
             bytes,
             num(cfg.output.interval),
             num(cfg.output.trajectory_interval),
-            if cfg.shear.protocol == crate::protocol::ProtocolKind::Aqs {
-                format!(" and a row of aqs.csv per shear.aqs_step = {}", num(cfg.shear.aqs_step()))
-            } else {
-                String::new()
+            match &cfg.shear.spec {
+                crate::protocol::Spec::Aqs(a) => {
+                    format!(" and a row of aqs.csv per shear.aqs_step = {}", num(a.aqs_step))
+                }
+                _ => String::new(),
             },
             num(cfg.shear.transient + cfg.shear.strain)
         );

@@ -376,19 +376,10 @@ impl Simulation {
                 "the checkpoint's time {} and strain {} do not fit shear.protocol = \"{}\" ({}) and a total strain of {total}",
                 st.t,
                 st.strain,
-                cfg.shear.protocol,
-                match cfg.shear.protocol {
-                    crate::protocol::ProtocolKind::Oscillatory => format!(
-                        "amplitude {}, frequency {}",
-                        cfg.shear.amplitude(),
-                        cfg.shear.frequency()
-                    ),
-                    crate::protocol::ProtocolKind::Stress => format!(
-                        "stress {}, duration {}",
-                        cfg.shear.stress(),
-                        cfg.shear.duration()
-                    ),
-                    _ => format!("shear.rate = {}", cfg.shear.rate),
+                cfg.shear.protocol(),
+                match &cfg.shear.spec {
+                    crate::protocol::Spec::Rate(_) => format!("shear.rate = {}", cfg.shear.rate),
+                    spec => spec.describe(),
                 }
             ))
             .into());

@@ -23,7 +23,7 @@ use crate::io::summary::{self, Status, Summary};
 use crate::io::tables::Table;
 use crate::measure::stats::event_rate;
 use crate::model::{packing, Foam, Kind};
-use crate::protocol::{ProtocolError, ProtocolKind};
+use crate::protocol::{ProtocolError, Spec};
 use crate::simulation::outputs::{aqs_row, timeseries_row, CsvOutput, Trajectory};
 use crate::simulation::{Error, Output, Saved, Simulation, StepView, Trigger};
 use anyhow::{anyhow, bail, Context, Result};
@@ -282,7 +282,7 @@ fn add_outputs(
         timeseries_row,
         state("timeseries")?,
     )?);
-    if cfg.shear.protocol == ProtocolKind::Aqs {
+    if cfg.shear.spec.get().relaxes() {
         sim.add_output(table(
             "aqs",
             dir.join(run_folder::AQS),
@@ -318,23 +318,22 @@ fn shear(
     let total = cfg.shear.transient + cfg.shear.strain;
     sim.add_output(Box::new(progress::Reports::new(progress, total)));
     let every = cfg.output.checkpoint_interval;
-    let stress = cfg.shear.protocol == ProtocolKind::Stress;
-    let trigger = match every > 0.0 {
-        // a stress-controlled foam may stop straining: it also checkpoints every
-        // hundredth of its duration
-        true if stress => Trigger::StrainOrTime {
+    // a stress-controlled foam may stop straining: it also ends at its duration, and
+    // checkpoints every hundredth of it
+    let duration = match &cfg.shear.spec {
+        Spec::Stress(s) => Some(s.duration),
+        _ => None,
+    };
+    let trigger = match (every > 0.0, duration) {
+        (true, Some(d)) => Trigger::StrainOrTime {
             strain: every,
-            time: cfg.shear.duration() / 100.0,
+            time: d / 100.0,
         },
-        true => Trigger::Every(every),
+        (true, None) => Trigger::Every(every),
         // no grid: only a signal makes one
-        false => Trigger::AtEnd,
+        (false, _) => Trigger::AtEnd,
     };
-    let end_time = if stress {
-        cfg.shear.duration()
-    } else {
-        f64::INFINITY
-    };
+    let end_time = duration.unwrap_or(f64::INFINITY);
     // a fresh run has no checkpoint until its first; a resumed one starts at its own
     let last = out_dir
         .join(checkpoint::FILE)
@@ -402,7 +401,7 @@ fn finish(
         seed: cfg.system.seed,
         lx: start.bx.lx,
         ly: start.bx.ly,
-        protocol: cfg.shear.protocol,
+        protocol: cfg.shear.protocol(),
         boundary: cfg.system.boundary,
         method: cfg.integrator.method,
         proximity: cfg.proximity(),
@@ -431,18 +430,18 @@ fn finish(
     summary.stress_xy_sem = m.stress_xy.sem();
     summary.pressure_mean = m.pressure.mean();
     summary.pressure_sem = m.pressure.sem();
-    if cfg.shear.protocol == ProtocolKind::Oscillatory {
-        summary.amplitude = Some(cfg.shear.amplitude());
-        summary.frequency = Some(cfg.shear.frequency());
+    if let Spec::Oscillatory(o) = &cfg.shear.spec {
+        summary.amplitude = Some(o.amplitude);
+        summary.frequency = Some(o.frequency);
         if let Some((g1, g2, n)) = m.moduli.as_ref().and_then(|m| m.moduli()) {
             summary.storage_modulus = Some(g1);
             summary.loss_modulus = Some(g2);
             summary.cycles_measured = Some(n);
         }
     }
-    if cfg.shear.protocol == ProtocolKind::Stress {
-        summary.stress_applied = Some(cfg.shear.stress());
-        summary.plate_drag = Some(cfg.shear.plate_drag());
+    if let Spec::Stress(s) = &cfg.shear.spec {
+        summary.stress_applied = Some(s.stress);
+        summary.plate_drag = Some(s.plate_drag);
         summary.time_end = Some(sim.state.t);
         summary.strain_end = Some(sim.state.strain);
         summary.stress_xy_time_mean = m.stress_xy_in_time.as_ref().and_then(|s| s.mean());
