@@ -25,6 +25,8 @@
 // Numerical kernels index several parallel arrays with one bubble index; iterator zips of
 // four slices read worse than the index they replace.
 #![allow(clippy::needless_range_loop)]
+// every public item says what it is, with its units (checked by the build)
+#![deny(missing_docs)]
 
 #[cfg(feature = "cli")]
 pub mod app;

@@ -122,9 +122,9 @@ fn drop_render_shows_the_changed_bubbles(run: &Path) {
     let largest = rows
         .iter()
         .filter(|d| d.counted)
-        .map(|d| d.delta_e_over_eb)
+        .map(|d| d.ratio())
         .fold(0.0, f64::max);
-    assert_eq!(drop.delta_e_over_eb, largest, "not the largest drop");
+    assert_eq!(drop.ratio(), largest, "not the largest drop");
     // the states at the drop's start and end, from the library
     let cfg = foam::io::config::Config::load(Some(&run.join(run_folder::CONFIG)), &[]).unwrap();
     let start = foam::io::files::read_foam_csv(&run.join(run_folder::START)).unwrap();

@@ -350,12 +350,12 @@ pub fn analyze(
             });
             let frac = d.n_changed as f64 / n_bub;
             scatter.push(ScatterRow {
-                delta_e_over_eb: d.delta_e_over_eb,
+                delta_e_over_eb: d.ratio(),
                 n_changed: d.n_changed,
                 n_over_nbub: frac,
                 run: run.label.clone(),
             });
-            delta_e.push(d.delta_e_over_eb);
+            delta_e.push(d.ratio());
             n_frac.push(frac);
             drop_durations.push(d.duration);
             drop_durations_tau.push(d.duration_tau);
@@ -455,10 +455,7 @@ pub fn analyze(
                 .collect::<Vec<_>>(),
         ),
         mean_event_delta_e_over_eb: stats::mean(
-            &pooled_events
-                .iter()
-                .map(|e| e.delta_e_over_eb)
-                .collect::<Vec<_>>(),
+            &pooled_events.iter().map(|e| e.ratio()).collect::<Vec<_>>(),
         ),
         fraction_in_drops: Some(Spread::of(
             &runs
@@ -475,7 +472,7 @@ pub fn analyze(
 
     fs::create_dir_all(out_dir).with_context(|| format!("cannot create {}", out_dir.display()))?;
     let n_bins = opts.linear_bins;
-    let event_de: Vec<f64> = pooled_events.iter().map(|e| e.delta_e_over_eb).collect();
+    let event_de: Vec<f64> = pooled_events.iter().map(|e| e.ratio()).collect();
     let event_size: Vec<f64> = pooled_events
         .iter()
         .map(|e| e.n_bubbles as f64 / n_bub)

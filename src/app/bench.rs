@@ -28,7 +28,7 @@ pub struct BenchArgs {
     /// Boundaries of the right-hand-side and sheared-run benchmarks: plates, lees-edwards.
     #[arg(long, value_delimiter = ',', default_values = ["plates"])]
     pub boundaries: Vec<Boundary>,
-    /// Strain of the sheared-run benchmark (144 bubbles, rate 1e-3); 0 skips it.
+    /// Strain of the sheared-run benchmark (at each of --run-sizes and --rates); 0 skips it.
     #[arg(long, default_value_t = 2.0)]
     pub strain: f64,
     /// Bubble counts of the sheared-run benchmark.
@@ -40,7 +40,7 @@ pub struct BenchArgs {
     /// Shear rates of the sheared-run benchmark.
     #[arg(long, value_delimiter = ',', default_values_t = vec![1e-3f64])]
     pub rates: Vec<f64>,
-    /// Integrators of the sheared-run benchmark: bs3, rkc, ros2.
+    /// Integrators of the sheared-run benchmark: bs3, rkc, ros2, ros34pw2.
     #[arg(long, value_delimiter = ',', default_values = ["rkc"])]
     pub methods: Vec<String>,
     /// Absolute tolerances (`integrator.tol`) of the sheared-run benchmark [default: each

@@ -83,7 +83,7 @@ pub enum Command {
         /// Only these figures, e.g. `--figures 1,7`.
         #[arg(long, value_delimiter = ',', default_values_t = vec![1u32, 2, 3, 4, 5, 6, 7, 8, 9, 10])]
         figures: Vec<u32>,
-        /// Output folder (default: reproduce-quick or reproduce-paper).
+        /// Output folder (default: reproduce-quick, reproduce-paper or reproduce-quasistatic).
         #[arg(long)]
         out: Option<PathBuf>,
         /// Runs at once (default: all cores).
@@ -247,7 +247,8 @@ pub struct RenderArgs {
     /// A T1 event of t1.csv, by row index.
     #[arg(long, conflicts_with = "frame")]
     pub t1: Option<usize>,
-    /// start, final, or overlay (final over start).
+    /// start, final, or overlay (final over start); final when neither --drop nor --t1
+    /// is given.
     #[arg(long)]
     pub frame: Option<String>,
     /// Folder for the pictures (default: the run folder).
@@ -276,7 +277,7 @@ pub enum PlotCommand {
         #[arg(long)]
         out: Option<PathBuf>,
     },
-    /// Paper Figs. 7c-10c: S(ΔE) and S(T1) against a swept parameter, one analysis folder
+    /// Paper Figs. 7c-10c: S(ΔE), S(T1) and S(events) against a swept parameter, one analysis folder
     /// per value.
     Rates {
         /// Analysis folders (`foam analyze`), one per value of the swept parameter.

@@ -193,7 +193,7 @@ pub struct AnalysisReport {
     pub slope_fit: Option<PowerLawFit>,
     /// Maximum-likelihood slope of a power law truncated to `fit_range`.
     pub slope_mle: Option<PowerLawFit>,
-    /// The intensive measure (MODEL.md §10): rearrangements (clusters of T1s) per bubble per
+    /// The intensive measure (MODEL.md §7): rearrangements (clusters of T1s) per bubble per
     /// unit strain across runs, and means over the pooled counted ones; `None` for runs
     /// written before events.csv existed.
     #[serde(default)]
@@ -212,7 +212,7 @@ pub struct AnalysisReport {
     /// §7).
     #[serde(default)]
     pub mean_event_delta_e_over_eb: Option<f64>,
-    /// Background-aware measures of the drops (MODEL.md §10): the fraction of the measured strain
+    /// Background-aware measures of the drops (MODEL.md §7): the fraction of the measured strain
     /// spent inside drops (across runs), the mean drop duration in tau_d.
     #[serde(default)]
     pub fraction_in_drops: Option<Spread>,

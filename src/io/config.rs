@@ -28,39 +28,68 @@ impl fmt::Display for ConfigError {
 
 impl std::error::Error for ConfigError {}
 
+/// A whole run configuration: the top-level `version` key and one field per section of the
+/// TOML file (MODEL.md §9).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Config {
+    /// `version`: the configuration format version; must be [`CONFIG_VERSION`] (1).
     pub version: u32,
+    /// `[system]`: the bubbles and the box (MODEL.md §2).
     pub system: System,
+    /// `[packing]`: the FIRE relaxation of the initial packing (MODEL.md §5).
     pub packing: Packing,
+    /// `[shear]`: the protocol and how far it shears (MODEL.md §5, 10).
     pub shear: Shear,
+    /// `[dynamics]`: the drag law and its regularisation (MODEL.md §4).
     pub dynamics: Dynamics,
+    /// `[integrator]`: the time integrator and its error control (MODEL.md §6).
     pub integrator: Integrator,
+    /// `[output]`: the run folder and how often its files are written (MODEL.md §9).
     pub output: Output,
+    /// `[analysis]`: the T1 and rearrangement detectors (MODEL.md §7).
     pub analysis: Analysis,
 }
 
+/// `[system]`: the bubbles, their radii and the box (MODEL.md §2).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct System {
+    /// `system.n_bubbles`: `N_bub`, the number of bubbles; `>= 2`.
     pub n_bubbles: usize,
+    /// `system.phi`: the gas area fraction `sum pi R_i^2 / (L_x L_y)`, which fixes the box
+    /// area; in `(0, 2]`.
     pub phi: f64,
+    /// `system.radii`: the radius distribution (flat, triangular, gaussian or mono), of
+    /// mean ⟨R⟩ = 1.
     pub radii: RadiusDistribution,
+    /// `system.radius_half_width`: `w`, radii lie in `[1 - w, 1 + w]` (units ⟨R⟩; the
+    /// paper's 0.8); in `[1e-6, 1)` ([`MIN_RADIUS_HALF_WIDTH`]).
     pub radius_half_width: f64,
+    /// `system.radius_sigma`: standard deviation of the gaussian distribution before its
+    /// truncation to `[1 - w, 1 + w]` (units ⟨R⟩); finite, `> 0`, and with `radii =
+    /// "gaussian"` at most [`MAX_SIGMA_OVER_HALF_WIDTH`] times `w`.
     pub radius_sigma: f64,
+    /// `system.aspect`: the box's aspect ratio `L_x / L_y`; finite, `> 0`.
     pub aspect: f64,
+    /// `system.seed`: the random seed of the radii and the initial positions.
     pub seed: u64,
+    /// `system.boundary`: plates (the paper's) or Lees–Edwards; Lees–Edwards is refused
+    /// under `shear.protocol = "stress"`, which needs a top plate.
     pub boundary: Boundary,
 }
 
 /// `system.boundary` (MODEL.md §10): plates (the paper's) or lees-edwards.
 pub use crate::model::geometry::Boundary;
 
+/// `[packing]`: the FIRE relaxation of the initial packing at zero strain (MODEL.md §5).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Packing {
+    /// `packing.force_tol`: the packing is relaxed once the largest force `|F_i|` is below
+    /// this (units F0); finite, `> 0`.
     pub force_tol: f64,
+    /// `packing.max_iterations`: the limit on FIRE iterations of the relaxation; `>= 1`.
     pub max_iterations: u64,
 }
 
@@ -68,8 +97,15 @@ pub struct Packing {
 /// ([`Spec`], defined with each protocol).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Shear {
+    /// `shear.rate`: the shear rate `gamma_dot` of `protocol = "rate"`, which is the
+    /// capillary number (units 1/tau_d; the other protocols impose their own,
+    /// [`Shear::imposed_rate`]); in `(0, 10]`.
     pub rate: f64,
+    /// `shear.strain`: the strain sheared after the transient, the measured part
+    /// (accumulated strain under oscillatory and stress-controlled shear); finite, `> 0`.
     pub strain: f64,
+    /// `shear.transient`: the strain sheared first and discarded from every statistic;
+    /// finite, `>= 0`.
     pub transient: f64,
     /// The protocol (`shear.protocol`, [`Shear::protocol`]) with its own keys, read apart
     /// from the others ([`Config::from_toml_str`]).
@@ -135,43 +171,84 @@ impl Serialize for Shear {
     }
 }
 
+/// `[dynamics]`: the drag law of the overdamped motion and its regularisation (MODEL.md §4).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Dynamics {
+    /// `dynamics.dissipation`: mean-field (the paper's eq. 4), local (eqs. 3 and 5) or
+    /// constant-drag (Olsson & Teitel's RD0, `b (v_i - v_affine) = F_i`).
     pub dissipation: DissipationForm,
+    /// `dynamics.drag_ramp`: `delta_w` (units ⟨R⟩), each contact's drag weight is
+    /// `min(1, overlap / delta_w)`; 0 gives the paper's literal equations; in `[0, 0.5]`.
     pub drag_ramp: f64,
+    /// `dynamics.drag_floor`: whether an interior bubble's total drag weight is kept at or
+    /// above that of one full contact (mean-field `N_i -> max(1, N_i)`; local, an extra
+    /// drag `max(0, 1 - sum_j w_ij) b (v_i - v_affine)`); no effect at `drag_ramp = 0`.
     pub drag_floor: bool,
+    /// `dynamics.background_drag`: `eps`, an extra drag `eps b (v_i - v_affine)` on every
+    /// interior bubble (0 is the paper's model); in `[0, 1]`; when not given, 0 at a
+    /// constant rate and [`AQS_BACKGROUND_DRAG`] under AQS.
     pub background_drag: f64,
+    /// `dynamics.local_solver`: the solver of the local-dissipation system (sparse
+    /// Cholesky or conjugate gradients).
     pub local_solver: LocalSolver,
+    /// `dynamics.solver_tol`: the relative residual of a conjugate-gradient solve (unused
+    /// by Cholesky); in `(0, 1e-3]`.
     pub solver_tol: f64,
 }
 
+/// `[integrator]`: the time integrator, its error control and step limits (MODEL.md §6).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Integrator {
+    /// `integrator.method`: bs3, rkc, ros2 or ros34pw2; when not given, [`default_method`]
+    /// (ROS34PW2 for local dissipation at a constant rate, RKC otherwise).
     pub method: Method,
+    /// `integrator.tol`: the absolute part of the local error of the positions allowed per
+    /// step (units ⟨R⟩); finite, `>= 0`, `> 0` under the stress protocol; when not given,
+    /// the method's default (1e-3, or 1e-5 for bs3).
     pub tol: f64,
+    /// `integrator.tol_strain`: the error allowed per unit of imposed strain (units ⟨R⟩):
+    /// a step of strain `d` may err by `tol + tol_strain d`; finite, `>= 0`, and `tol +
+    /// tol_strain > 0`.
     pub tol_strain: f64,
+    /// `integrator.h_init`: the first step size (units tau_d); finite, `> 0`.
     pub h_init: f64,
+    /// `integrator.h_min`: the smallest step size before the run stops with an error
+    /// (units tau_d); finite, `> 0`.
     pub h_min: f64,
+    /// `integrator.h_max`: the largest step size (units tau_d); finite, `>= h_min`.
     pub h_max: f64,
+    /// `integrator.max_steps`: the limit on accepted plus rejected steps of the run;
+    /// `>= 1`.
     pub max_steps: u64,
+    /// `integrator.skin`: the Verlet-list skin (units ⟨R⟩); finite, `> 0`.
     pub skin: f64,
 }
 
+/// `[output]`: the run folder and how often its files are written (MODEL.md §9).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Output {
+    /// `output.dir`: the run folder (overridden by `--out`); not empty.
     pub dir: String,
+    /// `output.interval`: the strain between rows of `timeseries.csv`, also the grid on
+    /// which states land; finite, `> 0`.
     pub interval: f64,
+    /// `output.trajectory_interval`: the strain between frames of `trajectory.gsd` (0: no
+    /// trajectory); finite, `>= 0`.
     pub trajectory_interval: f64,
+    /// `output.checkpoint_interval`: the strain between checkpoints for `--resume` (0:
+    /// none); finite, `>= 0`.
     pub checkpoint_interval: f64,
 }
 
 /// T1 proximity coefficient `a` of MODEL.md §7: a number `>= 1` or `auto` (= 1/phi).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Proximity {
+    /// `"auto"`: `a = 1/phi`, from `system.phi`.
     Auto,
+    /// A given coefficient `a`; in `[1, 3]`.
     Value(f64),
 }
 
@@ -206,12 +283,23 @@ impl<'de> Deserialize<'de> for Proximity {
     }
 }
 
+/// `[analysis]`: the settings of the T1 and rearrangement detectors (MODEL.md §7).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Analysis {
+    /// `analysis.proximity`: the T1 proximity coefficient `a`, neighbours being pairs with
+    /// `d_ij < a (R_i + R_j)`; a number in `[1, 3]` or `"auto"` for `1/phi`.
     pub proximity: Proximity,
+    /// `analysis.t1_max_duration`: only T1 events shorter than this strain are counted;
+    /// finite, `> 0`.
     pub t1_max_duration: f64,
+    /// `analysis.event_link_distance`: a T1 joins a rearrangement (`events.csv`) when it
+    /// shares a bubble with it or its centre lies closer than this to the centre of one of
+    /// its T1s (units ⟨R⟩); finite, `> 0`.
     pub event_link_distance: f64,
+    /// `analysis.event_link_strain`: a T1 joins a rearrangement only if it ended within
+    /// this strain of the rearrangement's last T1, and a rearrangement nothing joined for
+    /// this long is closed; finite, `> 0`.
     pub event_link_strain: f64,
 }
 
@@ -336,7 +424,7 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     (
         "system",
         "radius_half_width",
-        "radii lie in [1 - w, 1 + w]; w in (0, 1); paper: 0.8",
+        "radii lie in [1 - w, 1 + w]; w in [1e-6, 1); paper: 0.8",
     ),
     (
         "system",
@@ -368,7 +456,7 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     (
         "shear",
         "rate",
-        "gamma_dot, the capillary number (units 1/tau_d), > 0",
+        "gamma_dot, the capillary number (units 1/tau_d), in (0, 10]; imposed under protocol = rate only",
     ),
     (
         "shear",
@@ -398,7 +486,7 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     (
         "dynamics",
         "background_drag",
-        "eps: an extra drag eps b (v_i - v_affine) on every bubble (MODEL.md §10); 0 = the paper's model; in [0, 1]; when not given, 0 under shear.protocol = rate and 1e-3 under aqs (relaxations stall without it)",
+        "eps: an extra drag eps b (v_i - v_affine) on every interior bubble (MODEL.md §4); 0 = the paper's model; in [0, 1]; when not given, 0 under shear.protocol = rate and 1e-3 under aqs (relaxations stall without it)",
     ),
     (
         "dynamics",
@@ -461,7 +549,7 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     (
         "analysis",
         "proximity",
-        "T1 proximity coefficient a >= 1, or \"auto\" for 1/phi",
+        "T1 proximity coefficient a in [1, 3], or \"auto\" for 1/phi",
     ),
     (
         "analysis",
@@ -476,7 +564,7 @@ const KEY_DOCS: &[(&str, &str, &str)] = &[
     (
         "analysis",
         "event_link_strain",
-        "rearrangements: ... and whose strain intervals, widened by this, overlap, > 0",
+        "rearrangements: ... and which ended within this strain of the event's last T1 (an event nothing joined for this long is closed), > 0",
     ),
 ];
 

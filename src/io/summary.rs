@@ -94,7 +94,7 @@ pub struct Summary {
     /// The T1 proximity coefficient `a` as resolved (`1/phi` for `"auto"`).
     pub proximity: f64,
     /// Rearrangements (events.csv): all, counted, and per bubble per unit strain, the
-    /// intensive rate (MODEL.md §10).
+    /// intensive rate (MODEL.md §7).
     #[serde(default)]
     pub events_total: usize,
     /// Rearrangements begun inside the measured part.
@@ -107,7 +107,7 @@ pub struct Summary {
     /// neighbours changes over a strain `lag`, at lags 1e-3 2^j (the background of a drop's N).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub turnover: Vec<(f64, f64)>,
-    /// Fraction of the measured strain spent inside drops of the total energy (MODEL.md §10).
+    /// Fraction of the measured strain spent inside drops of the total energy (MODEL.md §7).
     #[serde(default)]
     pub fraction_in_drops: f64,
     /// Mean shear stress `sigma_xy` over the measured strain (virial, units F0 / ⟨R⟩), and

@@ -392,8 +392,9 @@ pub struct DropRow {
     pub duration_tau: f64,
     /// `Delta E = E_start - E_end > 0` (units F0 ⟨R⟩).
     pub delta_e: f64,
-    /// `Delta E / E_b`, with the run's own `E_b`.
-    pub delta_e_over_eb: f64,
+    /// `Delta E / E_b`, with the run's own `E_b`; empty when the run measured nothing
+    /// (`E_b = 0`: it stopped in its transient).
+    pub delta_e_over_eb: Option<f64>,
     /// `N`: bubbles whose set of overlapping neighbours at the end differs from that at
     /// the start.
     pub n_changed: usize,
@@ -430,6 +431,12 @@ impl Table for DropRow {
 }
 
 impl DropRow {
+    /// `delta_e_over_eb`, NaN for a run that measured nothing (which `foam analyze`
+    /// refuses).
+    pub fn ratio(&self) -> f64 {
+        self.delta_e_over_eb.unwrap_or(f64::NAN)
+    }
+
     /// The row of drop `d` in a run with mean energy per bubble `e_b`, with the `N` that
     /// turnover alone would give over its duration.
     pub fn new(d: &Drop, e_b: f64, n_expected: Option<f64>) -> DropRow {
@@ -439,7 +446,7 @@ impl DropRow {
             duration: d.duration(),
             duration_tau: d.duration_tau(),
             delta_e: d.delta_e,
-            delta_e_over_eb: d.delta_e_over_eb(e_b),
+            delta_e_over_eb: (e_b > 0.0).then(|| d.delta_e_over_eb(e_b)),
             n_changed: d.n_changed,
             counted: d.counted,
             n_expected,
@@ -500,7 +507,7 @@ impl From<&T1> for T1Row {
     }
 }
 
-/// `events.csv`: one rearrangement (a cluster of T1s in space and time, MODEL.md §10).
+/// `events.csv`: one rearrangement (a cluster of T1s in space and time, MODEL.md §7).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EventRow {
     /// Earliest begin of its T1s (strain).
@@ -520,8 +527,9 @@ pub struct EventRow {
     /// Elastic energy of its bubbles when they joined minus when it closed (units F0 ⟨R⟩);
     /// either sign (MODEL.md §7).
     pub delta_e: f64,
-    /// `delta_e / E_b`, with the run's own `E_b`.
-    pub delta_e_over_eb: f64,
+    /// `delta_e / E_b`, with the run's own `E_b`; empty when the run measured nothing
+    /// (`E_b = 0`).
+    pub delta_e_over_eb: Option<f64>,
     /// Began inside the measured part.
     pub counted: bool,
 }
@@ -542,6 +550,12 @@ impl Table for EventRow {
 }
 
 impl EventRow {
+    /// `delta_e_over_eb`, NaN for a run that measured nothing (which `foam analyze`
+    /// refuses).
+    pub fn ratio(&self) -> f64 {
+        self.delta_e_over_eb.unwrap_or(f64::NAN)
+    }
+
     /// The row of event `r` in a run with mean energy per bubble `e_b`.
     pub fn new(r: &Rearrangement, e_b: f64) -> EventRow {
         EventRow {
@@ -553,7 +567,7 @@ impl EventRow {
             n_bubbles: r.n_bubbles,
             n_t1: r.n_t1,
             delta_e: r.delta_e,
-            delta_e_over_eb: r.delta_e / e_b,
+            delta_e_over_eb: (e_b > 0.0).then(|| r.delta_e / e_b),
             counted: r.counted,
         }
     }
@@ -582,6 +596,29 @@ impl Table for BubbleRow {
 mod tests {
     use super::*;
 
+    /// A run that measured nothing (`E_b = 0`, stopped in its transient) writes its drops
+    /// with an empty ratio, not `inf` or `NaN` (a regression: `Delta E / 0`).
+    #[test]
+    fn ratios_without_an_e_b_are_empty() {
+        let d = crate::measure::events::Drop {
+            start_strain: 0.1,
+            end_strain: 0.2,
+            start_time: 100.0,
+            end_time: 200.0,
+            e_start: 1.0,
+            e_end: 0.5,
+            delta_e: 0.5,
+            n_changed: 4,
+            counted: false,
+        };
+        let rows = [DropRow::new(&d, 0.0, None), DropRow::new(&d, 0.25, None)];
+        let text = String::from_utf8(to_csv(&rows).unwrap()).unwrap();
+        assert!(!text.contains("inf") && !text.contains("NaN"), "{text}");
+        let back: Vec<DropRow> = parse_table(text.as_bytes()).unwrap();
+        assert_eq!(back[0].delta_e_over_eb, None);
+        assert_eq!(back[1].delta_e_over_eb, Some(2.0));
+    }
+
     /// The header each table writes is the one serde derives from its fields.
     fn header_matches<T: Table + Clone>(row: T) {
         let mut w = csv::Writer::from_writer(Vec::new());
@@ -603,7 +640,7 @@ mod tests {
             duration: 1e-300,
             duration_tau: 2.0,
             delta_e: 5e-324,
-            delta_e_over_eb: 2.5,
+            delta_e_over_eb: Some(2.5),
             n_changed: 7,
             counted: true,
             n_expected: Some(3.25),

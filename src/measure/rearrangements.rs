@@ -1,4 +1,4 @@
-//! Spatially resolved rearrangements (MODEL.md §10): T1 events clustered in space and time.
+//! Spatially resolved rearrangements (MODEL.md §7): T1 events clustered in space and time.
 //!
 //! The total energy hides local releases (the paper's own caveat, its section III): when
 //! several rearrangements run at once in a large system their drops merge into one

@@ -167,13 +167,7 @@ impl Fig1 {
         let drops = read_table::<DropRow>(&run.join(run_folder::DROPS))?
             .into_iter()
             .filter(|d| d.counted)
-            .map(|d| {
-                (
-                    d.start_strain,
-                    d.delta_e_over_eb,
-                    d.n_changed as f64 / n_bub,
-                )
-            })
+            .map(|d| (d.start_strain, d.ratio(), d.n_changed as f64 / n_bub))
             .collect();
         let t1_raster = read_table::<T1Row>(&run.join(run_folder::T1S))?
             .into_iter()

@@ -391,28 +391,25 @@ pub fn render_drop(run: &Path, pick: &Pick, out: &Path) -> Result<[PathBuf; 2]> 
         Pick::Index(k) => bail!("drop {k}: drops.csv has {} rows", rows.len()),
         Pick::Largest => *counted
             .iter()
-            .max_by(|&&a, &&b| rows[a].delta_e_over_eb.total_cmp(&rows[b].delta_e_over_eb))
+            .max_by(|&&a, &&b| rows[a].ratio().total_cmp(&rows[b].ratio()))
             .context("no counted drop to render")?,
         Pick::Typical => {
-            let mean = counted
-                .iter()
-                .map(|&k| rows[k].delta_e_over_eb)
-                .sum::<f64>()
-                / counted.len().max(1) as f64;
+            let mean =
+                counted.iter().map(|&k| rows[k].ratio()).sum::<f64>() / counted.len().max(1) as f64;
             *counted
                 .iter()
                 .min_by(|&&a, &&b| {
-                    (rows[a].delta_e_over_eb - mean)
+                    (rows[a].ratio() - mean)
                         .abs()
-                        .total_cmp(&(rows[b].delta_e_over_eb - mean).abs())
+                        .total_cmp(&(rows[b].ratio() - mean).abs())
                 })
                 .context("no counted drop to render")?
         }
     };
+    let de = rows[k].ratio();
     let DropRow {
         start_strain: s0,
         end_strain: s1,
-        delta_e_over_eb: de,
         n_changed: n,
         ..
     } = rows[k].clone();

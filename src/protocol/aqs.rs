@@ -189,15 +189,20 @@ pub struct Aqs {
     pub max_relax: f64,
     /// Error allowed per integration step of the relaxation.
     pub tol: Tolerance,
+    /// How each step reaches its minimum (`shear.aqs_method`).
     pub method: AqsMethod,
     /// The branch follower (continuation).
     pub branch: Branch,
     /// An instability located just before this strain: the next advance relaxes there.
     pub pending: Option<f64>,
-    /// Positions before the last integration step and before the one before it, and the
-    /// minimum a step of the continuation started from (scratch, sized on first use).
+    /// Positions before the last integration step of a relaxation, also those before a
+    /// Newton attempt that may be undone (units ⟨R⟩; scratch, sized on first use).
     pub before: Vec<[f64; 2]>,
+    /// Positions before the integration step before the last, to detect a relaxation
+    /// hopping back and forth (units ⟨R⟩; scratch).
     pub before_last: Vec<[f64; 2]>,
+    /// The minimum a step of the continuation that Newton could not follow started from,
+    /// restored when the dynamics leaves the branch (units ⟨R⟩; scratch).
     pub origin: Vec<[f64; 2]>,
 }
 

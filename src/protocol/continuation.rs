@@ -76,11 +76,14 @@ pub struct BranchState {
     pub eigenvector: Vec<V2>,
 }
 
-/// Work done following a branch.
+/// Work done following a branch, counted since the follower was built.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Work {
+    /// Newton iterations (one solve with the factor of `A` each).
     pub newton_iterations: u64,
+    /// Evaluations of the interactions (forces and energy) at a configuration.
     pub force_evaluations: u64,
+    /// Attempted factorisations of `A` (those with a Levenberg shift included).
     pub factorisations: u64,
 }
 
@@ -91,7 +94,12 @@ pub enum Followed {
     Reached,
     /// The step from the last certified minimum, at `strain`, to `tried` failed: an
     /// instability lies between, or the branch has a kink Newton did not get across.
-    Stuck { strain: f64, tried: f64 },
+    Stuck {
+        /// Strain of the last certified minimum, where the state is left.
+        strain: f64,
+        /// Strain the failed step aimed at.
+        tried: f64,
+    },
     /// The state followed from is no minimum to be certified.
     Unrelaxed,
 }
@@ -103,7 +111,9 @@ pub struct Branch {
     pub resolution: f64,
     /// A minimum has no interior force above this (units F0).
     pub force_tol: f64,
+    /// What the saddle-node prediction remembers (saved in checkpoints).
     pub state: BranchState,
+    /// Work done so far.
     pub work: Work,
     /// The strain of the minimum whose factor of `A` the model holds, certified by the
     /// last [`Branch::follow`] (none after anything else moved the foam).
@@ -151,6 +161,8 @@ pub fn shear_affine(y: &mut [V2], model: &mut Model, d: f64) {
 }
 
 impl Branch {
+    /// A follower that locates instabilities to `resolution` in strain and certifies
+    /// minima whose rigid network has no force above `force_tol` (units F0); no branch yet.
     pub fn new(resolution: f64, force_tol: f64) -> Branch {
         Branch {
             resolution,

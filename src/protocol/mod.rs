@@ -296,28 +296,43 @@ pub struct Advance {
 pub struct Relaxation {
     /// Relaxation time (units tau_d): the zero-rate duration of the step's events.
     pub time: f64,
-    /// Integration steps and right-hand-side evaluations it took.
+    /// Integration steps it took (under continuation, Newton iterations included).
     pub steps: u64,
+    /// Right-hand-side evaluations it took (under continuation, Newton's force
+    /// evaluations included).
     pub rhs_evaluations: u64,
     /// Largest interior force at the end (below the tolerance).
     pub max_force: f64,
 }
 
+/// Why a protocol could not advance the state.
 #[derive(Debug, Clone, PartialEq)]
 pub enum ProtocolError {
+    /// The integrator (or, under AQS continuation, Newton's method) failed.
     Integration {
+        /// Progress variable (strain, or accumulated strain) of the state the failed step
+        /// or relaxation started from.
         strain: f64,
+        /// The integrator's error.
         source: IntegrationError,
     },
     /// A quasistatic step did not relax within its time limit.
     NotRelaxed {
+        /// Strain of the step.
         strain: f64,
+        /// Relaxation time spent when it gave up, at least `shear.aqs_max_relax` (units
+        /// tau_d).
         time: f64,
+        /// Largest interior force then (units F0).
         max_force: f64,
+        /// The force it had to fall below, `shear.aqs_force_tol` (units F0).
         force_tol: f64,
     },
     /// A stop was asked for ([`crate::model::cancel`]) inside the step to this strain.
-    Interrupted { strain: f64 },
+    Interrupted {
+        /// Strain of the interrupted step.
+        strain: f64,
+    },
 }
 
 impl fmt::Display for ProtocolError {
@@ -348,6 +363,7 @@ impl std::error::Error for ProtocolError {}
 
 /// A way of driving the foam.
 pub trait Protocol: Send {
+    /// Which protocol it is (`shear.protocol`).
     fn kind(&self) -> ProtocolKind;
 
     /// Advances `state` to the next accepted state, at a strain of at most `limit`, landing
@@ -387,6 +403,8 @@ pub trait Protocol: Send {
         serde_json::Value::Null
     }
 
+    /// Continues from what [`Protocol::save`] returned; an error when the value does not
+    /// read as this protocol's state.
     fn restore(&mut self, _state: serde_json::Value) -> Result<(), StateError> {
         Ok(())
     }

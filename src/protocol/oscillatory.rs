@@ -80,6 +80,7 @@ pub struct Oscillatory {
     pub amplitude: f64,
     /// `omega` (units rad / tau_d).
     pub omega: f64,
+    /// Error allowed per step: `tol + tol_strain gamma_0 omega h`, at the peak rate.
     pub tol: Tolerance,
 }
 

@@ -51,6 +51,7 @@ impl ProtocolSpec for RateSpec {
 pub struct Rate {
     /// `gamma_dot` (units 1/tau_d).
     pub rate: f64,
+    /// Error allowed per step: `tol + tol_strain gamma_dot h` for a step `h`.
     pub tol: Tolerance,
 }
 

@@ -103,6 +103,8 @@ pub struct Stress {
     pub drive: PlateDrive,
     /// The run ends at this time (units tau_d) if it has not reached its strain.
     pub duration: f64,
+    /// Error allowed per step: `integrator.tol` alone (no rate is imposed, so
+    /// `tol_strain` does not enter).
     pub tol: Tolerance,
     /// Positions before a step that may be taken again (scratch, sized on first use).
     pub before: Vec<V2>,

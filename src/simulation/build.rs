@@ -36,6 +36,8 @@ pub fn driven(foam: &Foam, cfg: &Config) -> (Model, Box<dyn Protocol>) {
     (model, protocol)
 }
 
+/// The step-size limits of `cfg`'s `[integrator]`: `h_init`, `h_min`, `h_max` (units
+/// tau_d) and `max_steps`.
 pub fn integrator_settings(cfg: &Config) -> Settings {
     let i = &cfg.integrator;
     Settings {

@@ -51,11 +51,13 @@ pub struct StepView<'a> {
     pub h: f64,
     /// Accepted states before this one.
     pub step: u64,
+    /// Bubble centres, unwrapped (units ⟨R⟩).
     pub pos: &'a [[f64; 2]],
     /// `dr/dt` at this state.
     pub vel: &'a [[f64; 2]],
     /// Each bubble's elastic energy (half of each of its pairs').
     pub bubble_energy: &'a [f64],
+    /// The right-hand side, its interactions (`model.inter`) evaluated at `pos`.
     pub model: &'a Model,
     /// The measurements so far (detectors, averages), this state included.
     pub measurements: &'a Measurements,
@@ -96,7 +98,12 @@ pub enum Trigger {
     /// On the first state at or after each multiple of `strain` and, whichever comes first,
     /// of `time` (units tau_d) after the start: a run whose strain may stop growing (a
     /// stress below the yield stress) still reaches the next point in time.
-    StrainOrTime { strain: f64, time: f64 },
+    StrainOrTime {
+        /// Strain spacing of the grid (progress variable).
+        strain: f64,
+        /// Time spacing of the grid (units tau_d).
+        time: f64,
+    },
     /// Never on a state: only [`Output::finish`] runs, at the end.
     AtEnd,
 }
@@ -107,6 +114,7 @@ pub trait Output: std::any::Any {
     /// The key of its saved state in a checkpoint (unique within a simulation).
     fn name(&self) -> &'static str;
 
+    /// When it runs.
     fn trigger(&self) -> Trigger;
 
     /// Whether it runs at this state whatever its trigger (a stop was asked for).
@@ -114,6 +122,8 @@ pub trait Output: std::any::Any {
         false
     }
 
+    /// Runs on a state that is due (unless it takes the saved state:
+    /// [`Output::takes_saved`]).
     fn write(&mut self, s: &StepView) -> anyhow::Result<()>;
 
     /// Whether it writes the simulation's whole saved state (a checkpoint writer): then
@@ -188,21 +198,29 @@ impl Scheduled {
 /// Everything a checkpoint holds of a simulation, each part saved by itself.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Saved {
+    /// The dynamic state: time, strain, positions, accepted states.
     pub state: State,
+    /// The model's carried state (neighbour list, drag law).
     pub model: ModelState,
+    /// The integrator's own state ([`Integrator::save`]).
     pub integrator: serde_json::Value,
+    /// The protocol's own state ([`Protocol::save`]; null for most).
     pub protocol: serde_json::Value,
+    /// The measurements so far, whole.
     pub measurements: Measurements,
-    /// Per output: its next grid index and its own state.
+    /// Per output, by name: its next strain-grid index and its own state.
     pub outputs: BTreeMap<String, (u64, serde_json::Value)>,
 }
 
 /// A run in memory: state, dynamics, protocol, measurements and outputs.
 pub struct Simulation {
+    /// The current accepted state.
     pub state: State,
+    /// The right-hand side (drag law, neighbour list, drive) with its last evaluation.
     pub model: Model,
     integrator: Box<dyn Integrator>,
     protocol: Box<dyn Protocol>,
+    /// Every measurement made so far, the current state included.
     pub measurements: Measurements,
     /// T1 proximity coefficient `a`.
     proximity: f64,
@@ -451,6 +469,7 @@ impl Simulation {
         })
     }
 
+    /// The integrator's work so far: accepted and rejected steps, evaluations.
     pub fn counters(&self) -> Counters {
         self.integrator.counters()
     }

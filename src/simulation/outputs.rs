@@ -29,6 +29,8 @@ struct CsvState {
 }
 
 impl<R: Table> CsvOutput<R> {
+    /// A new table at `path` (an existing file is truncated), saved in checkpoints as
+    /// `name`, written on `trigger` with the rows `row` makes.
     pub fn create(
         name: &'static str,
         path: &Path,
@@ -155,6 +157,7 @@ pub fn aqs_row(s: &StepView) -> Option<AqsRow> {
 /// (`typeid` 0, 1, 2).
 pub const TYPES: [&str; 3] = ["interior", "bottom", "top"];
 
+/// The trajectory's `typeid` of a bubble of `kind`, an index into [`TYPES`].
 pub fn typeid(kind: Kind) -> u32 {
     match kind {
         Kind::Interior => 0,
@@ -163,6 +166,8 @@ pub fn typeid(kind: Kind) -> u32 {
     }
 }
 
+/// The kind of a bubble of `typeid` `t`, the inverse of [`typeid`] (an unknown id reads
+/// as interior).
 pub fn kind_of_typeid(t: u32) -> Kind {
     match t {
         1 => Kind::Bottom,
@@ -206,8 +211,11 @@ struct TrajectoryState {
 }
 
 impl Trajectory {
+    /// Its [`Output::name`], the key of its state in a checkpoint.
     pub const NAME: &'static str = "trajectory";
 
+    /// A new trajectory at `path` (an existing file is truncated) with a frame every
+    /// `interval` of strain, for bubbles of `radii` (units ⟨R⟩) and `kinds`.
     pub fn create(path: &Path, interval: f64, radii: &[f64], kinds: &[Kind]) -> Result<Trajectory> {
         let writer = GsdWriter::create(path, concat!("foam ", env!("CARGO_PKG_VERSION")))?;
         Ok(Trajectory::with_writer(writer, interval, radii, kinds))

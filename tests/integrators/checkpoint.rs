@@ -201,3 +201,19 @@ fn g_rkc_restores_on_a_nonlinear_system() {
         snaps,
     );
 }
+
+/// A BS3 state whose step is not a positive number is refused by name (a regression: it
+/// was taken as it stood, and a step of 0 or NaN stalled the resumed run).
+#[test]
+fn g_bs3_refuses_a_step_that_is_not_positive() {
+    use foam::dynamics::integrate::{self, Integrator, Method, Settings};
+    let mut it: Box<dyn Integrator> = integrate::new(Method::Bs3, Settings::default(), 6);
+    let good = it.save();
+    it.restore(good.clone()).unwrap();
+    for h in [serde_json::json!(0.0), serde_json::json!(-1.0)] {
+        let mut bad = good.clone();
+        bad["h"] = h;
+        let e = it.restore(bad).unwrap_err();
+        assert!(e.0.contains("bs3 state"), "{e}");
+    }
+}

@@ -92,6 +92,14 @@ impl Integrator for Bs3 {
 
     fn restore(&mut self, v: serde_json::Value) -> Result<(), StateError> {
         let s: State = serde_json::from_value(v).map_err(|e| format!("bs3 state: {e}"))?;
+        // a proposed step that is not a positive number would stall or reverse the run
+        if !(s.h.is_finite() && s.h > 0.0 && s.last_h.is_finite() && s.last_h >= 0.0) {
+            return Err(format!(
+                "bs3 state is not finite and positive (h = {}, last_h = {})",
+                s.h, s.last_h
+            )
+            .into());
+        }
         self.h = s.h;
         self.last_h = s.last_h;
         self.rejected_last = s.rejected_last;

@@ -277,7 +277,7 @@ pub(crate) fn max_abs(values: impl Iterator<Item = f64>) -> f64 {
     }
 }
 
-/// Integration method (`integrator.method`, MODEL.md §10).
+/// Integration method (`integrator.method`, MODEL.md §6).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum Method {
@@ -286,10 +286,12 @@ pub enum Method {
     /// Runge–Kutta–Chebyshev, second order, explicit with a stability interval ~0.65 s^2.
     #[default]
     Rkc,
-    /// Rosenbrock-W, second order (two stages), linearly implicit with `M + c K`.
+    /// Rosenbrock-W, second order (two stages), linearly implicit with `W = M + c H` (the
+    /// contact stiffness `K` in place of the Hessian where `M + c H` is not positive
+    /// definite, [`crate::dynamics::implicit`]).
     Ros2,
     /// Rosenbrock-W, third order (four stages, Rang & Angermann), linearly implicit with
-    /// `M + c K`.
+    /// the same `W`.
     Ros34pw2,
 }
 
