@@ -5,7 +5,7 @@
 //! Readers take columns by name (extra columns are ignored, so files written by later
 //! versions still read) and every error names the file and its line.
 
-use super::run_folder;
+use super::names;
 use crate::measure::events::{Drop, T1};
 use crate::measure::rearrangements::Rearrangement;
 use anyhow::{anyhow, Context, Result};
@@ -130,11 +130,11 @@ pub fn unit(name: &str) -> Option<&'static str> {
 
 /// The run folder's tables and their columns, for the units table of `summary.json`.
 pub const RUN_TABLES: &[(&str, &[&str])] = &[
-    (run_folder::TIMESERIES, TimeseriesRow::COLUMNS),
-    (run_folder::AQS, AqsRow::COLUMNS),
-    (run_folder::DROPS, DropRow::COLUMNS),
-    (run_folder::T1S, T1Row::COLUMNS),
-    (run_folder::EVENTS, EventRow::COLUMNS),
+    (names::TIMESERIES, TimeseriesRow::COLUMNS),
+    (names::AQS, AqsRow::COLUMNS),
+    (names::DROPS, DropRow::COLUMNS),
+    (names::T1S, T1Row::COLUMNS),
+    (names::EVENTS, EventRow::COLUMNS),
 ];
 
 /// A whole table in memory: the header, then one line per row.

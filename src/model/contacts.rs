@@ -11,6 +11,10 @@
 //! pairs not overlapping contribute exact zeros, every sum over the list is bit-identical
 //! whenever the list happens to be rebuilt (runs are reproducible and resumable).
 
+/// Bubbles per thread below which a pass (a list build, a force pass) runs on one thread
+/// (the threads' start-up and synchronisation cost more than they save).
+pub const PARALLEL_MIN: usize = 20_000;
+
 /// The neighbour lists' skin by default (`integrator.skin`, units ⟨R⟩).
 pub const DEFAULT_SKIN: f64 = 0.3;
 
@@ -226,8 +230,7 @@ impl NeighbourList {
             reach: self.reach,
             skin: self.skin,
         };
-        let chunks =
-            (n / crate::model::forces::PARALLEL_MIN).clamp(1, rayon::current_num_threads());
+        let chunks = (n / PARALLEL_MIN).clamp(1, rayon::current_num_threads());
         if chunks == 1 {
             let mut all = Rows {
                 pi: std::mem::take(&mut self.pi),
@@ -576,7 +579,6 @@ mod tests {
 
     #[test]
     fn a_list_built_on_threads_is_the_list_built_on_one() {
-        use crate::model::forces::PARALLEL_MIN;
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
         let n = 2 * PARALLEL_MIN + 123;
         let bx = SimBox::from_phi(&vec![1.0; n], 0.9, 1.0);

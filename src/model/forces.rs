@@ -299,9 +299,7 @@ pub fn compute_with_isa<F: FnMut(usize, [f64; 2], f64)>(
     gather(out, want, 1);
 }
 
-/// Bubbles per thread below which a pass runs on one thread (the threads' start-up and
-/// synchronisation cost more than they save).
-pub const PARALLEL_MIN: usize = 20_000;
+use super::contacts::PARALLEL_MIN;
 
 /// What [`compute_into`] found besides the interactions.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
