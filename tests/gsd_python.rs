@@ -4,7 +4,7 @@
 //! neighbour query of a run between plates finds every contact and no pair across the
 //! plates).
 //!
-//! They need python3 with gsd, numpy and freud, so they are `#[ignore]`d: `cargo test`
+//! They need python3 with gsd, numpy, freud and ovito, so they are `#[ignore]`d: `cargo test`
 //! reports them as ignored where those are missing, and `.ci/run`, which installs them,
 //! runs them with `cargo test --release --test gsd_python -- --ignored`.
 
@@ -188,3 +188,29 @@ fn freud_finds_the_contacts_and_no_pair_across_the_plates() {
         String::from_utf8_lossy(&o.stderr)
     );
 }
+
+/// OVITO, which users open trajectories with, sees the plates as walls too: its periodic
+/// cell is taller than the plate gap, and its cutoff neighbour finder finds the counted
+/// contacts and no pair across the plates.
+#[test]
+#[ignore = "needs python3 with ovito and numpy (pip install ovito); run with --ignored"]
+fn ovito_finds_the_contacts_and_no_pair_across_the_plates() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let status = Command::new(env!("CARGO_BIN_EXE_foam"))
+        .args(["run", "-q", "--out", out.to_str().unwrap()])
+        .args(["--set", "shear.strain=0.2", "--set", "shear.transient=0.0"])
+        .args(["--set", "output.trajectory_interval=0.05"])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let checker = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/python/check_ovito.py");
+    let o = python(&[checker, out.join(run_folder::TRAJECTORY).to_str().unwrap()]);
+    assert!(
+        o.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
