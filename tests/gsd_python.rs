@@ -213,4 +213,3 @@ fn ovito_finds_the_contacts_and_no_pair_across_the_plates() {
         String::from_utf8_lossy(&o.stderr)
     );
 }
-

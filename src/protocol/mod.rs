@@ -386,6 +386,12 @@ pub trait Protocol: Send {
         None
     }
 
+    /// Whether the strain is a result, not imposed (a force-driven plate): then the run
+    /// also averages the stress in time, and the foam needs a top plate.
+    fn strain_is_a_result(&self) -> bool {
+        false
+    }
+
     /// The progress variable a state at time `t` must have, for protocols on a clock
     /// (checks a checkpoint); `None` when it does not follow from the time (AQS).
     fn progress_at(&self, _t: f64) -> Option<f64> {

@@ -124,6 +124,10 @@ impl Protocol for Stress {
         model.set_drive(Drive::plate(self.drive));
     }
 
+    fn strain_is_a_result(&self) -> bool {
+        true
+    }
+
     fn ended(&self, state: &State) -> bool {
         state.t >= self.duration
     }

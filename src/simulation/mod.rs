@@ -322,12 +322,11 @@ impl Simulation {
                 foam.len()
             )));
         }
-        if protocol.kind() == crate::protocol::ProtocolKind::Stress
-            && !foam.kinds.contains(&crate::model::Kind::Top)
-        {
-            return Err(Error::Setup(
-                "shear.protocol = \"stress\" drives the top plate, and this configuration has no top-plate bubbles".into(),
-            ));
+        if protocol.strain_is_a_result() && !foam.kinds.contains(&crate::model::Kind::Top) {
+            return Err(Error::Setup(format!(
+                "shear.protocol = \"{}\" drives the top plate, and this configuration has no top-plate bubbles",
+                protocol.kind()
+            )));
         }
         let state = State::start(foam);
         protocol.prepare(&state, &mut model);
@@ -537,7 +536,7 @@ impl Simulation {
             .observe(self.state.strain, &frame, &snapshot, mech);
         if self.measurements.measured_since.is_none() && self.state.strain >= self.transient {
             self.measurements.measured_since = Some([self.state.t, self.state.strain]);
-            if self.protocol.kind() == crate::protocol::ProtocolKind::Stress {
+            if self.protocol.strain_is_a_result() {
                 self.measurements.stress_xy_in_time = Some(TrapezoidMean::new(self.state.t));
             }
         }
