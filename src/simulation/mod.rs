@@ -110,7 +110,7 @@ pub enum Trigger {
 
 /// An operation on accepted states: a writer, a progress report, a user's observer. After
 /// a run, [`Simulation::output`] hands an added output back by its type.
-pub trait Output: std::any::Any {
+pub trait Output: std::any::Any + Send {
     /// The key of its saved state in a checkpoint (unique within a simulation).
     fn name(&self) -> &'static str;
 

@@ -76,7 +76,7 @@ impl<R: Table> CsvOutput<R> {
     }
 }
 
-impl<R: Table + 'static> Output for CsvOutput<R> {
+impl<R: Table + Send + 'static> Output for CsvOutput<R> {
     fn name(&self) -> &'static str {
         self.name
     }

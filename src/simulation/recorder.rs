@@ -43,7 +43,7 @@ impl<R> Recorder<R> {
     }
 }
 
-impl<R: 'static> Output for Recorder<R> {
+impl<R: Send + 'static> Output for Recorder<R> {
     fn name(&self) -> &'static str {
         "recorder"
     }

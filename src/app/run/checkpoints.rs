@@ -6,9 +6,8 @@ use super::{Checkpoint, RunInfo};
 use crate::app::interrupt::{self, Interrupted, Stopped};
 use crate::io::checkpoint;
 use crate::simulation::{Output, Saved, StepView, Trigger};
-use std::cell::RefCell;
 use std::path::PathBuf;
-use std::rc::Rc;
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 /// Writes the run's checkpoint, never at its start (a fresh run has none until its first)
@@ -26,7 +25,7 @@ pub struct Checkpoints {
     end: (f64, f64),
     /// The strain of the last checkpoint written or resumed from.
     pub last: Option<f64>,
-    abort: Rc<RefCell<AbortHook>>,
+    abort: Arc<Mutex<AbortHook>>,
 }
 
 impl Checkpoints {
@@ -41,7 +40,7 @@ impl Checkpoints {
         end: (f64, f64),
         last: Option<f64>,
     ) -> (Checkpoints, AbortAfterCheckpoint) {
-        let abort = Rc::new(RefCell::new(AbortHook::from_env()));
+        let abort = Arc::new(Mutex::new(AbortHook::from_env()));
         let hook = AbortAfterCheckpoint(abort.clone());
         let c = Checkpoints {
             dir,
@@ -99,13 +98,13 @@ impl Output for Checkpoints {
             }
             .into());
         }
-        self.abort.borrow_mut().checkpoint();
+        self.abort.lock().expect("not poisoned").checkpoint();
         Ok(())
     }
 }
 
 /// Counts accepted states for the crash hook of [`Checkpoints`].
-pub struct AbortAfterCheckpoint(Rc<RefCell<AbortHook>>);
+pub struct AbortAfterCheckpoint(Arc<Mutex<AbortHook>>);
 
 impl Output for AbortAfterCheckpoint {
     fn name(&self) -> &'static str {
@@ -118,7 +117,7 @@ impl Output for AbortAfterCheckpoint {
 
     fn write(&mut self, s: &StepView) -> anyhow::Result<()> {
         if s.step > 0 {
-            self.0.borrow_mut().step();
+            self.0.lock().expect("not poisoned").step();
         }
         Ok(())
     }

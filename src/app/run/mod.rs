@@ -263,7 +263,7 @@ fn add_outputs(
                 .with_context(|| format!("the checkpoint has no state for {name}")),
         }
     };
-    fn table<R: Table + 'static>(
+    fn table<R: Table + Send + 'static>(
         name: &'static str,
         path: PathBuf,
         trigger: Trigger,

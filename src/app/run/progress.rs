@@ -3,7 +3,7 @@
 use crate::simulation::{Output, StepView, Trigger};
 
 /// Where a run reports how far it got (a progress bar in the CLI).
-pub trait Progress {
+pub trait Progress: Send {
     /// An iteration of the packing's relaxation: its energy (units F0 ⟨R⟩) and largest
     /// force (units F0).
     fn packing(&mut self, _iteration: u64, _energy: f64, _max_force: f64) {}
