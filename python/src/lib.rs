@@ -1,0 +1,268 @@
+//! `foam._foam`: the Rust library under the Python package `foam` (python/foam/). The
+//! configuration is validated by the CLI's own code (`Config::from_toml_str`, the same
+//! messages), runs write the same run folders as `foam run`, and a `Simulation` steps
+//! the same engine. The GIL is released while Rust computes; Ctrl-C is seen at every
+//! accepted step, which then checkpoints and raises `KeyboardInterrupt`.
+
+use foam::app::interrupt::Interrupted;
+use foam::app::run::Progress;
+use foam::io::config::Config;
+use foam::model::{cancel, packing};
+use pyo3::exceptions::{PyKeyboardInterrupt, PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use std::path::Path;
+use std::sync::{Arc, Mutex};
+
+/// The configuration `text` (TOML) with `overrides` (`section.key=value`, values in TOML
+/// syntax) applied, validated; returns it resolved, every default filled in.
+#[pyfunction]
+#[pyo3(signature = (text, overrides=Vec::new()))]
+fn resolve_config(text: &str, overrides: Vec<String>) -> PyResult<String> {
+    parse(text, &overrides).map(|c| c.to_toml())
+}
+
+fn parse(text: &str, overrides: &[String]) -> PyResult<Config> {
+    Config::from_toml_str(text, overrides).map_err(|e| PyValueError::new_err(e.0))
+}
+
+/// Sees Python's signals at every accepted step (and every thousandth packing iteration):
+/// a pending `KeyboardInterrupt` asks the run to stop, which it does at its next accepted
+/// step after a checkpoint.
+struct Signals {
+    raised: Arc<Mutex<Option<PyErr>>>,
+    iterations: u64,
+}
+
+impl Signals {
+    fn check(&mut self) {
+        if cancel::requested() {
+            return;
+        }
+        if let Err(e) = Python::attach(|py| py.check_signals()) {
+            *self.raised.lock().expect("not poisoned") = Some(e);
+            cancel::request();
+        }
+    }
+}
+
+impl Progress for Signals {
+    fn packing(&mut self, _iteration: u64, _energy: f64, _max_force: f64) {
+        self.iterations += 1;
+        if self.iterations.is_multiple_of(1000) {
+            self.check();
+        }
+    }
+
+    fn shear(&mut self, _strain: f64, _total: f64) {
+        self.check();
+    }
+}
+
+/// An error of a run as a Python exception: `KeyboardInterrupt` for a stop asked for by
+/// a signal (the run folder keeps its checkpoint), `RuntimeError` with the diagnosis
+/// otherwise.
+fn run_error(e: anyhow::Error, raised: &Arc<Mutex<Option<PyErr>>>) -> PyErr {
+    if let Some(i) = e.downcast_ref::<Interrupted>() {
+        let pending = raised.lock().expect("not poisoned").take();
+        return pending.unwrap_or_else(|| PyKeyboardInterrupt::new_err(i.to_string()));
+    }
+    PyRuntimeError::new_err(format!("{e:#}"))
+}
+
+/// Runs the resolved configuration `text` into the run folder `out`, as `foam run --out
+/// OUT` does (with `force`, over a run already there); returns `summary.json`'s text.
+#[pyfunction]
+#[pyo3(signature = (text, out, force=false))]
+fn run(py: Python<'_>, text: &str, out: &str, force: bool) -> PyResult<String> {
+    let mut cfg = parse(text, &[])?;
+    // as `foam run --out OUT` records it
+    cfg.output.dir = out.to_string();
+    let raised = Arc::new(Mutex::new(None));
+    cancel::clear();
+    let progress = Signals {
+        raised: raised.clone(),
+        iterations: 0,
+    };
+    let summary = py
+        .detach(|| foam::app::run::run(&cfg, None, Path::new(out), force, Box::new(progress)))
+        .map_err(|e| run_error(e, &raised))?;
+    serde_json::to_string_pretty(&summary).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+}
+
+/// Continues the interrupted run in `out` from its checkpoint, as `foam run --resume OUT`;
+/// returns `summary.json`'s text.
+#[pyfunction]
+fn resume(py: Python<'_>, out: &str) -> PyResult<String> {
+    let raised = Arc::new(Mutex::new(None));
+    cancel::clear();
+    let progress = Signals {
+        raised: raised.clone(),
+        iterations: 0,
+    };
+    let resumed = py
+        .detach(|| foam::app::run::resume(Path::new(out), false, Box::new(progress)))
+        .map_err(|e| run_error(e, &raised))?;
+    serde_json::to_string_pretty(&resumed.summary)
+        .map_err(|e| PyRuntimeError::new_err(e.to_string()))
+}
+
+/// A simulation in memory, stepped from Python: the foam of a configuration, packed, then
+/// sheared by its protocol. Arrays are returned as copies.
+#[pyclass(name = "Simulation", module = "foam._foam")]
+struct PySimulation {
+    /// Behind a lock: a Python object may be shared between threads.
+    inner: Mutex<foam::simulation::Simulation>,
+}
+
+fn sim_error(e: foam::simulation::Error) -> PyErr {
+    match e {
+        foam::simulation::Error::Protocol(foam::protocol::ProtocolError::Interrupted {
+            strain,
+        }) => PyKeyboardInterrupt::new_err(format!("interrupted at strain {strain}")),
+        e => PyRuntimeError::new_err(e.to_string()),
+    }
+}
+
+impl PySimulation {
+    fn sim(&self) -> std::sync::MutexGuard<'_, foam::simulation::Simulation> {
+        // a panic inside a step poisons the lock; the state is then still readable
+        self.inner.lock().unwrap_or_else(|e| e.into_inner())
+    }
+}
+
+#[pymethods]
+impl PySimulation {
+    /// The foam of the resolved configuration `text`: packed (FIRE) at strain 0.
+    #[new]
+    fn new(py: Python<'_>, text: &str) -> PyResult<PySimulation> {
+        let cfg = parse(text, &[])?;
+        let built = py.detach(|| -> Result<_, String> {
+            let (foam, _) =
+                packing::generate(&cfg.packing_spec(), &mut |_, _, _| {}).map_err(|e| e.0)?;
+            foam::simulation::Simulation::new(&foam, &cfg).map_err(|e| e.to_string())
+        });
+        built
+            .map(|inner| PySimulation {
+                inner: Mutex::new(inner),
+            })
+            .map_err(PyRuntimeError::new_err)
+    }
+
+    /// Advances until the strain reaches `strain` (a state lands on it) or the protocol
+    /// ends; Python's signals are seen between accepted steps.
+    fn run_until(&self, py: Python<'_>, strain: f64) -> PyResult<()> {
+        let mut guard = self.sim();
+        let sim = &mut *guard;
+        sim.start().map_err(sim_error)?;
+        while !sim.done(strain) {
+            let s = &mut *sim;
+            py.detach(move || s.step(strain)).map_err(sim_error)?;
+            py.check_signals()?;
+        }
+        Ok(())
+    }
+
+    /// One accepted step, landing no later than strain `until`.
+    fn step(&self, py: Python<'_>, until: f64) -> PyResult<()> {
+        let mut guard = self.sim();
+        let sim = &mut *guard;
+        py.detach(move || sim.step(until)).map_err(sim_error)
+    }
+
+    /// Time since shearing started (units tau_d).
+    #[getter]
+    fn t(&self) -> f64 {
+        self.sim().state.t
+    }
+
+    /// The imposed strain (accumulated under oscillation).
+    #[getter]
+    fn strain(&self) -> f64 {
+        self.sim().state.strain
+    }
+
+    /// Bubble centres `[[x, y], ...]`, x unwrapped (units ⟨R⟩), a copy.
+    #[getter]
+    fn positions(&self) -> Vec<[f64; 2]> {
+        self.sim().state.pos.clone()
+    }
+
+    /// Radii (units ⟨R⟩).
+    #[getter]
+    fn radii(&self) -> Vec<f64> {
+        self.sim().model.radii.clone()
+    }
+
+    /// Kinds: 0 interior, 1 bottom plate, 2 top plate.
+    #[getter]
+    fn kinds(&self) -> Vec<u32> {
+        self.sim()
+            .model
+            .kinds
+            .iter()
+            .map(|&k| foam::simulation::outputs::typeid(k))
+            .collect()
+    }
+
+    /// Overlapping pairs `(i, j)`, `i < j`, at the current state.
+    #[getter]
+    fn contacts(&self) -> Vec<(u32, u32)> {
+        self.sim().model.inter.overlaps.clone()
+    }
+
+    /// Elastic energy `E` of the current state (units F0 ⟨R⟩).
+    #[getter]
+    fn energy(&self) -> f64 {
+        self.sim().model.inter.energy
+    }
+
+    /// Shear stress `sigma_xy` of the current state (units F0/⟨R⟩).
+    #[getter]
+    fn stress_xy(&self) -> f64 {
+        let sim = self.sim();
+        sim.model.inter.stress_xy(&sim.model.bx)
+    }
+
+    /// `E_b = <E> / N_bub` over the measured part so far (0 before it).
+    #[getter]
+    fn e_b(&self) -> f64 {
+        self.sim().e_b()
+    }
+
+    /// The energy drops so far: `(start_strain, end_strain, delta_e, n_changed, counted)`.
+    #[getter]
+    fn drops(&self) -> Vec<(f64, f64, f64, usize, bool)> {
+        self.sim()
+            .measurements
+            .drops
+            .drops()
+            .iter()
+            .map(|d| {
+                (
+                    d.start_strain,
+                    d.end_strain,
+                    d.delta_e,
+                    d.n_changed,
+                    d.counted,
+                )
+            })
+            .collect()
+    }
+
+    /// Accepted and rejected steps and right-hand-side evaluations so far.
+    #[getter]
+    fn counters(&self) -> (u64, u64, u64) {
+        let c = self.sim().counters();
+        (c.accepted, c.rejected, c.rhs_evaluations)
+    }
+}
+
+/// The Rust half of the `foam` package.
+#[pymodule]
+fn _foam(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(resolve_config, m)?)?;
+    m.add_function(wrap_pyfunction!(run, m)?)?;
+    m.add_function(wrap_pyfunction!(resume, m)?)?;
+    m.add_class::<PySimulation>()?;
+    Ok(())
+}
