@@ -29,7 +29,19 @@ import numpy
 
 from . import _foam
 
-__all__ = ["Config", "config", "run", "resume", "load", "Result", "Simulation"]
+__all__ = [
+    "Config",
+    "config",
+    "run",
+    "resume",
+    "load",
+    "Result",
+    "Simulation",
+    "cli",
+    "analyze",
+    "Analysis",
+    "rheology",
+]
 
 
 def _toml_value(value: Any, key: str) -> str:
@@ -100,12 +112,17 @@ def config(
 
         foam.config(system={"n_bubbles": 64}, shear={"protocol": "aqs"})
         foam.config({"dynamics": {"dissipation": "local"}})
+        foam.config(base, system={"seed": 2})   # base's keys, the seed changed
 
     Keys whose default depends on others (the integrator, its tolerance, the background
     drag) follow them, as with `foam run --set`.
     """
-    merged: Dict[str, Mapping[str, Any]] = dict(base or {})
-    merged.update(sections)
+    merged: Dict[str, Dict[str, Any]] = {}
+    for source in (base or {}, sections):
+        for section, keys in source.items():
+            if not isinstance(keys, Mapping):
+                raise TypeError(f"{section}: a dict of keys, not {type(keys).__name__}")
+            merged.setdefault(section, {}).update(keys)
     return Config.from_toml("", _overrides(merged))
 
 
@@ -168,10 +185,40 @@ class Result:
         )
 
 
+def _progress(progress: Any):
+    """A callable ``(strain, total)`` for ``progress``: ``True`` gives a tqdm bar (text
+    lines every tenth without tqdm), a callable is used as it is."""
+    if progress is None or progress is False:
+        return None, None
+    if callable(progress):
+        return progress, None
+    try:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=1.0, unit="strain", bar_format="{l_bar}{bar}| {n:.3f}/{total:.3f}")
+
+        def update(strain: float, total: float) -> None:
+            bar.total = total
+            bar.n = min(strain, total)
+            bar.refresh()
+
+        return update, bar
+    except ModuleNotFoundError:
+        state = {"next": 0.1}
+
+        def report(strain: float, total: float) -> None:
+            if strain >= state["next"] * total:
+                print(f"strain {strain:.3f} / {total}")
+                state["next"] += 0.1
+
+        return report, None
+
+
 def run(
     cfg: Union[Config, Mapping, str, os.PathLike, None] = None,
     out: Union[str, os.PathLike, None] = None,
     force: bool = False,
+    progress: Any = None,
 ) -> Result:
     """Runs a configuration to its end and returns its :class:`Result`.
 
@@ -180,21 +227,32 @@ def run(
     temporary folder that is removed. The GIL is released while the run computes; Ctrl-C
     stops it at the next accepted step after a checkpoint (``resume(out)`` continues) and
     raises ``KeyboardInterrupt``. A failed run raises ``RuntimeError`` with its diagnosis;
-    its folder keeps what it wrote.
+    its folder keeps what it wrote. ``progress``: ``True`` for a progress bar (tqdm, in
+    notebooks too), or a callable ``(strain, total)`` called at every accepted state.
     """
     c = _as_config(cfg)
-    if out is None:
-        with tempfile.TemporaryDirectory(prefix="foam-") as tmp:
-            folder = Path(tmp) / "run"
-            _foam.run(c.toml, str(folder), force)
-            return Result(folder, keep=False)
-    _foam.run(c.toml, str(out), force)
-    return Result(Path(out), keep=True)
+    callback, bar = _progress(progress)
+    try:
+        if out is None:
+            with tempfile.TemporaryDirectory(prefix="foam-") as tmp:
+                folder = Path(tmp) / "run"
+                _foam.run(c.toml, str(folder), force, callback)
+                return Result(folder, keep=False)
+        _foam.run(c.toml, str(out), force, callback)
+        return Result(Path(out), keep=True)
+    finally:
+        if bar is not None:
+            bar.close()
 
 
-def resume(out: Union[str, os.PathLike]) -> Result:
+def resume(out: Union[str, os.PathLike], progress: Any = None) -> Result:
     """Continues the interrupted run in ``out`` from its checkpoint (`foam run --resume`)."""
-    _foam.resume(str(out))
+    callback, bar = _progress(progress)
+    try:
+        _foam.resume(str(out), callback)
+    finally:
+        if bar is not None:
+            bar.close()
     return Result(Path(out), keep=True)
 
 
@@ -213,9 +271,17 @@ class Simulation:
         sim.energy, sim.positions, sim.contacts
     """
 
-    def __init__(self, cfg: Union[Config, Mapping, str, os.PathLike, None] = None):
+    def __init__(
+        self,
+        cfg: Union[Config, Mapping, str, os.PathLike, None] = None,
+        start: Union[str, os.PathLike, None] = None,
+    ):
+        """The configuration's foam, packed; or the configuration file ``start``
+        (a run folder's ``start.csv`` or ``final.csv``) as given."""
         self.config = _as_config(cfg)
-        self._sim = _foam.Simulation(self.config.toml)
+        self._sim = _foam.Simulation(
+            self.config.toml, None if start is None else os.fspath(start)
+        )
 
     def run_until(self, strain: float) -> None:
         """Advances until the imposed strain reaches ``strain`` (a state lands on it)."""
@@ -266,6 +332,16 @@ class Simulation:
         return self._sim.stress_xy
 
     @property
+    def bubble_energies(self) -> numpy.ndarray:
+        """Each bubble's elastic energy, half of each of its pairs' (units F0 <R>)."""
+        return numpy.array(self._sim.bubble_energies, dtype=float)
+
+    @property
+    def power(self) -> numpy.ndarray:
+        """Each bubble's non-affine power F_i . (v_i - gamma_dot y_i x) (F0 <R>/tau_d)."""
+        return numpy.array(self._sim.power, dtype=float)
+
+    @property
     def e_b(self) -> float:
         """E_b = <E>/N_bub over the measured part so far (0 before it)."""
         return self._sim.e_b
@@ -283,3 +359,106 @@ class Simulation:
         """Accepted and rejected steps, right-hand-side evaluations."""
         a, r, e = self._sim.counters
         return {"accepted": a, "rejected": r, "rhs_evaluations": e}
+
+
+def cli(*args: Union[str, os.PathLike]) -> None:
+    """Runs a command of the `foam` binary in this process, with the same code, files and
+    messages: ``foam.cli("sweep", "sweep.toml", "--jobs", "2")``. Ctrl-C stops it (runs
+    checkpoint first) and raises ``KeyboardInterrupt``; a bad argument raises
+    ``ValueError`` with clap's message, a failure ``RuntimeError``."""
+    _foam.cli([os.fspath(a) for a in args])
+
+
+def _flags(options: Mapping[str, Any]) -> list:
+    """Keyword options as the binary's flags: ``n_bubbles=64`` -> ``--n-bubbles 64``,
+    lists joined by commas, ``True`` as a bare flag, ``sets={"shear.rate": 1e-2}`` as
+    ``--set`` pairs."""
+    out = []
+    for key, value in options.items():
+        if value is None or value is False:
+            continue
+        if key == "sets":
+            for k, v in dict(value).items():
+                out += ["--set", f"{k}={_toml_value(v, k)}"]
+            continue
+        flag = "--" + key.replace("_", "-")
+        if value is True:
+            out.append(flag)
+        elif isinstance(value, (list, tuple)):
+            out += [flag, ",".join(repr(v) if isinstance(v, float) else str(v) for v in value)]
+        else:
+            out += [flag, os.fspath(value) if isinstance(value, os.PathLike) else str(value)]
+    return out
+
+
+class Analysis:
+    """The pooled statistics of `foam analyze` (docs/MODEL.md §7): ``report`` is its
+    analysis.json, and each of its tables (``p_delta_e``, ``p_n``, ``scatter``, ``rates``,
+    ...) a DataFrame (dict of arrays without pandas)."""
+
+    def __init__(self, folder: Path):
+        self.dir = Path(folder)
+        self.report: Dict[str, Any] = json.loads((self.dir / "analysis.json").read_text())
+        for path in sorted(self.dir.glob("*.csv")):
+            setattr(self, path.stem, _table(path))
+
+    def __repr__(self) -> str:
+        return f"foam.Analysis({self.dir})"
+
+
+def analyze(
+    run_dirs: Iterable[Union[str, os.PathLike]],
+    out: Union[str, os.PathLike, None] = None,
+    **options: Any,
+) -> Analysis:
+    """Pools run folders of one parameter set (seeds) as `foam analyze` does; with
+    ``out`` its files are kept there, without in a temporary folder."""
+    dirs = [os.fspath(d) for d in run_dirs]
+    if out is None:
+        with tempfile.TemporaryDirectory(prefix="foam-analysis-") as tmp:
+            cli("analyze", *dirs, "--out", tmp, *_flags(options))
+            a = Analysis(Path(tmp))
+            a.dir = None  # type: ignore[assignment]
+            return a
+    cli("analyze", *dirs, "--out", os.fspath(out), *_flags(options))
+    return Analysis(Path(out))
+
+
+class _Rheology:
+    """The rheology workflows of `foam rheology` (flow curve, oscillation, creep, jamming,
+    scaling collapse), each writing its sweep and results into ``out`` and returning its
+    result: the JSON the command writes, with its table under ``"table"``. Options are the
+    command's flags as keywords (``foam rheology flow-curve --help``):
+
+        curve = foam.rheology.flow_curve("rheo/fc", phi=0.9, n_bubbles=64, seeds=2)
+    """
+
+    def _run(self, command: str, name: str, out, options: Mapping[str, Any]) -> Dict[str, Any]:
+        cli("rheology", command, "--out", os.fspath(out), *_flags(options))
+        result = json.loads((Path(out) / f"{name}.json").read_text())
+        result["table"] = _table(Path(out) / f"{name}.csv")
+        return result
+
+    def flow_curve(self, out, **options: Any) -> Dict[str, Any]:
+        """Stress against rate and its Herschel–Bulkley fit (`rheology flow-curve`)."""
+        return self._run("flow-curve", "flow_curve", out, options)
+
+    def oscillation(self, out, **options: Any) -> Dict[str, Any]:
+        """G' and G'' against amplitude (`rheology oscillation`)."""
+        return self._run("oscillation", "oscillation", out, options)
+
+    def creep(self, out, **options: Any) -> Dict[str, Any]:
+        """Strain against time under applied stresses (`rheology creep`)."""
+        return self._run("creep", "creep", out, options)
+
+    def jamming(self, out, **options: Any) -> Dict[str, Any]:
+        """Moduli, yield stress, pressure and Z against phi (`rheology jamming`)."""
+        return self._run("jamming", "jamming", out, options)
+
+    def collapse(self, out, **options: Any) -> Dict[str, Any]:
+        """Flow curves around phi_c and their scaling collapse (`rheology collapse`)."""
+        return self._run("collapse", "collapse", out, options)
+
+
+rheology = _Rheology()
+

@@ -31,14 +31,33 @@ fn parse(text: &str, overrides: &[String]) -> PyResult<Config> {
 struct Signals {
     raised: Arc<Mutex<Option<PyErr>>>,
     iterations: u64,
+    /// Called with `(strain, total)` at every accepted state (a progress bar).
+    callback: Option<Py<PyAny>>,
 }
 
 impl Signals {
-    fn check(&mut self) {
+    fn new(raised: &Arc<Mutex<Option<PyErr>>>, callback: Option<Py<PyAny>>) -> Signals {
+        Signals {
+            raised: raised.clone(),
+            iterations: 0,
+            callback,
+        }
+    }
+
+    /// Sees Python's signals, and calls the callback if `progress` is given; an exception
+    /// of either stops the run.
+    fn check(&mut self, progress: Option<(f64, f64)>) {
         if cancel::requested() {
             return;
         }
-        if let Err(e) = Python::attach(|py| py.check_signals()) {
+        let outcome = Python::attach(|py| {
+            py.check_signals()?;
+            match (&self.callback, progress) {
+                (Some(f), Some(p)) => f.call1(py, p).map(|_| ()),
+                _ => Ok(()),
+            }
+        });
+        if let Err(e) = outcome {
             *self.raised.lock().expect("not poisoned") = Some(e);
             cancel::request();
         }
@@ -49,12 +68,12 @@ impl Progress for Signals {
     fn packing(&mut self, _iteration: u64, _energy: f64, _max_force: f64) {
         self.iterations += 1;
         if self.iterations.is_multiple_of(1000) {
-            self.check();
+            self.check(None);
         }
     }
 
-    fn shear(&mut self, _strain: f64, _total: f64) {
-        self.check();
+    fn shear(&mut self, strain: f64, total: f64) {
+        self.check(Some((strain, total)));
     }
 }
 
@@ -72,17 +91,20 @@ fn run_error(e: anyhow::Error, raised: &Arc<Mutex<Option<PyErr>>>) -> PyErr {
 /// Runs the resolved configuration `text` into the run folder `out`, as `foam run --out
 /// OUT` does (with `force`, over a run already there); returns `summary.json`'s text.
 #[pyfunction]
-#[pyo3(signature = (text, out, force=false))]
-fn run(py: Python<'_>, text: &str, out: &str, force: bool) -> PyResult<String> {
+#[pyo3(signature = (text, out, force=false, progress=None))]
+fn run(
+    py: Python<'_>,
+    text: &str,
+    out: &str,
+    force: bool,
+    progress: Option<Py<PyAny>>,
+) -> PyResult<String> {
     let mut cfg = parse(text, &[])?;
     // as `foam run --out OUT` records it
     cfg.output.dir = out.to_string();
     let raised = Arc::new(Mutex::new(None));
     cancel::clear();
-    let progress = Signals {
-        raised: raised.clone(),
-        iterations: 0,
-    };
+    let progress = Signals::new(&raised, progress);
     let summary = py
         .detach(|| foam::app::run::run(&cfg, None, Path::new(out), force, Box::new(progress)))
         .map_err(|e| run_error(e, &raised))?;
@@ -92,18 +114,54 @@ fn run(py: Python<'_>, text: &str, out: &str, force: bool) -> PyResult<String> {
 /// Continues the interrupted run in `out` from its checkpoint, as `foam run --resume OUT`;
 /// returns `summary.json`'s text.
 #[pyfunction]
-fn resume(py: Python<'_>, out: &str) -> PyResult<String> {
+#[pyo3(signature = (out, progress=None))]
+fn resume(py: Python<'_>, out: &str, progress: Option<Py<PyAny>>) -> PyResult<String> {
     let raised = Arc::new(Mutex::new(None));
     cancel::clear();
-    let progress = Signals {
-        raised: raised.clone(),
-        iterations: 0,
-    };
+    let progress = Signals::new(&raised, progress);
     let resumed = py
         .detach(|| foam::app::run::resume(Path::new(out), false, Box::new(progress)))
         .map_err(|e| run_error(e, &raised))?;
     serde_json::to_string_pretty(&resumed.summary)
         .map_err(|e| PyRuntimeError::new_err(e.to_string()))
+}
+
+/// Runs a command of the `foam` binary in this process (`args` without the program
+/// name, e.g. `["analyze", "runs/a", "--out", "an"]`): the same code, files and messages.
+/// It runs on a worker thread while this one watches Python's signals: Ctrl-C asks it to
+/// stop (runs checkpoint first) and raises `KeyboardInterrupt`.
+#[pyfunction]
+fn cli(py: Python<'_>, args: Vec<String>) -> PyResult<()> {
+    use clap::Parser;
+    let argv = std::iter::once("foam".to_string()).chain(args);
+    let parsed = foam::app::cli::Cli::try_parse_from(argv)
+        .map_err(|e| PyValueError::new_err(e.to_string()))?;
+    cancel::clear();
+    let raised: Arc<Mutex<Option<PyErr>>> = Arc::new(Mutex::new(None));
+    let result = py.detach(|| {
+        std::thread::scope(|scope| {
+            let worker = scope.spawn(|| foam::app::cli::execute(parsed));
+            while !worker.is_finished() {
+                std::thread::sleep(std::time::Duration::from_millis(20));
+                if !cancel::requested() {
+                    if let Err(e) = Python::attach(|py| py.check_signals()) {
+                        *raised.lock().expect("not poisoned") = Some(e);
+                        cancel::request();
+                    }
+                }
+            }
+            worker.join()
+        })
+    });
+    match result {
+        Ok(r) => r.map_err(|e| {
+            let interrupted = raised.lock().expect("not poisoned").take();
+            interrupted.unwrap_or_else(|| run_error(e, &raised))
+        }),
+        Err(_) => Err(pyo3::exceptions::PyRuntimeError::new_err(
+            "the command panicked (a bug: please report it with its arguments)",
+        )),
+    }
 }
 
 /// A simulation in memory, stepped from Python: the foam of a configuration, packed, then
@@ -132,13 +190,23 @@ impl PySimulation {
 
 #[pymethods]
 impl PySimulation {
-    /// The foam of the resolved configuration `text`: packed (FIRE) at strain 0.
+    /// The foam of the resolved configuration `text`: packed (FIRE) at strain 0, or the
+    /// configuration file `start` (`start.csv`, `final.csv`) as given.
     #[new]
-    fn new(py: Python<'_>, text: &str) -> PyResult<PySimulation> {
+    #[pyo3(signature = (text, start=None))]
+    fn new(py: Python<'_>, text: &str, start: Option<String>) -> PyResult<PySimulation> {
         let cfg = parse(text, &[])?;
         let built = py.detach(|| -> Result<_, String> {
-            let (foam, _) =
-                packing::generate(&cfg.packing_spec(), &mut |_, _, _| {}).map_err(|e| e.0)?;
+            let foam = match &start {
+                Some(path) => {
+                    foam::io::files::read_foam_csv(Path::new(path)).map_err(|e| format!("{e:#}"))?
+                }
+                None => {
+                    packing::generate(&cfg.packing_spec(), &mut |_, _, _| {})
+                        .map_err(|e| e.0)?
+                        .0
+                }
+            };
             foam::simulation::Simulation::new(&foam, &cfg).map_err(|e| e.to_string())
         });
         built
@@ -223,6 +291,40 @@ impl PySimulation {
         sim.model.inter.stress_xy(&sim.model.bx)
     }
 
+    /// Each bubble's elastic energy, half of each of its pairs' (units F0 ⟨R⟩).
+    #[getter]
+    fn bubble_energies(&self) -> Vec<f64> {
+        let sim = self.sim();
+        let m = &sim.model;
+        let mut out = Vec::new();
+        foam::model::forces::bubble_energies(
+            &sim.state.pos,
+            &m.radii,
+            &m.bx,
+            &m.inter.overlaps,
+            &mut out,
+        );
+        out
+    }
+
+    /// Each bubble's non-affine power `F_i . (v_i - gamma_dot y_i x_hat)` (units F0
+    /// ⟨R⟩/tau_d; 0 for plate bubbles).
+    #[getter]
+    fn power(&self) -> Vec<f64> {
+        let sim = self.sim();
+        let m = &sim.model;
+        let mut out = Vec::new();
+        foam::dynamics::nonaffine_power(
+            &sim.state.pos,
+            sim.velocity(),
+            &m.inter.force,
+            &m.kinds,
+            m.shear(),
+            &mut out,
+        );
+        out
+    }
+
     /// `E_b = <E> / N_bub` over the measured part so far (0 before it).
     #[getter]
     fn e_b(&self) -> f64 {
@@ -257,12 +359,21 @@ impl PySimulation {
     }
 }
 
+/// Panics with `message`: for the test that a Rust panic reaches Python as an exception,
+/// never as an abort.
+#[pyfunction]
+fn _panic(message: &str) {
+    panic!("{message}");
+}
+
 /// The Rust half of the `foam` package.
 #[pymodule]
 fn _foam(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(resolve_config, m)?)?;
     m.add_function(wrap_pyfunction!(run, m)?)?;
     m.add_function(wrap_pyfunction!(resume, m)?)?;
+    m.add_function(wrap_pyfunction!(cli, m)?)?;
+    m.add_function(wrap_pyfunction!(_panic, m)?)?;
     m.add_class::<PySimulation>()?;
     Ok(())
 }

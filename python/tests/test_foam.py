@@ -40,6 +40,11 @@ def test_a_bad_value_is_refused_with_the_key_and_its_range():
         foam.config(system={"n_bubbles": [1, 2]})
 
 
+def test_sections_merge_key_by_key():
+    cfg = foam.config(SMALL, system={"seed": 2}).to_dict()
+    assert cfg["system"]["n_bubbles"] == 36 and cfg["system"]["seed"] == 2
+
+
 def test_the_config_is_the_clis():
     cfg = foam.config(shear={"protocol": "aqs"})
     d = cfg.to_dict()
@@ -146,3 +151,66 @@ def test_ctrl_c_checkpoints_raises_and_resumes(tmp_path):
     done = foam.resume(out)
     assert done.summary["status"] == "completed"
     assert done.summary["strain_measured"] == pytest.approx(300.0)
+
+
+def test_analyze_pools_seeds_as_the_cli_does(tmp_path):
+    dirs = []
+    for seed in (1, 2):
+        d = tmp_path / f"s{seed}"
+        foam.run(foam.config(SMALL, system={"seed": seed}), out=d)
+        dirs.append(d)
+    a = foam.analyze(dirs, out=tmp_path / "an")
+    subprocess.run(
+        [foam_binary(), "analyze", *map(str, dirs), "--out", str(tmp_path / "cli")],
+        check=True,
+        capture_output=True,
+    )
+    assert (tmp_path / "an" / "analysis.json").read_bytes() == (
+        tmp_path / "cli" / "analysis.json"
+    ).read_bytes()
+    assert len(a.report["runs"]) == 2 and a.report["n_bubbles"] == 36
+    assert hasattr(a, "rates") and hasattr(a, "p_delta_e")
+    with pytest.raises(ValueError, match="unexpected argument"):
+        foam.cli("analyze", "--no-such-flag")
+    with pytest.raises(RuntimeError):
+        foam.analyze([tmp_path / "missing"])
+
+
+def test_a_rheology_workflow_returns_its_result(tmp_path):
+    curve = foam.rheology.flow_curve(
+        tmp_path / "fc",
+        phi=0.95,
+        rates=[1e-2, 2e-2, 5e-2, 1e-1],
+        n_bubbles=36,
+        strain=0.5,
+        seeds=1,
+    )
+    assert (tmp_path / "fc" / "flow_curve.json").is_file()
+    assert len(curve["table"]) == 4
+
+
+def test_progress_is_reported_and_its_exception_stops_the_run(tmp_path):
+    seen = []
+    foam.run(SMALL, progress=lambda strain, total: seen.append((strain, total)))
+    assert seen and seen[-1][0] == pytest.approx(0.4) and seen[-1][1] == pytest.approx(0.4)
+    assert all(b[0] >= a[0] for a, b in zip(seen, seen[1:]))
+
+    def fail(strain, total):
+        if strain > 0.1:
+            raise ValueError("stop here")
+
+    with pytest.raises(ValueError, match="stop here"):
+        foam.run(SMALL, out=tmp_path / "stopped", progress=fail)
+
+
+def test_a_start_file_per_bubble_arrays_and_a_panic(tmp_path):
+    result = foam.run(SMALL, out=tmp_path / "run")
+    sim = foam.Simulation(SMALL, start=tmp_path / "run" / "final.csv")
+    e = sim.bubble_energies
+    assert e.shape == (36,) and e.sum() == pytest.approx(sim.energy, rel=1e-12)
+    sim.run_until(0.05)
+    assert sim.power.shape == (36,)
+    assert result.summary["status"] == "completed"
+    with pytest.raises(BaseException, match="a test panic") as caught:
+        foam._foam._panic("a test panic")
+    assert type(caught.value).__name__ == "PanicException"

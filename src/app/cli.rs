@@ -391,6 +391,13 @@ pub fn main_with(cli: Cli) -> Result<()> {
     {
         crate::app::interrupt::install()?;
     }
+    execute(cli)
+}
+
+/// Runs a parsed command as the binary does, without catching signals: for a host that
+/// has its own handlers (the Python package), which stops a command by
+/// [`crate::model::cancel::request`].
+pub fn execute(cli: Cli) -> Result<()> {
     if let Command::Run(a) = &cli.command {
         let pool = pool(a.threads)?;
         return pool.install(|| main_with_pool(cli));

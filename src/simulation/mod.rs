@@ -468,6 +468,11 @@ impl Simulation {
         })
     }
 
+    /// `dr/dt` at the current state (units ⟨R⟩/tau_d).
+    pub fn velocity(&self) -> &[[f64; 2]] {
+        self.integrator.velocity()
+    }
+
     /// The integrator's work so far: accepted and rejected steps, evaluations.
     pub fn counters(&self) -> Counters {
         self.integrator.counters()
