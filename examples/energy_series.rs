@@ -21,10 +21,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // drag ramp delta_w = 1e-4 (MODEL.md §4), contacts at R_i + R_j (reach 1)
     let law = Box::new(MeanField::default());
     let model = Model::new(&foam, 0.0, 1e-4, DEFAULT_SKIN, 1.0, law);
-    let protocol = Box::new(Rate {
-        rate: 1e-2,
-        tol: Tolerance::absolute(1e-3),
-    });
+    let protocol = Box::new(Rate::new(1e-2, Tolerance::absolute(1e-3)));
     let integrator = integrate::new(Method::Rkc, Settings::default(), foam.len());
     let plan = Plan {
         transient: 0.2,

@@ -291,6 +291,10 @@ class Simulation:
         """One accepted step, landing no later than strain ``until``."""
         self._sim.step(float(until))
 
+    def set_rate(self, rate: float) -> None:
+        """Shears at ``rate`` (units 1/tau_d) from now on; the strain continues."""
+        self._sim.set_rate(float(rate))
+
     @property
     def t(self) -> float:
         """Time since shearing started (units tau_d)."""

@@ -170,6 +170,8 @@ fn cli(py: Python<'_>, args: Vec<String>) -> PyResult<()> {
 struct PySimulation {
     /// Behind a lock: a Python object may be shared between threads.
     inner: Mutex<foam::simulation::Simulation>,
+    /// The configuration's tolerances, for a change of rate.
+    common: foam::protocol::Common,
 }
 
 fn sim_error(e: foam::simulation::Error) -> PyErr {
@@ -196,6 +198,7 @@ impl PySimulation {
     #[pyo3(signature = (text, start=None))]
     fn new(py: Python<'_>, text: &str, start: Option<String>) -> PyResult<PySimulation> {
         let cfg = parse(text, &[])?;
+        let common = cfg.shear.common(&cfg.integrator);
         let built = py.detach(|| -> Result<_, String> {
             let foam = match &start {
                 Some(path) => {
@@ -212,6 +215,7 @@ impl PySimulation {
         built
             .map(|inner| PySimulation {
                 inner: Mutex::new(inner),
+                common,
             })
             .map_err(PyRuntimeError::new_err)
     }
@@ -228,6 +232,21 @@ impl PySimulation {
             py.check_signals()?;
         }
         Ok(())
+    }
+
+    /// Shears at `rate` (units 1/tau_d) from the current state on, at a constant rate
+    /// whatever the configuration's protocol; the strain continues from the state's.
+    fn set_rate(&self, rate: f64) -> PyResult<()> {
+        if !(rate.is_finite() && rate > 0.0 && rate <= 10.0) {
+            return Err(PyValueError::new_err(format!(
+                "rate = {rate} is out of range: must be in (0, 10]"
+            )));
+        }
+        let mut sim = self.sim();
+        let origin = (sim.state.t, sim.state.strain);
+        let tol = self.common.tolerance(rate);
+        let rate = foam::protocol::rate::Rate::from(rate, tol, origin);
+        sim.set_protocol(Box::new(rate)).map_err(sim_error)
     }
 
     /// One accepted step, landing no later than strain `until`.

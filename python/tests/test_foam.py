@@ -214,3 +214,15 @@ def test_a_start_file_per_bubble_arrays_and_a_panic(tmp_path):
     with pytest.raises(BaseException, match="a test panic") as caught:
         foam._foam._panic("a test panic")
     assert type(caught.value).__name__ == "PanicException"
+
+
+def test_the_rate_changes_between_stretches():
+    sim = foam.Simulation(SMALL)
+    sim.run_until(0.1)
+    t1 = sim.t
+    sim.set_rate(2e-2)
+    sim.run_until(0.2)
+    assert sim.strain == pytest.approx(0.2)
+    assert sim.t - t1 == pytest.approx(0.1 / 2e-2)
+    with pytest.raises(ValueError, match="rate = -1"):
+        sim.set_rate(-1.0)

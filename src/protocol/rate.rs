@@ -5,6 +5,7 @@ use super::{
 };
 use crate::dynamics::integrate::{Integrator, Method, Tolerance};
 use crate::dynamics::{Drive, Model};
+use crate::model::StateError;
 use serde::{Deserialize, Serialize};
 
 /// `protocol = "rate"` has no keys of its own: its rate is `shear.rate`.
@@ -22,10 +23,7 @@ impl ProtocolSpec for RateSpec {
     }
 
     fn build(&self, run: &Common, _lx: f64) -> Box<dyn Protocol> {
-        Box::new(Rate {
-            rate: run.rate,
-            tol: run.tolerance(run.rate),
-        })
+        Box::new(Rate::new(run.rate, run.tolerance(run.rate)))
     }
 
     fn imposed_rate(&self, rate: f64) -> f64 {
@@ -47,12 +45,34 @@ impl ProtocolSpec for RateSpec {
     }
 }
 
-/// Constant-rate shear: one accepted integration step per advance.
+/// Constant-rate shear: one accepted integration step per advance, the strain
+/// `gamma = strain0 + gamma_dot (t - t0)` from its origin `(t0, strain0)`.
 pub struct Rate {
     /// `gamma_dot` (units 1/tau_d).
-    pub rate: f64,
+    rate: f64,
     /// Error allowed per step: `tol + tol_strain gamma_dot h` for a step `h`.
-    pub tol: Tolerance,
+    tol: Tolerance,
+    /// Where this rate began: `(0, 0)` for a run at one rate (then `strain0 + rate (t -
+    /// t0)` is `rate t` to the bit), the state of a change of rate otherwise.
+    origin: (f64, f64),
+}
+
+impl Rate {
+    /// Shear at `rate` from time and strain 0.
+    pub fn new(rate: f64, tol: Tolerance) -> Rate {
+        Rate::from(rate, tol, (0.0, 0.0))
+    }
+
+    /// Shear at `rate` from `(t0, strain0)` on: a change of rate at that state.
+    pub fn from(rate: f64, tol: Tolerance, origin: (f64, f64)) -> Rate {
+        Rate { rate, tol, origin }
+    }
+
+    /// The strain at time `t`.
+    fn strain_at(&self, t: f64) -> f64 {
+        let (t0, g0) = self.origin;
+        g0 + self.rate * (t - t0)
+    }
 }
 
 impl Protocol for Rate {
@@ -61,11 +81,39 @@ impl Protocol for Rate {
     }
 
     fn prepare(&self, _state: &State, model: &mut Model) {
-        model.set_drive(Drive::rate(self.rate));
+        let (t0, strain0) = self.origin;
+        model.set_drive(Drive {
+            rate: self.rate,
+            clock: crate::dynamics::Clock { t0, strain0 },
+            plate: None,
+        });
     }
 
     fn progress_at(&self, t: f64) -> Option<f64> {
-        Some(self.rate * t)
+        Some(self.strain_at(t))
+    }
+
+    /// The origin of a changed rate (nothing for a run at one rate, as before).
+    fn save(&self) -> serde_json::Value {
+        if self.origin == (0.0, 0.0) {
+            serde_json::Value::Null
+        } else {
+            serde_json::json!({ "origin": [self.origin.0, self.origin.1] })
+        }
+    }
+
+    fn restore(&mut self, state: serde_json::Value) -> Result<(), StateError> {
+        if state.is_null() {
+            self.origin = (0.0, 0.0);
+            return Ok(());
+        }
+        let o = state["origin"]
+            .as_array()
+            .and_then(|a| Some((a.first()?.as_f64()?, a.get(1)?.as_f64()?)))
+            .filter(|(t, g)| t.is_finite() && g.is_finite())
+            .ok_or_else(|| StateError(format!("rate state {state} has no finite origin")))?;
+        self.origin = o;
+        Ok(())
     }
 
     fn advance(
@@ -75,7 +123,8 @@ impl Protocol for Rate {
         integrator: &mut dyn Integrator,
         limit: f64,
     ) -> Result<Advance, ProtocolError> {
-        let t_target = limit / self.rate;
+        let (t0, g0) = self.origin;
+        let t_target = t0 + (limit - g0) / self.rate;
         let cap = t_target - state.t;
         let strain = state.strain;
         let h = integrator
@@ -87,7 +136,7 @@ impl Protocol for Rate {
             state.t = t_target;
             state.strain = limit;
         } else {
-            state.strain = self.rate * state.t;
+            state.strain = self.strain_at(state.t);
         }
         state.steps += 1;
         Ok(Advance {

@@ -468,6 +468,28 @@ impl Simulation {
         })
     }
 
+    /// Drives the foam by `protocol` from the current state on: a change of rate or of
+    /// protocol between stretches of a run (the new protocol's progress must continue
+    /// from the state's: [`crate::protocol::rate::Rate::from`] starts a rate there). The
+    /// protocol sets the model's drive and the integrator restarts from the state.
+    pub fn set_protocol(&mut self, protocol: Box<dyn Protocol>) -> Result<()> {
+        self.start()?;
+        let strain = self.state.strain;
+        if let Some(p) = protocol.progress_at(self.state.t) {
+            if (p - strain).abs() > 1e-9 * (1.0 + strain) {
+                return Err(Error::Setup(format!(
+                    "the new protocol puts time {} at strain {p}, the state is at strain {strain}",
+                    self.state.t
+                )));
+            }
+        }
+        protocol.prepare(&self.state, &mut self.model);
+        self.protocol = protocol;
+        self.integrator
+            .refresh(&mut self.model, self.state.t, &self.state.pos)
+            .map_err(Error::Start)
+    }
+
     /// `dr/dt` at the current state (units ⟨R⟩/tau_d).
     pub fn velocity(&self) -> &[[f64; 2]] {
         self.integrator.velocity()
@@ -681,6 +703,37 @@ mod tests {
         assert_eq!(a.state, b.state);
         assert_eq!(a.counters(), b.counters());
         assert_eq!(a.e_b(), b.e_b());
+    }
+
+    /// A change of rate between stretches: the strain continues from the state at the
+    /// new rate (time `0.1 / 1e-2 + 0.1 / 2e-2`), the top plate has moved by the strain
+    /// times `L_y`, and a protocol whose progress does not continue is refused.
+    #[test]
+    fn a_rate_changes_between_stretches() {
+        use crate::protocol::rate::Rate;
+        let (foam, cfg) = small();
+        let mut sim = Simulation::new(&foam, &cfg).unwrap();
+        sim.run_until(0.1).unwrap();
+        let tol = crate::dynamics::integrate::Tolerance::absolute(cfg.integrator.tol);
+        let wrong = Rate::new(2e-2, tol);
+        assert!(matches!(
+            sim.set_protocol(Box::new(wrong)),
+            Err(Error::Setup(_))
+        ));
+        let origin = (sim.state.t, sim.state.strain);
+        sim.set_protocol(Box::new(Rate::from(2e-2, tol, origin)))
+            .unwrap();
+        sim.run_until(0.2).unwrap();
+        assert_eq!(sim.state.strain, 0.2);
+        assert!((sim.state.t - 15.0).abs() < 1e-9, "{}", sim.state.t);
+        let top = foam
+            .kinds
+            .iter()
+            .position(|&k| k == crate::model::Kind::Top)
+            .unwrap();
+        let moved = sim.state.pos[top][0] - foam.pos[top][0];
+        assert!((moved - 0.2 * foam.bx.ly).abs() < 1e-9, "{moved}");
+        assert_eq!(sim.model.drive().rate, 2e-2);
     }
 
     /// Regressions found by the fuzzer (`tests/fuzz.rs`): each part of a checkpoint is
