@@ -291,6 +291,20 @@ class Simulation:
         """One accepted step, landing no later than strain ``until``."""
         self._sim.step(float(until))
 
+    def save(self, path: Union[str, os.PathLike]) -> None:
+        """Writes the simulation to a checkpoint file; :meth:`load` continues it bit for
+        bit."""
+        self._sim.save(os.fspath(path))
+
+    @classmethod
+    def load(cls, path: Union[str, os.PathLike]) -> "Simulation":
+        """The simulation a checkpoint file of :meth:`save` holds (``ValueError`` for a
+        file that does not read or does not fit)."""
+        sim = cls.__new__(cls)
+        sim._sim = _foam.Simulation.load(os.fspath(path))
+        sim.config = None
+        return sim
+
     def set_rate(self, rate: float) -> None:
         """Shears at ``rate`` (units 1/tau_d) from now on; the strain continues."""
         self._sim.set_rate(float(rate))

@@ -172,6 +172,18 @@ struct PySimulation {
     inner: Mutex<foam::simulation::Simulation>,
     /// The configuration's tolerances, for a change of rate.
     common: foam::protocol::Common,
+    /// The resolved configuration and the start (as `start.csv`), for checkpoints.
+    config: String,
+    start: String,
+}
+
+/// A simulation's checkpoint file ([`PySimulation::save`]): what `Simulation::restore`
+/// needs, in the run folders' checkpoint format.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct SimulationCheckpoint {
+    config: String,
+    start: String,
+    simulation: foam::simulation::Saved,
 }
 
 fn sim_error(e: foam::simulation::Error) -> PyErr {
@@ -210,14 +222,52 @@ impl PySimulation {
                         .0
                 }
             };
-            foam::simulation::Simulation::new(&foam, &cfg).map_err(|e| e.to_string())
+            let start = foam::io::files::foam_csv(&foam).map_err(|e| format!("{e:#}"))?;
+            let sim = foam::simulation::Simulation::new(&foam, &cfg).map_err(|e| e.to_string())?;
+            Ok((sim, String::from_utf8_lossy(&start).into_owned()))
         });
         built
-            .map(|inner| PySimulation {
+            .map(|(inner, start)| PySimulation {
                 inner: Mutex::new(inner),
                 common,
+                config: cfg.to_toml(),
+                start,
             })
             .map_err(PyRuntimeError::new_err)
+    }
+
+    /// Writes the simulation to the checkpoint file `path` (atomically; the run folders'
+    /// format): [`PySimulation::load`] continues it bit for bit.
+    fn save(&self, path: &str) -> PyResult<()> {
+        let saved = self.sim().save().map_err(sim_error)?;
+        let c = SimulationCheckpoint {
+            config: self.config.clone(),
+            start: self.start.clone(),
+            simulation: saved,
+        };
+        foam::io::checkpoint::write(Path::new(path), &c)
+            .map_err(|e| PyRuntimeError::new_err(format!("{e:#}")))
+    }
+
+    /// The simulation a checkpoint file of [`PySimulation::save`] holds.
+    #[staticmethod]
+    fn load(py: Python<'_>, path: &str) -> PyResult<PySimulation> {
+        let c: SimulationCheckpoint = foam::io::checkpoint::read(Path::new(path))
+            .map_err(|e| PyValueError::new_err(format!("{e:#}")))?;
+        let cfg = parse(&c.config, &[])?;
+        let common = cfg.shear.common(&cfg.integrator);
+        let restored = py.detach(|| -> Result<_, String> {
+            let foam = foam::io::files::parse_foam_csv(&c.start).map_err(|e| format!("{e:#}"))?;
+            foam::simulation::Simulation::restore(&foam, &cfg, c.simulation)
+                .map_err(|e| format!("{path}: {e}"))
+        });
+        let inner = restored.map_err(PyValueError::new_err)?;
+        Ok(PySimulation {
+            inner: Mutex::new(inner),
+            common,
+            config: c.config,
+            start: c.start,
+        })
     }
 
     /// Advances until the strain reaches `strain` (a state lands on it) or the protocol

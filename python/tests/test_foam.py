@@ -226,3 +226,18 @@ def test_the_rate_changes_between_stretches():
     assert sim.t - t1 == pytest.approx(0.1 / 2e-2)
     with pytest.raises(ValueError, match="rate = -1"):
         sim.set_rate(-1.0)
+
+
+def test_a_saved_simulation_continues_bit_for_bit(tmp_path):
+    a = foam.Simulation(SMALL)
+    a.run_until(0.1)
+    a.save(tmp_path / "sim.checkpoint")
+    a.run_until(0.3)
+    b = foam.Simulation.load(tmp_path / "sim.checkpoint")
+    assert b.strain == pytest.approx(0.1)
+    b.run_until(0.3)
+    assert b.energy == a.energy and numpy.array_equal(b.positions, a.positions)
+    assert b.counters == a.counters
+    (tmp_path / "bad").write_text("not a checkpoint")
+    with pytest.raises(ValueError, match="checkpoint"):
+        foam.Simulation.load(tmp_path / "bad")
