@@ -287,6 +287,11 @@ class Simulation:
         """Advances until the imposed strain reaches ``strain`` (a state lands on it)."""
         self._sim.run_until(float(strain))
 
+    def run_until_time(self, t: float) -> None:
+        """Advances until time ``t`` (units tau_d): exactly onto it at a constant rate or
+        under oscillation, to the first state at or after it otherwise."""
+        self._sim.run_until_time(float(t))
+
     def step(self, until: float) -> None:
         """One accepted step, landing no later than strain ``until``."""
         self._sim.step(float(until))

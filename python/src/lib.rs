@@ -299,6 +299,14 @@ impl PySimulation {
         sim.set_protocol(Box::new(rate)).map_err(sim_error)
     }
 
+    /// Advances until time `t` (units tau_d): exactly onto it at a constant rate or under
+    /// oscillation, to the first state at or after it otherwise.
+    fn run_until_time(&self, py: Python<'_>, t: f64) -> PyResult<()> {
+        let mut guard = self.sim();
+        let sim = &mut *guard;
+        py.detach(move || sim.run_until_time(t)).map_err(sim_error)
+    }
+
     /// One accepted step, landing no later than strain `until`.
     fn step(&self, py: Python<'_>, until: f64) -> PyResult<()> {
         let mut guard = self.sim();

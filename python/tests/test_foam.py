@@ -226,6 +226,8 @@ def test_the_rate_changes_between_stretches():
     assert sim.t - t1 == pytest.approx(0.1 / 2e-2)
     with pytest.raises(ValueError, match="rate = -1"):
         sim.set_rate(-1.0)
+    sim.run_until_time(sim.t + 2.5)  # by time: strain 2e-2 x 2.5 more
+    assert sim.strain == pytest.approx(0.25)
 
 
 def test_a_saved_simulation_continues_bit_for_bit(tmp_path):

@@ -648,6 +648,20 @@ impl Simulation {
         Ok(())
     }
 
+    /// Advances until time `t_end` (units tau_d): exactly onto it for a protocol on a
+    /// clock (its strain at `t_end`: constant rate, oscillation), else to the first
+    /// accepted state at or after it (AQS, a force-driven plate).
+    pub fn run_until_time(&mut self, t_end: f64) -> Result<()> {
+        self.start()?;
+        if let Some(strain) = self.protocol.progress_at(t_end) {
+            return self.run_until(strain);
+        }
+        while self.state.t < t_end && !self.protocol.ended(&self.state) {
+            self.step(f64::INFINITY)?;
+        }
+        Ok(())
+    }
+
     /// Ends the run: every output's `finish`, also after a failure; the rearrangements still
     /// open are closed at the last state.
     pub fn finish(&mut self) -> Result<()> {
@@ -734,6 +748,15 @@ mod tests {
         let moved = sim.state.pos[top][0] - foam.pos[top][0];
         assert!((moved - 0.2 * foam.bx.ly).abs() < 1e-9, "{moved}");
         assert_eq!(sim.model.drive().rate, 2e-2);
+    }
+
+    /// Advancing by time lands on it under a constant rate (strain `rate t`).
+    #[test]
+    fn time_lands_on_its_strain_at_a_constant_rate() {
+        let (foam, cfg) = small();
+        let mut sim = Simulation::new(&foam, &cfg).unwrap();
+        sim.run_until_time(7.5).unwrap();
+        assert!((sim.state.t - 7.5).abs() < 1e-9 && (sim.state.strain - 0.075).abs() < 1e-12);
     }
 
     /// Regressions found by the fuzzer (`tests/fuzz.rs`): each part of a checkpoint is
