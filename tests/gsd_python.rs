@@ -9,6 +9,7 @@
 //! runs them with `cargo test --release --test gsd_python -- --ignored`.
 
 use foam::io::run_folder;
+use std::path::Path;
 use std::process::{Command, Stdio};
 
 fn python(args: &[&str]) -> std::process::Output {
@@ -170,23 +171,7 @@ fn a_killed_run_leaves_a_readable_trajectory() {
 #[test]
 #[ignore = "needs python3 with gsd, numpy and freud (pip install gsd numpy freud-analysis); run with --ignored"]
 fn freud_finds_the_contacts_and_no_pair_across_the_plates() {
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("run");
-    let status = Command::new(env!("CARGO_BIN_EXE_foam"))
-        .args(["run", "-q", "--out", out.to_str().unwrap()])
-        .args(["--set", "shear.strain=0.2", "--set", "shear.transient=0.0"])
-        .args(["--set", "output.trajectory_interval=0.05"])
-        .status()
-        .unwrap();
-    assert!(status.success());
-    let checker = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/python/check_freud.py");
-    let o = python(&[checker, out.join(run_folder::TRAJECTORY).to_str().unwrap()]);
-    assert!(
-        o.status.success(),
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
+    plate_run_passes("check_freud.py");
 }
 
 /// OVITO, which users open trajectories with, sees the plates as walls too: its periodic
@@ -195,6 +180,12 @@ fn freud_finds_the_contacts_and_no_pair_across_the_plates() {
 #[test]
 #[ignore = "needs python3 with ovito and numpy (pip install ovito); run with --ignored"]
 fn ovito_finds_the_contacts_and_no_pair_across_the_plates() {
+    plate_run_passes("check_ovito.py");
+}
+
+/// A default run between plates (strain 0.2, a frame every 0.05) whose trajectory the
+/// checker script `tests/python/<checker>` accepts.
+fn plate_run_passes(checker: &str) {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
     let status = Command::new(env!("CARGO_BIN_EXE_foam"))
@@ -204,8 +195,11 @@ fn ovito_finds_the_contacts_and_no_pair_across_the_plates() {
         .status()
         .unwrap();
     assert!(status.success());
-    let checker = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/python/check_ovito.py");
-    let o = python(&[checker, out.join(run_folder::TRAJECTORY).to_str().unwrap()]);
+    let script = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/python")
+        .join(checker);
+    let traj = out.join(run_folder::TRAJECTORY);
+    let o = python(&[script.to_str().unwrap(), traj.to_str().unwrap()]);
     assert!(
         o.status.success(),
         "{}{}",

@@ -138,17 +138,13 @@ fn cli(py: Python<'_>, args: Vec<String>) -> PyResult<()> {
         .map_err(|e| PyValueError::new_err(e.to_string()))?;
     cancel::clear();
     let raised: Arc<Mutex<Option<PyErr>>> = Arc::new(Mutex::new(None));
+    let mut signals = Signals::new(&raised, None);
     let result = py.detach(|| {
         std::thread::scope(|scope| {
             let worker = scope.spawn(|| foam::app::cli::execute(parsed));
             while !worker.is_finished() {
                 std::thread::sleep(std::time::Duration::from_millis(20));
-                if !cancel::requested() {
-                    if let Err(e) = Python::attach(|py| py.check_signals()) {
-                        *raised.lock().expect("not poisoned") = Some(e);
-                        cancel::request();
-                    }
-                }
+                signals.check(None);
             }
             worker.join()
         })

@@ -395,16 +395,7 @@ pub fn generate(
 pub(crate) fn test_spec(n: usize) -> PackingSpec {
     PackingSpec {
         n_bubbles: n,
-        phi: 1.0,
-        radii: RadiusDistribution::Flat,
-        radius_half_width: 0.8,
-        radius_sigma: 0.4,
-        aspect: 1.0,
-        boundary: Boundary::Plates,
-        seed: 1,
-        force_tol: 1e-7,
-        max_iterations: 2_000_000,
-        skin: 0.3,
+        ..PackingSpec::default()
     }
 }
 
